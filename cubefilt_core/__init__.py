@@ -1,0 +1,50 @@
+"""cubefilt_core: depth-of-field prefiltering of HDRI environment maps.
+
+Blurs an environment map on the sphere with a uniform disk, a cone of full
+opening angle alpha (the circle of confusion of a lens focused near), for cube
+maps (6, N, N, C) and Blender equirect images (H, W, C). No Blender needed;
+OpenImageIO is only needed by `cubefilt_core.imageio`.
+
+Conventions: `cubefilt_core.geometry`. Error types: `cubefilt_core.errors`.
+"""
+
+from __future__ import annotations
+
+from .blur import METHODS, BlurInfo, blur_cube, blur_equirect, default_face_size
+from .errors import Cancelled, CubefiltError, ImageIOError, InvalidCubeError
+from .geometry import (
+    Face,
+    directions_to_equirect_uv,
+    directions_to_face_st,
+    equirect_directions,
+    equirect_solid_angles,
+    face_directions,
+    texel_solid_angles,
+)
+from .resample import cube_to_equirect, downsample_cube, equirect_to_cube, sample_cube, sample_equirect
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "METHODS",
+    "BlurInfo",
+    "Cancelled",
+    "CubefiltError",
+    "Face",
+    "ImageIOError",
+    "InvalidCubeError",
+    "blur_cube",
+    "blur_equirect",
+    "cube_to_equirect",
+    "default_face_size",
+    "directions_to_equirect_uv",
+    "directions_to_face_st",
+    "downsample_cube",
+    "equirect_directions",
+    "equirect_solid_angles",
+    "equirect_to_cube",
+    "face_directions",
+    "sample_cube",
+    "sample_equirect",
+    "texel_solid_angles",
+]

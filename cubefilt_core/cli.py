@@ -1,0 +1,237 @@
+"""The `cubefilt` command line: blur, info, demo, bench.
+
+Exit codes: 0 success, 2 usage error (argparse), 1 processing error, printed as
+one line on stderr (the traceback only with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .blur import METHODS, blur_cube, blur_equirect
+from .errors import CubefiltError
+
+__all__ = ["main"]
+
+
+def _progress_bar(label: str, enabled: bool):
+    """A progress callback drawing a one-line bar on stderr (when enabled)."""
+    if not enabled:
+        return None
+    state = {"last": -1}
+
+    def draw(fraction: float) -> None:
+        percent = int(fraction * 100)
+        if percent == state["last"]:
+            return
+        state["last"] = percent
+        filled = percent // 4
+        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (25 - filled)}] {percent:3d}%")
+        if percent >= 100:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return draw
+
+
+def _input_paths(path: str, layout: str) -> list[str]:
+    from .layout import face_file_paths
+
+    if layout == "faces" or "{face}" in path:
+        return face_file_paths(path)
+    return [path]
+
+
+def _cmd_blur(args: argparse.Namespace) -> int:
+    from .imageio import read_environment, write_environment
+
+    pixels, meta = read_environment(args.input, layout=args.layout)
+    bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
+    if meta.layout == "equirect":
+        out, info = blur_equirect(
+            pixels, args.alpha, args.method, face_size=args.size, progress=bar, return_info=True
+        )
+    else:
+        if args.size is not None and args.size != pixels.shape[1]:
+            raise CubefiltError(
+                f"--size applies to equirect input; this cube has face size {pixels.shape[1]}."
+            )
+        out, info = blur_cube(pixels, args.alpha, args.method, progress=bar, return_info=True)
+    protect = _input_paths(args.input, meta.layout)
+    write_environment(args.output, out, meta, meta.layout, protect=protect)
+    if not args.quiet:
+        print(
+            f"{args.output}: alpha {info.alpha_deg:g} deg, method {info.method}, "
+            f"face size {info.face_size}, {info.seconds:.2f} s"
+        )
+        for note in info.notes:
+            print(f"note: {note}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from .imageio import image_info
+
+    info = image_info(args.input, layout=args.layout)
+    for key, value in info.items():
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        print(f"{key}: {value}")
+    return 0
+
+
+def tonemap_preview(img: np.ndarray) -> np.ndarray:
+    """Display-referred preview of a linear HDR image (linear values in [0, 1]).
+
+    Exposure puts the median luminance at 0.18, then Reinhard x / (1 + x); the
+    PNG writer applies the sRGB encoding.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float, C >= 3 (the first three are RGB)
+
+    Returns
+    -------
+    (H, W, 3) ndarray of float32 in [0, 1]
+    """
+    rgb = np.maximum(np.nan_to_num(img[..., :3].astype(np.float64)), 0.0)
+    luminance = rgb @ np.array([0.2126, 0.7152, 0.0722])
+    median = float(np.median(luminance))
+    scaled = rgb * (0.18 / median if median > 0 else 1.0)
+    return (scaled / (1.0 + scaled)).astype(np.float32)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .bench import EXAMPLE_HDRI
+    from .imageio import ImageMeta, read_image, write_image
+
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    img, meta = read_image(EXAMPLE_HDRI)
+    bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
+    start = time.perf_counter()
+    blurred, info = blur_equirect(img, args.alpha, args.method, progress=bar, return_info=True)
+    seconds = time.perf_counter() - start
+    stem = f"forest_blur{args.alpha:g}"
+    exr = out_dir / f"{stem}.exr"
+    preview = out_dir / f"{stem}_preview.png"
+    sheet = out_dir / "forest_before_after.png"
+    write_image(exr, blurred, meta, protect=[EXAMPLE_HDRI])
+    png = ImageMeta(colorspace="srgb", file_format="png", pixel_type="uint8", channels=3)
+    write_image(preview, tonemap_preview(blurred), png)
+    gap = np.ones((8, img.shape[1], 3), dtype=np.float32)
+    # one exposure for both halves, so the two are comparable
+    both = tonemap_preview(np.concatenate([img[..., :3], blurred[..., :3]], axis=0))
+    sheet_pixels = np.concatenate([both[: img.shape[0]], gap, both[img.shape[0] :]], axis=0)
+    write_image(sheet, sheet_pixels, png)
+    if not args.quiet:
+        print(
+            f"blurred {EXAMPLE_HDRI.name} by alpha = {args.alpha:g} deg with {info.method} "
+            f"(face size {info.face_size}) in {seconds:.1f} s"
+        )
+        for path in (exr, preview, sheet):
+            print(f"wrote {path}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import EXAMPLE_HDRI, machine_description, time_methods, timing_table
+    from .imageio import read_image
+
+    img, _ = read_image(args.input or EXAMPLE_HDRI)
+    rows = time_methods(img, args.sizes, args.alphas, args.methods, repeats=args.repeats)
+    text = (
+        f"Run time of `blur_cube` per method, whole cube (6 faces), float32, best of {args.repeats}.\n"
+        f"Machine: {machine_description()}.\n\n{timing_table(rows)}\n"
+    )
+    print(text)
+    if args.output:
+        Path(args.output).write_text(text, encoding="utf-8")
+    return 0
+
+
+def _alpha(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of degrees; got {text!r}") from None
+    if not math.isfinite(value) or not 0.0 < value <= 180.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 180] degrees; got {text}")
+    return value
+
+
+def _size(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of `cubefilt` (subcommands blur, info, demo, bench)."""
+    layouts = ("auto", "equirect", "hcross", "vcross", "faces")
+    parser = argparse.ArgumentParser(
+        prog="cubefilt",
+        description="Depth-of-field blur of HDRI environment maps on the sphere (a cone of angle alpha).",
+    )
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    blur = sub.add_parser("blur", help="blur an environment map", description="Blur IN by a cone of full angle --alpha and write OUT in the same layout.")
+    blur.add_argument("input", metavar="IN", help="equirect (2:1), cross (4:3 or 3:4) or six faces (name_{face}.exr)")
+    blur.add_argument("output", metavar="OUT", help="output file (never the input); the format follows the extension")
+    blur.add_argument("--alpha", type=_alpha, required=True, help="full cone opening angle in degrees, in (0, 180]")
+    blur.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
+    blur.add_argument("--size", type=_size, default=None, help="cube face size in texels to filter an equirect at (default: width / 4)")
+    blur.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
+    blur.add_argument("--quiet", action="store_true", help="print nothing on success")
+    blur.set_defaults(run=_cmd_blur)
+
+    info = sub.add_parser("info", help="describe an environment map", description="Print layout, size, range, dynamic range and the count of NaN/Inf values.")
+    info.add_argument("input", metavar="IN")
+    info.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
+    info.set_defaults(run=_cmd_info)
+
+    demo = sub.add_parser("demo", help="blur the bundled example HDRI", description="Blur the bundled forest HDRI and write an EXR, a tonemapped PNG preview and a before/after sheet.")
+    demo.add_argument("--out", default="out", help="output folder (default: out)")
+    demo.add_argument("--alpha", type=_alpha, default=15.0, help="full cone angle in degrees (default: 15)")
+    demo.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
+    demo.add_argument("--quiet", action="store_true", help="print nothing on success")
+    demo.set_defaults(run=_cmd_demo)
+
+    bench = sub.add_parser("bench", help="time the methods", description="Time every method on the bundled HDRI (or IN) and print a markdown table.")
+    bench.add_argument("--input", default=None, help="equirect HDRI to use (default: the bundled example)")
+    bench.add_argument("--sizes", type=_size, nargs="+", default=[128, 256], help="face sizes (default: 128 256)")
+    bench.add_argument("--alphas", type=_alpha, nargs="+", default=[15.0, 25.0], help="cone angles in degrees (default: 15 25)")
+    bench.add_argument("--methods", choices=[m for m in METHODS if m != "auto"], nargs="+", default=[m for m in METHODS if m != "auto"], help="methods to time (default: all)")
+    bench.add_argument("--repeats", type=_size, default=1, help="runs per configuration, best kept (default: 1)")
+    bench.add_argument("--output", default=None, help="also write the table to this markdown file")
+    bench.set_defaults(run=_cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 ok, 1 error, 2 usage)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (CubefiltError, ValueError, TypeError, OSError) as error:
+        if args.debug:
+            raise
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        print(f"cubefilt: error: {message}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("cubefilt: interrupted", file=sys.stderr)
+        return 1

@@ -1,0 +1,292 @@
+"""Resampling between equirect images and cube maps, seam-aware sampling, mips.
+
+Conventions are those of `cubefilt_core.geometry`. Sampling is bilinear; when
+the target is coarser than the source, each target texel is the solid-angle
+weighted mean of k x k bilinear sub-samples spread over its footprint, with k
+chosen so the sub-samples are at least as dense as the source texels. That keeps
+the energy of a small bright sun (it does not vanish between samples or alias
+into one texel).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _validate
+from .geometry import (
+    _area_integral,
+    directions_to_equirect_uv,
+    directions_to_face_st,
+    equirect_uv_to_directions,
+    face_st_to_directions,
+    texel_centres,
+    texel_edges,
+    texel_solid_angles,
+)
+from .progress import ProgressCallback, report
+
+__all__ = [
+    "sample_equirect",
+    "pad_faces",
+    "sample_cube",
+    "equirect_to_cube",
+    "cube_to_equirect",
+    "downsample_cube",
+]
+
+#: Target texels are computed in bands of about this many sub-samples.
+_BAND_SAMPLES = 1 << 20
+
+
+def sample_equirect(img: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Bilinear sample of an equirect image in given directions.
+
+    Longitude wraps around; across a pole the neighbour of row 0 (or H-1) is the
+    same row half a turn away, so interpolation is continuous over the poles.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float
+    dirs : (..., 3) ndarray of float, non-zero
+
+    Returns
+    -------
+    (..., C) ndarray of float64
+    """
+    height, width = img.shape[:2]
+    u, v = directions_to_equirect_uv(dirs)
+    x = u * width - 0.5
+    y = (1.0 - v) * height - 0.5
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0)[..., None]
+    fy = (y - y0)[..., None]
+    x0 = x0.astype(np.int64)
+    y0 = y0.astype(np.int64)
+
+    def fetch(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        above = rows < 0
+        below = rows >= height
+        over = above | below
+        rows = np.where(above, -1 - rows, np.where(below, 2 * height - 1 - rows, rows))
+        cols = np.where(over, cols + width // 2, cols) % width
+        return img[rows, cols].astype(np.float64)
+
+    top = fetch(y0, x0) * (1.0 - fx) + fetch(y0, x0 + 1) * fx
+    bottom = fetch(y0 + 1, x0) * (1.0 - fx) + fetch(y0 + 1, x0 + 1) * fx
+    return top * (1.0 - fy) + bottom * fy
+
+
+def pad_faces(faces: np.ndarray, width: int) -> np.ndarray:
+    """Extend every face by `width` texels taken from its neighbours.
+
+    A padding texel sits on the face plane's extension; its value is the
+    bilinear sample, within the face that contains its direction, at that
+    direction (coordinates clamped to that face's texel centres), so a filter
+    or an interpolation running over the padded face sees across the seams.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray
+    width : int >= 0
+
+    Returns
+    -------
+    (6, N + 2 width, N + 2 width, C) ndarray, same dtype as `faces`
+    """
+    n = faces.shape[1]
+    if width == 0:
+        return faces.copy()
+    m = n + 2 * width
+    coords = (2.0 * (np.arange(m, dtype=np.float64) - width + 0.5)) / n - 1.0
+    out = np.empty((6, m, m) + faces.shape[3:], dtype=faces.dtype)
+    inner = np.zeros((m, m), dtype=bool)
+    inner[width:-width, width:-width] = True
+    rows, cols = np.nonzero(~inner)
+    for f in range(6):
+        face, s, t = directions_to_face_st(face_st_to_directions(f, coords[cols], coords[rows]))
+        x = np.clip((s + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
+        y = np.clip((t + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
+        x0 = np.minimum(np.floor(x), max(n - 2, 0)).astype(np.int64)
+        y0 = np.minimum(np.floor(y), max(n - 2, 0)).astype(np.int64)
+        x1 = np.minimum(x0 + 1, n - 1)
+        y1 = np.minimum(y0 + 1, n - 1)
+        fx = (x - x0)[:, None]
+        fy = (y - y0)[:, None]
+        src = faces.reshape(6, n, n, -1)
+        top = src[face, y0, x0] * (1.0 - fx) + src[face, y0, x1] * fx
+        bottom = src[face, y1, x0] * (1.0 - fx) + src[face, y1, x1] * fx
+        out[f, rows, cols] = (top * (1.0 - fy) + bottom * fy).reshape((-1,) + faces.shape[3:])
+        out[f, width:-width, width:-width] = faces[f]
+    return out
+
+
+def sample_cube(faces: np.ndarray, dirs: np.ndarray, padded: np.ndarray | None = None) -> np.ndarray:
+    """Bilinear sample of a cube map in given directions, continuous across seams.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray
+    dirs : (..., 3) ndarray, non-zero
+    padded : (6, N + 2, N + 2, C) ndarray, optional
+        ``pad_faces(faces, 1)``, if the caller samples the same cube repeatedly.
+
+    Returns
+    -------
+    (..., C) ndarray of float64
+    """
+    n = faces.shape[1]
+    if padded is None:
+        padded = pad_faces(faces, 1)
+    face, s, t = directions_to_face_st(dirs)
+    # continuous texel coordinates in the padded face (texel centres at k + 0.5 - 1)
+    x = (s + 1.0) * 0.5 * n + 0.5
+    y = (t + 1.0) * 0.5 * n + 0.5
+    x0 = np.clip(np.floor(x), 0, n).astype(np.int64)
+    y0 = np.clip(np.floor(y), 0, n).astype(np.int64)
+    fx = (x - x0)[..., None]
+    fy = (y - y0)[..., None]
+    p = padded
+    top = p[face, y0, x0] * (1.0 - fx) + p[face, y0, x0 + 1] * fx
+    bottom = p[face, y0 + 1, x0] * (1.0 - fx) + p[face, y0 + 1, x0 + 1] * fx
+    return (top * (1.0 - fy) + bottom * fy).astype(np.float64, copy=False)
+
+
+def _supersampling(source_texel_angle: float, target_texel_angle: float) -> int:
+    """Sub-samples per target texel axis so sub-samples are as dense as the source."""
+    return max(1, math.ceil(target_texel_angle / source_texel_angle - 1e-9))
+
+
+def equirect_to_cube(
+    img: np.ndarray, size: int, *, progress: ProgressCallback | None = None
+) -> np.ndarray:
+    """Resample an equirect image onto a cube map.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float16, float32 or float64
+        Blender-convention equirect (see `cubefilt_core.geometry`), W == 2 H.
+    size : int
+        Face edge N in texels.
+    progress : callable, optional
+        See `cubefilt_core.progress`.
+
+    Returns
+    -------
+    (6, size, size, C) ndarray, dtype of `img`
+
+    Notes
+    -----
+    Bilinear, wrapping in longitude and across the poles. When a face texel is
+    larger than a source pixel it is the solid-angle weighted mean of k x k
+    sub-samples, k = ceil((2 / N) / (pi / H)). This is the inverse of
+    `cube_to_equirect` up to resampling error.
+    """
+    img = _validate.check_equirect(img)
+    size = _validate.check_size("size", size)
+    out_dtype = img.dtype
+    height = img.shape[0]
+    k = _supersampling(math.pi / height, 2.0 / size)
+    fine = size * k
+    edges = texel_edges(fine)
+    centres = texel_centres(fine)
+    out = np.empty((6, size, size, img.shape[2]), dtype=out_dtype)
+    band = max(1, _BAND_SAMPLES // (fine * k))  # target rows per band
+    steps = 6 * math.ceil(size / band)
+    step = 0
+    for f in range(6):
+        for r0 in range(0, size, band):
+            r1 = min(size, r0 + band)
+            rows = centres[r0 * k : r1 * k]
+            tt, ss = np.meshgrid(rows, centres, indexing="ij")
+            values = sample_equirect(img, face_st_to_directions(f, ss, tt))
+            e_rows = edges[r0 * k : r1 * k + 1]
+            a = _area_integral(e_rows[:, None], edges[None, :])
+            weights = a[:-1, :-1] - a[:-1, 1:] - a[1:, :-1] + a[1:, 1:]
+            shape = (r1 - r0, k, size, k)
+            num = (values * weights[..., None]).reshape(shape + values.shape[-1:]).sum(axis=(1, 3))
+            den = weights.reshape(shape).sum(axis=(1, 3))
+            out[f, r0:r1] = num / den[..., None]
+            step += 1
+            report(progress, step / steps)
+    return out
+
+
+def cube_to_equirect(
+    faces: np.ndarray, width: int, height: int, *, progress: ProgressCallback | None = None
+) -> np.ndarray:
+    """Resample a cube map onto an equirect image.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float16, float32 or float64
+    width, height : int
+        Output size; width must be 2 * height.
+
+    Returns
+    -------
+    (height, width, C) ndarray, dtype of `faces`
+
+    Notes
+    -----
+    Bilinear across face edges (no seams). When an output pixel is larger than a
+    cube texel it is the solid-angle weighted mean of k x k sub-samples. This is
+    the inverse of `equirect_to_cube` up to resampling error.
+    """
+    faces = _validate.check_cube(faces)
+    width = _validate.check_size("width", width)
+    height = _validate.check_size("height", height)
+    if width != 2 * height:
+        raise _validate.InvalidCubeError(
+            f"width must be 2 * height for an equirect image; got {width}x{height}."
+        )
+    out_dtype = faces.dtype
+    n = faces.shape[1]
+    padded = pad_faces(faces, 1)
+    k = _supersampling(2.0 / n, math.pi / height)
+    fw, fh = width * k, height * k
+    u = (np.arange(fw, dtype=np.float64) + 0.5) / fw
+    lat_edges = np.pi / 2 - np.pi * np.arange(fh + 1, dtype=np.float64) / fh
+    row_weights = np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:])  # (fh,), ∝ solid angle
+    out = np.empty((height, width, faces.shape[3]), dtype=out_dtype)
+    band = max(1, _BAND_SAMPLES // (fw * k))
+    steps = math.ceil(height / band)
+    for step, r0 in enumerate(range(0, height, band), start=1):
+        r1 = min(height, r0 + band)
+        v = 1.0 - (np.arange(r0 * k, r1 * k, dtype=np.float64) + 0.5) / fh
+        values = sample_cube(faces, equirect_uv_to_directions(u[None, :], v[:, None]), padded)
+        w = row_weights[r0 * k : r1 * k]
+        values *= w[:, None, None]
+        num = values.reshape(r1 - r0, k, width, k, -1).sum(axis=(1, 3))
+        den = w.reshape(r1 - r0, k).sum(axis=1) * k
+        out[r0:r1] = num / den[:, None, None]
+        report(progress, step / steps)
+    return out
+
+
+def downsample_cube(faces: np.ndarray) -> np.ndarray:
+    """Halve a cube map's resolution, each texel the solid-angle weighted mean of 2 x 2.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float, N even
+
+    Returns
+    -------
+    (6, N // 2, N // 2, C) ndarray, dtype of `faces`
+
+    Notes
+    -----
+    Energy (``sum(solid_angle * radiance)``) is kept exactly, up to rounding.
+    """
+    faces = _validate.check_cube(faces)
+    n = faces.shape[1]
+    if n % 2:
+        raise _validate.InvalidCubeError(f"faces must have an even face size N to halve; got N={n}.")
+    omega = texel_solid_angles(n)
+    h = n // 2
+    num = (faces.astype(np.float64) * omega[None, :, :, None]).reshape(6, h, 2, h, 2, -1).sum(axis=(2, 4))
+    den = omega.reshape(h, 2, h, 2).sum(axis=(1, 3))
+    return (num / den[None, :, :, None]).astype(faces.dtype)
