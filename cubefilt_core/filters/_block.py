@@ -41,7 +41,12 @@ from ..progress import ProgressCallback, report
 from ._cap import INCLUSION_TOLERANCE, cap_texel_ranges
 
 #: Lowest block level (blocks of 2^3 = 8 texels): the paper found smaller
-#: blocks did not pay; our benchmark agrees (see `default_levels`).
+#: blocks did not pay, and so did we. Seconds for the whole cube, forest.exr,
+#: N = 128, float64, on the 2-core development machine (one run, others busy):
+#:
+#:     (lower, upper)   (2,2) (2,3) (2,4) (3,3) (3,4) (4,4)
+#:     alpha = 15        3.2   4.0   4.8   2.5   3.3   4.5
+#:     alpha = 25        8.6   7.2   8.4   5.2   6.2   8.8
 DEFAULT_LOWER_LEVEL = 3
 
 _CHUNK = 1024  # output texels classified together
@@ -181,6 +186,18 @@ def block_filter(
         pyramid_w[level] = pyramid_w[level - 1].reshape(6, m, 2, m, 2, channels).sum(axis=(2, 4))
         pyramid_o[level] = pyramid_o[level - 1].reshape(6, m, 2, m, 2).sum(axis=(2, 4))
 
+    # texels of each lower-level block, contiguous: (6, m, m, B*B, ...)
+    size = 1 << lower
+    m = padded_n >> lower
+    padded_dirs = np.zeros((6, padded_n, padded_n, 3))
+    padded_dirs[:, :n, :n] = dirs
+
+    def by_leaf(a: np.ndarray) -> np.ndarray:
+        a = a.reshape((6, m, size, m, size) + a.shape[3:])
+        return np.ascontiguousarray(np.moveaxis(a, 3, 2)).reshape((6, m, m, size * size) + a.shape[5:])
+
+    leaf_dirs, leaf_w, leaf_o = by_leaf(padded_dirs), by_leaf(sums_w), by_leaf(sums_o)
+
     counts = {k: [0] * (upper - lower + 1) for k in ("h0", "h1", "h2")}
     out = faces.copy()
     targets = np.arange(6 * n * n) if where is None else np.flatnonzero(where.reshape(-1))
@@ -235,20 +252,13 @@ def block_filter(
                 q, g, bj, bi = q[keep], g[keep], bj[keep], bi[keep]
 
         # partial blocks at the lower level: texel by texel, as in ФУМ
-        size = 1 << lower
-        dj, di = np.divmod(np.arange(size * size), size)
-        j = (bj[:, None] * size + dj[None, :]).reshape(-1)
-        i = (bi[:, None] * size + di[None, :]).reshape(-1)
-        q = np.repeat(q, size * size)
-        g = np.repeat(g, size * size)
-        keep = (j < n) & (i < n)
-        q, g, j, i = q[keep], g[keep], j[keep], i[keep]
-        inside = np.einsum("pk,pk->p", t[q], dirs[g, j, i]) >= cos_theta
-        q, g, j, i = q[inside], g[inside], j[inside], i[inside]
-        den += np.bincount(q, omega[j, i], chunk.size)
-        texel_w = weighted[g, j, i]
-        for ch in range(channels):
-            num[:, ch] += np.bincount(q, texel_w[:, ch], chunk.size)
+        if q.size:
+            inside = np.einsum("pbk,pk->pb", leaf_dirs[g, bj, bi], t[q]) >= cos_theta
+            inside = inside.astype(np.float64)
+            den += np.bincount(q, np.einsum("pb,pb->p", inside, leaf_o[g, bj, bi]), chunk.size)
+            leaf_sum = np.einsum("pb,pbc->pc", inside, leaf_w[g, bj, bi])
+            for ch in range(channels):
+                num[:, ch] += np.bincount(q, leaf_sum[:, ch], chunk.size)
 
         out.reshape(-1, channels)[chunk] = num / den[:, None]
         report(progress, min(1.0, (start + chunk.size) / targets.size))
