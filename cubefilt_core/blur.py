@@ -7,7 +7,6 @@ validates, converts to float64, dispatches, and converts back.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
 import numpy as np
@@ -15,14 +14,28 @@ import numpy as np
 from . import _validate
 from .errors import InvalidCubeError
 from .filters import FILTERS
-from .geometry import cube_pixel_angle
+from .geometry import directions_to_face_st, face_directions, texel_solid_angles
+from .metrics import relative_l1, sample_texels
+from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, refine
 from .progress import ProgressCallback, report, scaled
-from .resample import cube_to_equirect, equirect_to_cube
+from .resample import cube_to_equirect, equirect_to_cube, resize_cube, sample_cube
+
+#: Texels the ``auto`` self-check evaluates with the full-resolution exact filter.
+CHECK_TEXELS = 300
 
 __all__ = ["METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
 #: Names accepted by ``method=``.
 METHODS: tuple[str, ...] = tuple(FILTERS) + ("auto",)
+
+#: Keyword options each method accepts (beyond where, progress, return_info).
+_OPTIONS: dict[str, tuple[str, ...]] = {
+    "angular": (),
+    "block": ("lower", "upper"),
+    "imitation": (),
+    "exact": ("subrows", "threads"),
+    "auto": ("threads",),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +56,13 @@ class BlurInfo:
         Plain-language remarks for the user (e.g. why nothing was computed).
     stats : dict
         Method-specific figures (the block method's H0/H1/H2 counts).
+    plan : Plan or None
+        With ``method="auto"``: the plan that produced the result.
+    measured_error : float or None
+        With ``method="auto"``: relative L1 error against the full-resolution
+        exact filter, measured on `check_texels` random texels.
+    check_texels : int
+        How many texels the self-check measured.
     """
 
     method: str
@@ -51,17 +71,104 @@ class BlurInfo:
     seconds: float
     notes: tuple[str, ...] = ()
     stats: dict = dataclasses.field(default_factory=dict)
+    plan: Plan | None = None
+    measured_error: float | None = None
+    check_texels: int = 0
 
 
 def _check_where(where: object, n: int) -> np.ndarray | None:
+    """Validate `where`: a (6, n, n) bool mask, or a cone (axis (3,), half-angle in degrees)."""
     if where is None:
         return None
+    if isinstance(where, tuple) and len(where) == 2:
+        axis = np.asarray(where[0], dtype=np.float64)
+        half = float(where[1])
+        if axis.shape != (3,) or not np.isfinite(axis).all() or not np.linalg.norm(axis) > 0:
+            raise InvalidCubeError(f"where's cone axis must be a non-zero 3-vector; got {where[0]!r}.")
+        if not 0.0 <= half <= 180.0:
+            raise InvalidCubeError(f"where's cone half-angle must be in [0, 180] degrees; got {where[1]!r}.")
+        axis /= np.linalg.norm(axis)
+        return face_directions(n) @ axis >= np.cos(np.radians(half))
     if not isinstance(where, np.ndarray) or where.dtype != np.bool_:
-        raise TypeError(f"where must be a bool ndarray of shape (6, {n}, {n}) or None; got {type(where).__name__}"
-                        + (f" of dtype {where.dtype}" if isinstance(where, np.ndarray) else "") + ".")
+        raise TypeError(
+            f"where must be a bool ndarray of shape (6, {n}, {n}), a cone (axis, half_angle_deg) or None; got "
+            + (f"an ndarray of dtype {where.dtype}" if isinstance(where, np.ndarray) else type(where).__name__)
+            + "."
+        )
     if where.shape != (6, n, n):
         raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
     return where
+
+
+def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
+    """Texels of a face-size-`size` cube that bilinear upsampling of `where` reads.
+
+    Marks the coarse texels containing each masked fine texel's direction
+    offset by up to one coarse texel along both face axes, so the texels a
+    bilinear sample needs are all computed, across seams too.
+    """
+    n = where.shape[1]
+    from .geometry import FACE_FRAMES, texel_centres
+
+    f, j, i = np.nonzero(where)
+    c = texel_centres(n)
+    mask = np.zeros((6, size, size), dtype=bool)
+    step = 2.0 / size
+    for ds in (-step, 0.0, step):
+        for dt in (-step, 0.0, step):
+            frames = FACE_FRAMES[f]
+            d = frames[:, 0] + (c[i] + ds)[:, None] * frames[:, 1] + (c[j] + dt)[:, None] * frames[:, 2]
+            face, s, t = directions_to_face_st(d)
+            col = np.clip(np.floor((s + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
+            row = np.clip(np.floor((t + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
+            mask[face, row, col] = True
+    return mask
+
+
+def _blur_auto(
+    faces: np.ndarray,
+    alpha: float,
+    tolerance: float,
+    where: np.ndarray | None,
+    progress: ProgressCallback | None,
+    threads: int | None,
+) -> tuple[np.ndarray, Plan, float, int, list[str]]:
+    """Plan, compute, check against full-resolution exact on a sample, refine if needed."""
+    exact = FILTERS["exact"]
+    n = faces.shape[1]
+    plan = plan_blur(n, alpha, tolerance)
+    notes: list[str] = []
+    check = sample_texels(n, CHECK_TEXELS, where=where)
+    reference = exact(faces, alpha, where=check, threads=threads)[check]
+    omega = np.broadcast_to(texel_solid_angles(n), (6, n, n))[check]
+    done = 0.0
+    while True:
+        share = 1.0 - done
+        sub = scaled(progress, done, done + 0.9 * share if plan.downsampled else 1.0)
+        if plan.downsampled:
+            work = resize_cube(faces, plan.work_size)
+            work_where = None if where is None else _coarse_mask(where, plan.work_size)
+            coarse = exact(work, alpha, where=work_where, threads=threads, progress=sub)
+            if where is None:
+                out = resize_cube(coarse, n)
+            else:
+                out = faces.copy()
+                out[where] = sample_cube(coarse, face_directions(n)[where])
+        else:
+            out = exact(faces, alpha, where=where, threads=threads, progress=sub)
+        measured = relative_l1(out[check], reference, omega)
+        finer = refine(plan)
+        if measured <= tolerance or finer is None:
+            break
+        notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
+        plan = finer
+        done += 0.9 * share
+    if measured > tolerance:
+        notes.append(
+            f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at full resolution "
+            f"(the check compares with exact at N = {n} on {int(check.sum())} texels)."
+        )
+    return out, plan, measured, int(check.sum()), notes
 
 
 def blur_cube(
@@ -69,7 +176,8 @@ def blur_cube(
     alpha_deg: float,
     method: str = "auto",
     *,
-    where: np.ndarray | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    where: np.ndarray | tuple | None = None,
     progress: ProgressCallback | None = None,
     return_info: bool = False,
     **options: object,
@@ -85,16 +193,23 @@ def blur_cube(
     method : str
         One of `METHODS`: "angular" (ФУМ, texel-centre inclusion), "block"
         (БМ, equal to "angular" to rounding), "imitation" (ИР, the paper's fast
-        approximation), "auto" (the current default accurate method).
-    where : (6, N, N) ndarray of bool, optional
-        Only these output texels are computed; the rest are copied from `faces`.
+        approximation), "exact" (continuous cap coverage), "auto" (the
+        cheapest plan meeting `tolerance`, see `cubefilt_core.planner`).
+    tolerance : float
+        With "auto": the relative L1 error (solid-angle weighted) to meet,
+        checked after computing against the full-resolution exact filter on
+        `CHECK_TEXELS` random texels; default 0.005.
+    where : (6, N, N) ndarray of bool, or (axis, half_angle_deg), optional
+        Only these output texels (or those within the cone around `axis`) are
+        computed; the rest are copied from `faces`.
     progress : callable, optional
         ``progress(fraction) -> bool | None``; returning False cancels
         (`cubefilt_core.Cancelled` is raised, nothing is modified).
     return_info : bool
         Also return a `BlurInfo`.
     **options
-        Method-specific options: "block" takes ``lower`` and ``upper`` levels.
+        Method-specific options: "block" takes ``lower`` and ``upper`` levels,
+        "exact" ``subrows`` and ``threads``, "auto" ``threads``.
 
     Returns
     -------
@@ -121,32 +236,39 @@ def blur_cube(
     method = _validate.check_choice("method", method, METHODS)
     n = faces.shape[1]
     where = _check_where(where, n)
+    allowed = _OPTIONS[method]
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(
+            f"method {method!r} takes no option(s) {', '.join(unknown)}; "
+            f"allowed: {', '.join(allowed) if allowed else 'none'}."
+        )
     notes: list[str] = []
     stats: dict = {}
+    plan = measured = None
+    checked = 0
     start = time.perf_counter()
     report(progress, 0.0)
-    if method == "auto" and math.radians(alpha) < cube_pixel_angle(n):
-        notes.append(
-            f"alpha = {alpha:g} deg is below one texel ({math.degrees(cube_pixel_angle(n)):.3g} deg "
-            f"at N = {n}): the input is returned unchanged."
-        )
+    if method == "auto":
+        plan = plan_blur(n, alpha, tolerance)
+    if plan is not None and plan.method == "copy":
+        notes.append(plan.reason + " The input is returned unchanged.")
         out = faces.copy()
         ran = "copy"
+    elif method == "auto":
+        result, plan, measured, checked, notes = _blur_auto(
+            faces.astype(np.float64), alpha, plan.tolerance, where, progress, options.get("threads")
+        )
+        out = result.astype(faces.dtype)
+        ran = "exact"
     else:
-        ran = "angular" if method == "auto" else method
-        allowed = {"block": ("lower", "upper")}.get(ran, ())
-        unknown = sorted(set(options) - set(allowed))
-        if unknown:
-            raise TypeError(
-                f"method {ran!r} takes no option(s) {', '.join(unknown)}; "
-                f"allowed: {', '.join(allowed) if allowed else 'none'}."
-            )
+        ran = method
         if ran == "block":
             options = dict(options, stats=stats)
         result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
         out = result.astype(faces.dtype)
     report(progress, 1.0)
-    info = BlurInfo(ran, alpha, n, time.perf_counter() - start, tuple(notes), stats)
+    info = BlurInfo(ran, alpha, n, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked)
     return (out, info) if return_info else out
 
 

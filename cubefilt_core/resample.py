@@ -34,6 +34,8 @@ __all__ = [
     "equirect_to_cube",
     "cube_to_equirect",
     "downsample_cube",
+    "resize_cube",
+    "downsample_equirect",
 ]
 
 #: Target texels are computed in bands of about this many sub-samples.
@@ -79,6 +81,26 @@ def sample_equirect(img: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     return top * (1.0 - fy) + bottom * fy
 
 
+def _bilinear_in_face(src: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Bilinear sample within the face containing each direction, clamped to its texel centres.
+
+    src : (6, N, N, C) ndarray; dirs : (M, 3). Returns (M, C) float64.
+    """
+    n = src.shape[1]
+    face, s, t = directions_to_face_st(dirs)
+    x = np.clip((s + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
+    y = np.clip((t + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
+    x0 = np.minimum(np.floor(x), max(n - 2, 0)).astype(np.int64)
+    y0 = np.minimum(np.floor(y), max(n - 2, 0)).astype(np.int64)
+    x1 = np.minimum(x0 + 1, n - 1)
+    y1 = np.minimum(y0 + 1, n - 1)
+    fx = (x - x0)[:, None]
+    fy = (y - y0)[:, None]
+    top = src[face, y0, x0] * (1.0 - fx) + src[face, y0, x1] * fx
+    bottom = src[face, y1, x0] * (1.0 - fx) + src[face, y1, x1] * fx
+    return top * (1.0 - fy) + bottom * fy
+
+
 def pad_faces(faces: np.ndarray, width: int) -> np.ndarray:
     """Extend every face by `width` texels taken from its neighbours.
 
@@ -105,20 +127,20 @@ def pad_faces(faces: np.ndarray, width: int) -> np.ndarray:
     inner = np.zeros((m, m), dtype=bool)
     inner[width:-width, width:-width] = True
     rows, cols = np.nonzero(~inner)
+    src = faces.reshape(6, n, n, -1)
+    s_ext, t_ext = coords[cols], coords[rows]
+    # on the diagonals of the corner regions the direction lies exactly on a cube
+    # edge between two other faces: take the mean of both, so the padding (and a
+    # filter using it) commutes with the cube's rotations
+    tie = (np.abs(np.abs(s_ext) - np.abs(t_ext)) < 1e-9) & (np.abs(s_ext) > 1.0)
     for f in range(6):
-        face, s, t = directions_to_face_st(face_st_to_directions(f, coords[cols], coords[rows]))
-        x = np.clip((s + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
-        y = np.clip((t + 1.0) * 0.5 * n - 0.5, 0.0, n - 1.0)
-        x0 = np.minimum(np.floor(x), max(n - 2, 0)).astype(np.int64)
-        y0 = np.minimum(np.floor(y), max(n - 2, 0)).astype(np.int64)
-        x1 = np.minimum(x0 + 1, n - 1)
-        y1 = np.minimum(y0 + 1, n - 1)
-        fx = (x - x0)[:, None]
-        fy = (y - y0)[:, None]
-        src = faces.reshape(6, n, n, -1)
-        top = src[face, y0, x0] * (1.0 - fx) + src[face, y0, x1] * fx
-        bottom = src[face, y1, x0] * (1.0 - fx) + src[face, y1, x1] * fx
-        out[f, rows, cols] = (top * (1.0 - fy) + bottom * fy).reshape((-1,) + faces.shape[3:])
+        value = _bilinear_in_face(src, face_st_to_directions(f, s_ext, t_ext))
+        if tie.any():
+            nudge = 1.0 + 1e-6
+            along_s = _bilinear_in_face(src, face_st_to_directions(f, s_ext[tie] * nudge, t_ext[tie]))
+            along_t = _bilinear_in_face(src, face_st_to_directions(f, s_ext[tie], t_ext[tie] * nudge))
+            value[tie] = 0.5 * (along_s + along_t)
+        out[f, rows, cols] = value.reshape((-1,) + faces.shape[3:])
         out[f, width:-width, width:-width] = faces[f]
     return out
 
@@ -290,3 +312,67 @@ def downsample_cube(faces: np.ndarray) -> np.ndarray:
     num = (faces.astype(np.float64) * omega[None, :, :, None]).reshape(6, h, 2, h, 2, -1).sum(axis=(2, 4))
     den = omega.reshape(h, 2, h, 2).sum(axis=(1, 3))
     return (num / den[None, :, :, None]).astype(faces.dtype)
+
+
+def resize_cube(faces: np.ndarray, size: int) -> np.ndarray:
+    """Resample a cube map to another face size.
+
+    Halving steps use `downsample_cube` (exact energy); any other size is
+    bilinear (`sample_cube`), averaging k x k sub-samples per texel when the
+    target is coarser.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float
+    size : int
+        Target face size.
+
+    Returns
+    -------
+    (6, size, size, C) ndarray, dtype of `faces` (a copy when size == N)
+    """
+    faces = _validate.check_cube(faces)
+    size = _validate.check_size("size", size)
+    n = faces.shape[1]
+    while n > size and n % 2 == 0 and n // 2 >= size:
+        faces = downsample_cube(faces)
+        n //= 2
+    if n == size:
+        return faces.copy()
+    padded = pad_faces(faces, 1)
+    k = _supersampling(2.0 / n, 2.0 / size)
+    fine = size * k
+    centres = texel_centres(fine)
+    edges = texel_edges(fine)
+    a = _area_integral(edges[:, None], edges[None, :])
+    weights = a[:-1, :-1] - a[:-1, 1:] - a[1:, :-1] + a[1:, 1:]
+    den = weights.reshape(size, k, size, k).sum(axis=(1, 3))
+    out = np.empty((6, size, size, faces.shape[3]), dtype=faces.dtype)
+    tt, ss = np.meshgrid(centres, centres, indexing="ij")
+    for f in range(6):
+        values = sample_cube(faces, face_st_to_directions(f, ss, tt), padded) * weights[..., None]
+        out[f] = values.reshape(size, k, size, k, -1).sum(axis=(1, 3)) / den[..., None]
+    return out
+
+
+def downsample_equirect(img: np.ndarray) -> np.ndarray:
+    """Halve an equirect image, each pixel the solid-angle weighted mean of 2 x 2.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float, H even
+
+    Returns
+    -------
+    (H // 2, W // 2, C) ndarray, dtype of `img`; energy kept up to rounding.
+    """
+    img = _validate.check_equirect(img)
+    height, width = img.shape[:2]
+    if height % 2:
+        raise _validate.InvalidCubeError(f"img must have an even height to halve; got {height}.")
+    lat_edges = np.pi / 2 - np.pi * np.arange(height + 1, dtype=np.float64) / height
+    w = (np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:])).astype(np.float32 if img.dtype != np.float64 else np.float64)
+    pairs = img.reshape(height // 2, 2, width // 2, 2, -1)
+    num = (pairs[:, 0].sum(axis=2) * w[0::2, None, None] + pairs[:, 1].sum(axis=2) * w[1::2, None, None])
+    den = 2.0 * (w[0::2] + w[1::2])
+    return (num / den[:, None, None]).astype(img.dtype)

@@ -25,7 +25,7 @@ from cubefilt_core.imageio import (
 )
 from cubefilt_core.layout import face_file_paths
 
-EXAMPLE = os.path.join(os.path.dirname(__file__), os.pardir, "examples", "forest.exr")
+EXAMPLE = os.path.join(os.path.dirname(__file__), os.pardir, "cubefilt_core", "data", "forest.exr")
 
 
 # --------------------------------------------------------------------------- #

@@ -26,6 +26,9 @@ DEFAULT_SUBROWS = 2
 #: temporaries (about 300 bytes live per pair, so ~40 MB per chunk).
 _CHUNK_ELEMENTS = 1 << 16
 
+#: Most samples per row (steep rows near a tangent, or the end rows).
+_MAX_SAMPLES = 32
+
 _FRAMES_T = np.ascontiguousarray(FACE_FRAMES.reshape(18, 3).T)  # (3, 18)
 
 
@@ -134,12 +137,13 @@ class _Filter:
     """Tables shared by all chunks of one `exact_filter` call (read-only)."""
 
     def __init__(self, faces: np.ndarray, alpha_deg: float, end_subrows: int,
-                 interior_subrows: int, end_rule: str) -> None:
+                 interior_subrows: int, end_rule: str, sweep: float | None,
+                 steep: float | None) -> None:
         n = faces.shape[1]
         nch = faces.shape[3]
         self.n = n
         self.nch = nch
-        self.c1 = nch + 1
+        self.c1 = c1 = nch + 1
         theta = math.radians(alpha_deg) / 2.0
         self.hemisphere = alpha_deg >= 180.0
         if self.hemisphere:
@@ -152,22 +156,37 @@ class _Filter:
             self.sin_t = math.sin(theta)
         self.se = int(end_subrows)
         self.si = int(interior_subrows)
-        self.rules = _end_rules(self.se, end_rule)
-        # Channel-planar row prefix sums of (Omega L_0, ..., Omega L_{C-1}, Omega):
-        # TP[c, (f n + j) (n + 1) + i] = sum_{i' < i} w[c, f, j, i'] for i = 0 .. n,
-        # TW[c, ...] = TP[c, ... + 1] - TP[c, ...] (the texel's own weight, 0 at i = n).
+        self.tau = None if sweep is None else float(sweep)
+        self.steep = None if steep is None else float(steep)
+        self.smax = max(_MAX_SAMPLES, self.se, self.si)
+        # Quadrature rules for 1 .. smax samples, flattened: rule S occupies
+        # [rule_off[S], rule_off[S] + S) of rule_tau[mode] and rule_w[mode].
+        sizes = np.arange(1, self.smax + 1)
+        self.rule_off = np.zeros(self.smax + 1, np.int64)
+        self.rule_off[1:] = np.cumsum(sizes) - sizes
+        rules = [_end_rules(s, end_rule) for s in range(1, self.smax + 1)]
+        self.rule_tau = np.concatenate([r[:, 0] for r in rules], axis=1)
+        self.rule_w = np.concatenate([r[:, 1] for r in rules], axis=1)
+        # Channel-planar row tables of w = (Omega L_0, ..., Omega L_{C-1}, Omega),
+        # index (f n + j) (n + 1) + i for i = 0 .. n:
+        #   P[i] = sum_{i' < i} w[i']           (the prefix sum)
+        #   W[i] = P[i + 1] - P[i]              (the texel's weight; 0 at i = n)
+        #   Q[i] = sum_{i' < i} (P[i'] + W[i'] / 2)   (= int_0^i F, F the prefix
+        #          sum linearly interpolated at fractional i)
+        # W is re-derived from P so that P[i] - P[i] == 0 and P[j] - P[i+1] >= 0
+        # for j > i hold exactly (cumsums of non-negative numbers are monotone).
         omega = texel_solid_angles(n)
-        x = np.zeros((self.c1, 6, n, n + 1))
-        np.multiply(np.moveaxis(faces, 3, 0), omega, out=x[:nch, :, :, :n])
-        x[nch, :, :, :n] = omega
-        tp = np.zeros((self.c1, 6, n, n + 1))
-        np.cumsum(x[..., :n], axis=3, out=tp[..., 1:])
-        tw = np.zeros_like(tp)
-        # Re-derived from TP, so that P[i] - P[i] == 0 and P[j] - P[i+1] >= 0 for
-        # j > i hold exactly (cumsums of non-negative numbers are monotone).
-        np.subtract(tp[..., 1:], tp[..., :-1], out=tw[..., :-1])
-        self.tp = tp.reshape(self.c1, -1)
-        self.tw = tw.reshape(self.c1, -1)
+        x = np.empty((c1, 6, n, n))
+        np.multiply(np.moveaxis(faces, 3, 0), omega, out=x[:nch])
+        x[nch] = omega
+        tab = np.zeros((3, c1, 6, n, n + 1))
+        np.cumsum(x, axis=3, out=tab[1, ..., 1:])
+        np.subtract(tab[1, ..., 1:], tab[1, ..., :-1], out=tab[2, ..., :-1])
+        np.cumsum(tab[1, ..., :-1] + 0.5 * tab[2, ..., :-1], axis=3, out=tab[0, ..., 1:])
+        self.tab = tab.reshape(3 * c1, -1)  # rows: Q (c1), P (c1), W (c1)
+        self.tp = self.tab[c1 : 2 * c1]
+        self.tw = self.tab[2 * c1 :]
+        self.nonneg = bool(np.all(faces >= 0.0))
         self.dirs = face_directions(n).reshape(-1, 3)
 
     # ----------------------------------------------------------------
@@ -202,17 +221,27 @@ class _Filter:
         jlo = np.minimum(yl.astype(np.int64), n - 1)
         jhi = np.minimum(np.ceil(yh).astype(np.int64) - 1, n - 1)
         jhi = np.maximum(jhi, jlo)
-        nrows = jhi - jlo + 1
-        # Is the range's end a tangent of the cap's boundary inside the face?
+        # At an unclipped end of the row range the cap's boundary is tangent to
+        # the row; near it the boundary is y - y_t ~ (x - x_t)^2 / (2 rho), so
+        # in the end row the interval's ends sweep sqrt(2 rho dy) columns (rho:
+        # the boundary's radius of curvature there, in texels).
+        ends = []
         with np.errstate(divide="ignore", invalid="ignore"):
             inv_a = np.where(a_coef != 0.0, 1.0 / np.where(a_coef != 0.0, a_coef, 1.0), 0.0)
-            st_lo = -(dn + vlo * db) * da * inv_a
-            st_hi = -(dn + vhi * db) * da * inv_a
-        tan_lo = (vlo > -1.0) & (np.abs(st_lo) < 1.0) & (a_coef != 0.0)
-        tan_hi = (vhi < 1.0) & (np.abs(st_hi) < 1.0) & (a_coef != 0.0)
-        if self.hemisphere:
-            tan_lo[:] = False
-            tan_hi[:] = False
+            for vt, open_end in ((vlo, vlo > -1.0), (vhi, vhi < 1.0)):
+                vt = np.where(open_end, vt, 0.0)
+                k_t = dn + vt * db
+                s_t = -k_t * da * inv_a
+                rho = np.abs(((k_t + s_t * da) * db - self.c2 * vt) * inv_a) * half
+                ok = open_end & (a_coef != 0.0) & np.isfinite(rho)
+                if self.hemisphere:
+                    ok[:] = False
+                tangent = ok & (np.abs(s_t) < 1.0)  # the tangent point lies on the face
+                ends.append((np.where(ok, rho, 0.0), tangent))
+        groups = {
+            "jlo": jlo, "jhi": jhi, "yl": yl, "yh": yh,
+            "rho_lo": ends[0][0], "tan_lo": ends[0][1], "rho_hi": ends[1][0], "tan_hi": ends[1][1],
+        }
 
         # Group kinds: the row interval is a ray towards +s (0), towards -s (1),
         # bounded (2); 3 and 4 are 0 and 1 on a parabola (A == 0), which also
@@ -235,83 +264,164 @@ class _Filter:
                 continue
             par = (dn[gs], da[gs], db[gs], a_coef[gs], base[gs])
             tex_g = tex[gs]
-            for cnt, loc, jrel, v, wt in self._elements(gs, jlo, jhi, nrows, yl, yh, tan_lo, tan_hi):
-                if cnt is not None:
-                    e_dn, e_da, e_db, e_a, e_base = (np.repeat(p, cnt) for p in par)
-                    seg = cnt
-                else:
-                    e_dn, e_da, e_db, e_a, e_base = (np.take(p, loc) for p in par)
-                    seg = np.bincount(loc, minlength=gs.size)
-                x0, x1 = self._interval(kind, v, e_dn, e_da, e_db, e_a)
+            sub = {key: val[gs] for key, val in groups.items()}
+            for cnt, jrel, v, wt in self._elements(sub):
+                e_par = [np.repeat(p, cnt) for p in par]
+                e_base = e_par[4]
                 e_base += jrel * (n + 1)
+                nz = cnt > 0
+                starts = np.cumsum(cnt) - cnt
+                if wt is None and self.steep is not None:
+                    self._plain_rows(kind, v, e_par, cnt, starts, tex_g, sums)
+                    continue
+                x0, x1 = self._interval(kind, v, *e_par[:4])
                 # Elements come grouped by (texel, face), in texel order.
-                nz = seg > 0
-                starts = np.cumsum(seg) - seg
                 self._accumulate(x0, x1, e_base, wt, starts[nz], tex_g[nz], sums)
         return (sums[: self.nch] / sums[self.nch]).T
 
     # ----------------------------------------------------------------
-    def _elements(self, gs, jlo, jhi, nrows, yl, yh, tan_lo, tan_hi):
-        """Row samples of the groups gs, as (counts or None, group, row - jlo, v, weight or None)."""
-        se = self.se
-        si = self.si
+    def _plain_rows(self, kind, v, e_par, cnt, starts, tex_g, sums):
+        """Interior rows: one sample at the centre, or the chord rule where steep.
+
+        A row whose interval ends move by more than `steep` columns between the
+        neighbouring rows' centres is integrated as a trapezoid instead: the
+        interval is found at the row's lower and upper edge and the ends are
+        taken to move linearly in between (exact coverage for a straight
+        boundary, however many columns it crosses).
+        """
         n = self.n
-        jlo_g = jlo[gs]
-        nr_g = nrows[gs]
-        out = []
-        # Interior rows jlo+1 .. jhi-1, si samples each at sub-row centres.
-        ni = np.maximum(nr_g - 2, 0)
-        tot = int(ni.sum())
-        if tot:
-            start = np.cumsum(ni) - ni
-            jrel = np.arange(1, tot + 1, dtype=np.int64)
-            jrel -= np.repeat(start, ni)
-            y = np.repeat(jlo_g.astype(np.float64), ni)
-            y += jrel
-            if si == 1:
-                y *= 2.0 / n
-                y += 1.0 / n - 1.0
-                out.append((ni, None, jrel, y, None))
-            else:
-                cnt = ni * si
-                jrel = np.repeat(jrel, si)
-                y = np.repeat(y, si) + np.tile((np.arange(si) + 0.5) / si, tot)
-                y *= 2.0 / n
-                y -= 1.0
-                out.append((cnt, None, jrel, y, np.full(y.shape, 1.0 / si)))
-        # End segments: the first row [yl, min(jlo+1, yh)] and, if there are
-        # two or more rows, the last [jhi, yh]; se samples each.
-        two = nr_g >= 2
-        nseg = 1 + two
-        seg_loc = np.repeat(np.arange(gs.size), nseg)
-        last = np.zeros(seg_loc.size, dtype=bool)
-        last[np.cumsum(nseg)[two] - 1] = True
-        first = ~last
-        jlo_s = jlo_g[seg_loc]
-        jhi_s = jhi[gs][seg_loc]
-        yl_s = yl[gs][seg_loc]
-        yh_s = yh[gs][seg_loc]
-        two_s = two[seg_loc]
-        tlo_s = tan_lo[gs][seg_loc]
-        thi_s = tan_hi[gs][seg_loc]
-        seg_jrel = np.where(last, jhi_s - jlo_s, 0)
-        seg_a = np.where(last, jhi_s.astype(np.float64), yl_s)
-        seg_b = np.where(first & two_s, jlo_s + 1.0, yh_s)
-        seg_len = seg_b - seg_a
-        seg_mode = (first & tlo_s).astype(np.int64) + 2 * ((last | ~two_s) & thi_s)
-        rule = self.rules[seg_mode]  # (nseg, 2, se)
-        y = seg_a[:, None] + seg_len[:, None] * rule[:, 0]
-        y *= 2.0 / n
-        y -= 1.0
-        w = seg_len[:, None] * rule[:, 1]
-        out.append((None, np.repeat(seg_loc, se), np.repeat(seg_jrel, se), y.ravel(), w.ravel()))
-        return out
+        e_dn, e_da, e_db, e_a, e_base = e_par
+        vc = v.copy()
+        x0, x1 = self._interval(kind, v, e_dn.copy(), e_da.copy(), e_db.copy(), e_a)
+        m = x0.size
+        # Sweep per row from the neighbouring rows of the same group.
+        sweep = np.zeros(m)
+        ends = np.cumsum(cnt) - 1
+        nz = cnt > 0
+        first = starts[nz]
+        last = ends[nz]
+        for x in (x0, x1) if kind == 2 else ((x0,) if kind in (0, 3) else (x1,)):
+            dx = np.empty(m)
+            if m > 2:
+                np.subtract(x[2:], x[:-2], out=dx[1:-1])
+                dx[1:-1] *= 0.5
+            # one-sided at the groups' first and last rows
+            one = cnt[nz] > 1
+            f1 = first[one]
+            l1 = last[one]
+            dx[f1] = x[f1 + 1] - x[f1]
+            dx[l1] = x[l1] - x[l1 - 1]
+            dx[first[~one]] = 0.0
+            np.abs(dx, out=dx)
+            np.maximum(sweep, dx, out=sweep)
+        steep = np.flatnonzero(sweep > self.steep)
+        if steep.size:
+            x1[steep] = x0[steep]  # done by the chord rule below
+        self._accumulate(x0, x1, e_base.copy(), None, starts[nz], tex_g[nz], sums)
+        if steep.size == 0:
+            return
+        grp = np.repeat(np.arange(cnt.size), cnt)[steep]
+        h = 1.0 / n
+        sp = [np.take(p, steep) for p in (e_dn, e_da, e_db, e_a)]
+        lo_edge = self._interval(kind, vc[steep] - h, *[p.copy() for p in sp], clip=False)
+        hi_edge = self._interval(kind, vc[steep] + h, *sp, clip=False)
+        scnt = np.bincount(grp, minlength=cnt.size)
+        snz = scnt > 0
+        sstarts = (np.cumsum(scnt) - scnt)[snz]
+        self._accumulate_chord(lo_edge, hi_edge, e_base[steep], sstarts, tex_g[snz], sums)
 
     # ----------------------------------------------------------------
-    def _interval(self, kind, v, dn, da, db, a):
-        """Texel coordinates x0 <= x1 in [0, n] of the cap's interval on rows at v."""
+    def _elements(self, gr):
+        """Row samples of a set of groups.
+
+        Yields (count per group, row - jlo, v, weight or None) for two lists,
+        each in group order: interior rows (one sample at the centre, or `si`
+        at sub-row centres) and the two end segments [yl, jlo + 1] and
+        [jhi, yh] (quadrature nodes from `rules`, as many as the boundary
+        sweeps columns / tau near a tangent, at least `se`).
+        """
+        n = self.n
+        si = self.si
+        tau = self.tau
+        smax = self.smax
+        jlo = gr["jlo"]
+        jhi = gr["jhi"]
+        yl = gr["yl"]
+        yh = gr["yh"]
+        ng = jlo.size
+        scale = 2.0 / n
+        # -- interior rows
+        cnt = np.maximum(jhi - jlo - 1, 0) * si
+        tot = int(cnt.sum())
+        if tot:
+            start = np.cumsum(cnt) - cnt
+            m = np.arange(tot, dtype=np.int64)
+            m -= np.repeat(start, cnt)
+            if si == 1:
+                jrel = m
+                jrel += 1
+                v = np.repeat(jlo.astype(np.float64) + 0.5, cnt)
+                v += jrel
+                v *= scale
+                v -= 1.0
+                yield cnt, jrel, v, None
+            else:
+                jrel = m // si
+                v = (m - jrel * si + 0.5) / si
+                jrel += 1
+                v += jrel
+                v += np.repeat(jlo.astype(np.float64), cnt)
+                v *= scale
+                v -= 1.0
+                yield cnt, jrel, v, np.full(tot, 1.0 / si)
+        # -- end segments: [yl, min(jlo + 1, yh)] and, with two or more rows, [jhi, yh]
+        two = jhi > jlo
+        nseg = 1 + two
+        loc = np.repeat(np.arange(ng), nseg)
+        last = np.zeros(loc.size, dtype=bool)
+        last[np.cumsum(nseg)[two] - 1] = True
+        first = ~last
+        two_s = two[loc]
+        jlo_s = jlo[loc]
+        jhi_s = jhi[loc]
+        seg_jrel = np.where(last, jhi_s - jlo_s, 0)
+        seg_a = np.where(last, jhi_s.astype(np.float64), yl[loc])
+        seg_b = np.where(first & two_s, jlo_s + 1.0, yh[loc])
+        seg_len = seg_b - seg_a
+        at_lo = first
+        at_hi = last | ~two_s
+        seg_mode = (at_lo & gr["tan_lo"][loc]).astype(np.int64) + 2 * (at_hi & gr["tan_hi"][loc])
+        if tau is not None:
+            rho = np.maximum(np.where(at_lo, gr["rho_lo"][loc], 0.0), np.where(at_hi, gr["rho_hi"][loc], 0.0))
+            ss = np.ceil(np.sqrt(2.0 * rho * seg_len) / tau)
+            ss = np.clip(ss, self.se, smax).astype(np.int64)
+        else:
+            ss = np.full(loc.size, self.se, np.int64)
+        ne = int(ss.sum())
+        m = np.arange(ne, dtype=np.int64) - np.repeat(np.cumsum(ss) - ss, ss)
+        ridx = np.repeat(self.rule_off[ss], ss) + m
+        mode = np.repeat(seg_mode, ss)
+        tau_e = self.rule_tau[mode, ridx]
+        w_e = self.rule_w[mode, ridx]
+        seg_len_e = np.repeat(seg_len, ss)
+        v = np.repeat(seg_a, ss) + seg_len_e * tau_e
+        v *= scale
+        v -= 1.0
+        w_e *= seg_len_e
+        cnt = np.bincount(loc, weights=ss, minlength=ng).astype(np.int64)
+        yield cnt, np.repeat(seg_jrel, ss), v, w_e
+
+    # ----------------------------------------------------------------
+    def _interval(self, kind, v, dn, da, db, a, clip=True):
+        """Texel coordinates x0 <= x1 of the cap's interval on rows at v.
+
+        Clipped to the face, [0, n], or with ``clip=False`` to [-2 n, 3 n]
+        (the unclipped ends, for the chord rule; an end at infinity is n or 0).
+        The arrays v, dn, da, db are overwritten.
+        """
         n = float(self.n)
         half = 0.5 * n
+        lo_lim, hi_lim = (0.0, n) if clip else (-2.0 * n, 3.0 * n)
         k = db
         k *= v
         k += dn
@@ -321,11 +431,12 @@ class _Filter:
                 x1 = np.greater(k, 0.0).astype(np.float64)
                 x1 *= n
                 return np.zeros(k.shape), x1
-            r = np.divide(k, da, out=da)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.divide(k, da, out=da)
             np.negative(r, out=r)
             r += 1.0
             r *= half
-            x = np.fmin(np.fmax(r, 0.0, out=r), n, out=r)
+            x = np.fmin(np.fmax(r, lo_lim, out=r), hi_lim, out=r)
             if kind == 0:
                 return x, np.full(k.shape, n)
             return np.zeros(k.shape), x
@@ -356,13 +467,14 @@ class _Filter:
         if kind != 1 and kind != 4:
             lo += 1.0
             lo *= half
-            x0 = np.fmin(np.fmax(lo, 0.0, out=lo), n, out=lo)
+            x0 = np.fmin(np.fmax(lo, lo_lim, out=lo), hi_lim, out=lo)
         if kind != 0 and kind != 3:
             hi += 1.0
             hi *= half
-            x1 = np.fmin(np.fmax(hi, 0.0, out=hi), n, out=hi)
+            x1 = np.fmin(np.fmax(hi, lo_lim, out=hi), hi_lim, out=hi)
         if kind == 2:
-            x1 *= k > 0.0  # the other nappe's interval
+            bad = k <= 0.0  # the other nappe's interval
+            x1[bad] = x0[bad]
             np.maximum(x1, x0, out=x1)
         elif kind in (0, 3):
             if kind == 3:
@@ -410,6 +522,50 @@ class _Filter:
         for c in range(self.c1):
             sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
 
+    # ----------------------------------------------------------------
+    def _accumulate_chord(self, lo_edge, hi_edge, base, starts, seg_tex, sums):
+        """Add rows integrated with interval ends moving linearly across the row.
+
+        lo_edge, hi_edge: (x0, x1) at the row's lower and upper edge. The row's
+        sum is mean_v F(x1(v)) - mean_v F(x0(v)), and the mean of F over a
+        linear x(v) from a to b is (G(b) - G(a)) / (b - a), G = int F (from Q,
+        P, W; extended linearly beyond the face), or (F(a) + F(b)) / 2 when
+        |b - a| < 1/2.
+        """
+        n = self.n
+        c1 = self.c1
+        acc = None
+        for (a, b), sign in (((lo_edge[1], hi_edge[1]), 1.0), ((lo_edge[0], hi_edge[0]), -1.0)):
+            d = b - a
+            big = np.abs(d) >= 0.5
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.where(big, sign / np.where(big, d, 1.0), 0.0)
+            half = np.where(big, 0.0, 0.5 * sign)
+            for x, s_g in ((b, 1.0), (a, -1.0)):
+                xc = np.clip(x, 0.0, n)
+                i = np.minimum(xc.astype(np.int64), n - 1)
+                f = xc - i
+                e = x - xc
+                cg = inv * s_g  # coefficient of G(x)
+                # G(x) = Q + (f + e) P + (f^2 / 2 + e f) W;  F(x) = P + f W
+                coef = np.empty((3, 1, x.size))
+                coef[0, 0] = cg
+                coef[1, 0] = cg * (f + e) + half
+                coef[2, 0] = cg * (f * (0.5 * f + e)) + half * f
+                g = np.take(self.tab, i + base, axis=1, mode="clip").reshape(3, c1, -1)
+                g *= coef
+                term = g.sum(axis=0)
+                if acc is None:
+                    acc = term
+                else:
+                    acc += term
+        if self.nonneg:
+            np.maximum(acc, 0.0, out=acc)  # mathematically >= 0; rounding of G
+        seg = np.add.reduceat(acc, starts, axis=1)
+        kt = sums.shape[1]
+        for c in range(c1):
+            sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
+
 
 # --------------------------------------------------------------------------
 # public entry point
@@ -435,6 +591,8 @@ def exact_filter(
     progress: ProgressCallback | None = None,
     _interior_subrows: int = 1,
     _end_rule: str = "gauss",
+    _sweep: float | None = None,
+    _steep: float | None = None,
 ) -> np.ndarray:
     """Placeholder."""
     if not (0.0 < alpha_deg <= 180.0):
@@ -458,7 +616,7 @@ def exact_filter(
     if texels.size == 0:
         report(progress, 1.0)
         return out
-    filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule)
+    filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule, _sweep, _steep)
     chunks = _chunks(texels, n, float(alpha_deg), subrows)
     flat = out.reshape(6 * n * n, faces.shape[3])
     total = len(chunks)

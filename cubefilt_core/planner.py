@@ -1,0 +1,131 @@
+"""The planner behind ``method="auto"``: the cheapest plan expected to meet a tolerance.
+
+It decides, from the face size, the cone angle and the tolerance alone (it
+never touches pixels), at what face size the blur is computed and with which
+method. A blur by a cone of half-angle theta cannot show detail much finer than
+theta, so it is computed at the smallest face size (the input halved k times)
+that keeps at least `texels_per_radius` texels across the cap radius at a face
+centre, ``r = (M / 2) tan(theta)``, with the "exact" filter, and then upsampled
+bilinearly. The texel count needed for a tolerance was measured (see
+`texels_per_radius`); the blur then checks itself against the full-resolution
+exact filter on a sample of texels and asks the planner to `refine` when the
+check fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from . import _validate
+from .geometry import cube_pixel_angle
+
+__all__ = ["DEFAULT_TOLERANCE", "Plan", "plan_blur", "refine", "texels_per_radius"]
+
+#: Default accuracy target of ``method="auto"``: relative L1 error 0.5 %.
+DEFAULT_TOLERANCE = 0.005
+
+#: Smallest working face size the planner uses (below it the resampling
+#: overhead is not worth saving).
+MIN_WORK_SIZE = 16
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """How a blur will be computed.
+
+    Attributes
+    ----------
+    method : str
+        "copy" (alpha below a texel: nothing to do) or a filter name.
+    work_size : int
+        Face size the filter runs at (input resampled to it).
+    output_size : int
+        Face size of the result (the input's).
+    tolerance : float
+        Relative L1 error the plan is meant to meet.
+    reason : str
+        One sentence saying why.
+    """
+
+    method: str
+    work_size: int
+    output_size: int
+    tolerance: float
+    reason: str
+
+    @property
+    def downsampled(self) -> bool:
+        """True when the filter runs below the output resolution."""
+        return self.work_size < self.output_size
+
+
+def texels_per_radius(tolerance: float) -> float:
+    """Texels across the cap radius the working resolution needs for `tolerance`.
+
+    Measured (relative L1 of exact at face size M, upsampled bilinearly to
+    256, against exact at 256; studio HDRIs, r = (M / 2) tan(alpha / 2)):
+
+        r (texels)    2.8     5.6     11.3    23.3
+        courtyard     0.020   0.0055  0.0014  0.0007
+        forest        0.027   0.0095  0.0027  0.0013
+        city          0.041   0.018   0.0063  0.0034
+        interior      0.075   0.034   0.012   0.0059
+
+    The error falls like r^-1.3 to r^-1.5 and depends on the sky: 12 texels
+    meet 0.5 % for most skies, and the self-check refines for the rest.
+    """
+    return 12.0 * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / 1.3)
+
+
+def _check_tolerance(tolerance: object) -> float:
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)):
+        raise TypeError(f"tolerance must be a number in (0, 1); got {type(tolerance).__name__}.")
+    value = float(tolerance)
+    if not 0.0 < value < 1.0:
+        raise _validate.InvalidCubeError(f"tolerance must be in (0, 1) (relative L1 error); got {tolerance}.")
+    return value
+
+
+def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLERANCE) -> Plan:
+    """The cheapest plan expected to blur a face-size-N cube by alpha within tolerance.
+
+    Parameters
+    ----------
+    face_size : int
+        Face size N of the input (and output).
+    alpha_deg : float
+        Full cone angle in degrees, in (0, 180].
+    tolerance : float
+        Target relative L1 error (solid-angle weighted), in (0, 1).
+
+    Returns
+    -------
+    Plan
+    """
+    n = _validate.check_size("face_size", face_size)
+    alpha = _validate.check_alpha(alpha_deg)
+    tol = _check_tolerance(tolerance)
+    texel_deg = math.degrees(cube_pixel_angle(n))
+    if alpha < texel_deg:
+        return Plan("copy", n, n, tol, f"alpha = {alpha:g} deg is below one texel ({texel_deg:.3g} deg at N = {n}): nothing to blur.")
+    theta = math.radians(min(alpha, 179.0)) / 2.0
+    need = texels_per_radius(tol)
+    work = n
+    while work % 2 == 0 and work // 2 >= MIN_WORK_SIZE and (work // 2) / 2.0 * math.tan(theta) >= need:
+        work //= 2
+    if work < n:
+        reason = (f"the cap radius spans {work / 2 * math.tan(theta):.1f} texels at N = {work}, "
+                  f"enough for a relative L1 of {tol:g}; computed there and upsampled to {n}.")
+    else:
+        reason = f"computed at the full face size {n}."
+    return Plan("exact", work, n, tol, reason)
+
+
+def refine(plan: Plan) -> Plan | None:
+    """The next finer plan (working size doubled), or None at full resolution."""
+    if plan.method == "copy" or plan.work_size >= plan.output_size:
+        return None
+    work = min(plan.output_size, plan.work_size * 2)
+    reason = f"refined to N = {work} after the self-check missed the tolerance."
+    return dataclasses.replace(plan, work_size=work, reason=reason)
