@@ -21,7 +21,7 @@ test: $(STAMP)
 	$(VENV)/bin/python -m pytest
 
 bench: $(STAMP)
-	$(VENV)/bin/cubefilt bench --output out/bench.md
+	$(VENV)/bin/cubefilt bench --out out/bench
 
 clean:
 	rm -rf $(VENV) out build dist *.egg-info

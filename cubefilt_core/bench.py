@@ -1,7 +1,11 @@
-"""Benchmarks: wall time of each method on a real HDRI, as a markdown table.
+"""Benchmarks: wall time and accuracy of each method on real HDRIs.
 
-Timings on a shared machine are noisy: compare methods as ratios within one
-run, and quote the machine (`machine_description`).
+`time_methods` / `timing_table` give plain timings; `run_benchmark` measures
+time against error (relative L1 against the brute-force continuous cap
+integral of `cubefilt_core.reference`, on a random sample of texels) and
+`error_table` / `plot_time_vs_error` report it. Timings on a shared machine are
+noisy: compare methods as ratios within one run, and quote the machine
+(`machine_description`).
 """
 
 from __future__ import annotations
@@ -14,9 +18,32 @@ from pathlib import Path
 import numpy as np
 
 from .blur import blur_cube
+from .metrics import relative_l1, sample_texels
+from .reference import continuous_cap_mean
 from .resample import equirect_to_cube
 
-__all__ = ["EXAMPLE_HDRI", "machine_description", "time_methods", "timing_table"]
+__all__ = [
+    "EXAMPLE_HDRI",
+    "PAPER_TABLE1",
+    "machine_description",
+    "time_methods",
+    "timing_table",
+    "run_benchmark",
+    "error_table",
+    "plot_time_vs_error",
+]
+
+#: The paper's Table 1: (face size, alpha) -> seconds per face for ФУМ, БМ, ИР
+#: on an Intel i7-3630QM.
+PAPER_TABLE1: dict[tuple[int, float], tuple[float, float, float]] = {
+    (512, 15.0): (14, 16, 0.5),
+    (512, 25.0): (37, 27, 0.6),
+    (1024, 10.0): (97, 69, 2.5),
+    (1024, 15.0): (229, 120, 3),
+    (1024, 25.0): (668, 218, 4),
+    (2048, 10.0): (1625, 537, 17),
+    (2048, 15.0): (3817, 982, 22),
+}
 
 #: The bundled example: Blender's CC0 "forest" studio HDRI, 1024 x 512.
 EXAMPLE_HDRI = Path(__file__).parent / "data" / "forest.exr"
@@ -115,3 +142,195 @@ def timing_table(rows: list[dict]) -> str:
             line += " |"
         lines.append(line)
     return "\n".join(lines)
+
+
+#: Method settings the benchmark runs: (label, method, options).
+BENCH_SETTINGS: tuple[tuple[str, str, dict], ...] = (
+    ("angular", "angular", {}),
+    ("block", "block", {}),
+    ("imitation", "imitation", {}),
+    ("exact subrows=1", "exact", {"subrows": 1}),
+    ("exact", "exact", {}),
+    ("auto tol=0.02", "auto", {"tolerance": 0.02}),
+    ("auto tol=0.005", "auto", {"tolerance": 0.005}),
+)
+
+#: Methods whose cost is per output texel, so a `where` sample can be timed and
+#: extrapolated when a full run would be too slow.
+_SAMPLEABLE = ("angular", "block", "exact")
+
+
+def _timed(faces: np.ndarray, alpha: float, method: str, options: dict, where=None) -> tuple[np.ndarray, float]:
+    start = time.perf_counter()
+    out = blur_cube(faces, alpha, method, where=where, **options)
+    return out, time.perf_counter() - start
+
+
+def run_benchmark(
+    images: dict[str, np.ndarray],
+    configs: list[tuple[int, float]],
+    *,
+    samples: int = 300,
+    subsamples: int = 16,
+    budget_s: float = 60.0,
+    settings: tuple = BENCH_SETTINGS,
+    log=print,
+) -> list[dict]:
+    """Time and error of every method setting on every (image, face size, alpha).
+
+    Parameters
+    ----------
+    images : dict of name -> (H, W, C) ndarray
+        Equirect sources; each (N, alpha) gets a float32 cube via `equirect_to_cube`.
+    configs : list of (N, alpha_deg)
+    samples : int
+        Random texels (fixed seed) the error is measured on.
+    subsamples : int
+        Sub-texels per axis of the reference in texels the cap's edge cuts.
+    budget_s : float
+        A per-texel method whose full run is predicted to take longer is timed on
+        two samples of texels instead and its full time extrapolated (linear in
+        the texel count: setup plus per-texel cost).
+    settings : tuple of (label, method, options)
+    log : callable
+        Receives one line of progress per run.
+
+    Returns
+    -------
+    list of dict
+        image, size, alpha, label, method, seconds, extrapolated (bool), error.
+    """
+    rows = []
+    for name, img in images.items():
+        for n, alpha in configs:
+            faces = equirect_to_cube(img, n).astype(np.float32)
+            check = sample_texels(n, samples, seed=1)
+            dirs = np.broadcast_to(_face_dirs(n), (6, n, n, 3))[check]
+            start = time.perf_counter()
+            reference = continuous_cap_mean(faces, alpha, dirs, subsamples)
+            log(f"{name} N={n} alpha={alpha:g}: reference on {int(check.sum())} texels in {time.perf_counter() - start:.1f} s")
+            omega = np.broadcast_to(_omega(n), (6, n, n))[check]
+            for label, method, options in settings:
+                extrapolated = False
+                if method in _SAMPLEABLE:
+                    # cost = setup + per-texel work: time two sets of whole 16 x 16 blocks
+                    t_small = _timed(faces, alpha, method, options, where=_random_blocks(n, 4, seed=3))[1]
+                    t_big = _timed(faces, alpha, method, options, where=_random_blocks(n, 36, seed=4))[1]
+                    small, big = _random_blocks(n, 4, seed=3).sum(), _random_blocks(n, 36, seed=4).sum()
+                    per_texel = max(t_big - t_small, 0.0) / max(int(big - small), 1)
+                    predicted = t_small + per_texel * (6 * n * n - int(small))
+                    if predicted > budget_s:
+                        # angular's tiles make a sparse sample cost nearly a full run;
+                        # block gives the same values (equal to rounding, tested)
+                        value_method = "block" if method == "angular" else method
+                        values = _timed(faces, alpha, value_method, options, where=check)[0][check]
+                        seconds, extrapolated = predicted, True
+                    else:
+                        out, seconds = _timed(faces, alpha, method, options)
+                        values = out[check]
+                else:
+                    out, seconds = _timed(faces, alpha, method, options)
+                    values = out[check]
+                error = relative_l1(values, reference, omega)
+                rows.append(dict(image=name, size=n, alpha=alpha, label=label, method=method,
+                                 seconds=seconds, extrapolated=extrapolated, error=error))
+                log(f"  {label:16s} {seconds:9.2f} s{' (extrapolated)' if extrapolated else ''}  rel L1 {error:.2e}")
+    return rows
+
+
+def _random_blocks(n: int, count: int, seed: int, size: int = 16) -> np.ndarray:
+    """Mask of `count` random aligned size x size blocks of a face-size-n cube (fewer if small)."""
+    per_face = -(-n // size)
+    total = 6 * per_face * per_face
+    picks = np.random.default_rng(seed).choice(total, size=min(count, total), replace=False)
+    mask = np.zeros((6, per_face * size, per_face * size), dtype=bool)
+    f, rest = np.divmod(picks, per_face * per_face)
+    by, bx = np.divmod(rest, per_face)
+    for face, y, x in zip(f, by, bx):
+        mask[face, y * size : (y + 1) * size, x * size : (x + 1) * size] = True
+    return mask[:, :n, :n]
+
+
+def _face_dirs(n: int) -> np.ndarray:
+    from .geometry import face_directions
+
+    return face_directions(n)
+
+
+def _omega(n: int) -> np.ndarray:
+    from .geometry import texel_solid_angles
+
+    return texel_solid_angles(n)
+
+
+def error_table(rows: list[dict]) -> str:
+    """Markdown table of `run_benchmark` rows, with the paper's Table 1 beside it.
+
+    Times are for the whole cube (6 faces); "≈" marks a time extrapolated from
+    a sample of texels. The paper's column gives its seconds per face × 6.
+    """
+    lines = [
+        "| image | N | α | method | seconds | × vs angular | rel. L1 error | paper (6 faces, s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    angular = {(r["image"], r["size"], r["alpha"]): r["seconds"] for r in rows if r["method"] == "angular"}
+    paper_column = {"angular": 0, "block": 1, "imitation": 2}
+    for r in rows:
+        key = (r["image"], r["size"], r["alpha"])
+        ratio = angular.get(key, float("nan")) / r["seconds"] if r["seconds"] > 0 else float("inf")
+        paper = PAPER_TABLE1.get((r["size"], float(r["alpha"])))
+        paper_cell = f"{6 * paper[paper_column[r['method']]]:g}" if paper and r["method"] in paper_column else ""
+        mark = "≈" if r["extrapolated"] else ""
+        lines.append(
+            f"| {r['image']} | {r['size']} | {r['alpha']:g} | {r['label']} | {mark}{r['seconds']:.2f} | "
+            f"{ratio:.2g} | {r['error']:.2e} | {paper_cell} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_time_vs_error(rows: list[dict], path: str | Path) -> None:
+    """Log-log plot of time against error, one panel per (image, N, alpha).
+
+    One marker per method setting (hollow when the time is extrapolated); the
+    Pareto front (no other setting both faster and more accurate) is a line.
+    Needs matplotlib.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = list(dict.fromkeys((r["image"], r["size"], r["alpha"]) for r in rows))
+    cols = min(4, len(keys))
+    nrows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.6 * nrows), squeeze=False)
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    markers = dict(zip(labels, "osD^v<>pX*h"))
+    colours = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 2))
+    for ax, key in zip(axes.flat, keys):
+        sub = [r for r in rows if (r["image"], r["size"], r["alpha"]) == key]
+        for r in sub:
+            ax.scatter(r["seconds"], max(r["error"], 1e-7), marker=markers[r["label"]], s=50,
+                       facecolors="none" if r["extrapolated"] else colours[r["label"]],
+                       edgecolors=colours[r["label"]], label=r["label"])
+        front = sorted(sub, key=lambda r: r["seconds"])
+        best, pareto = float("inf"), []
+        for r in front:
+            if r["error"] < best:
+                best = r["error"]
+                pareto.append(r)
+        ax.plot([r["seconds"] for r in pareto], [max(r["error"], 1e-7) for r in pareto], "k--", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{key[0]}, N = {key[1]}, α = {key[2]:g}°", fontsize=10)
+        ax.set_xlabel("seconds (whole cube)")
+        ax.set_ylabel("relative L1 error")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    unique = dict(zip(names, handles))
+    fig.legend(unique.values(), unique.keys(), loc="lower center", ncol=len(unique), fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

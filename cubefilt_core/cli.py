@@ -141,19 +141,52 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _studio_hdri(name: str) -> Path | None:
+    """Path of one of Blender's CC0 studio HDRIs in an installed bpy wheel, if any."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("bpy")
+    if spec is None or not spec.origin:
+        return None
+    for path in Path(spec.origin).parent.glob(f"*/datafiles/studiolights/world/{name}.exr"):
+        return path
+    return None
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import EXAMPLE_HDRI, machine_description, time_methods, timing_table
+    from .bench import EXAMPLE_HDRI, PAPER_TABLE1, error_table, machine_description, plot_time_vs_error, run_benchmark
     from .imageio import read_image
 
-    img, _ = read_image(args.input or EXAMPLE_HDRI)
-    rows = time_methods(img, args.sizes, args.alphas, args.methods, repeats=args.repeats)
+    sources = {"forest": EXAMPLE_HDRI}
+    if not args.quick and _studio_hdri("city") is not None:
+        sources["city"] = _studio_hdri("city")
+    for path in args.input or []:
+        sources[Path(path).stem] = Path(path)
+    images = {name: np.maximum(read_image(path)[0], 0.0) for name, path in sources.items()}
+    if args.sizes or args.alphas:
+        configs = [(n, a) for n in (args.sizes or [128]) for a in (args.alphas or [15.0])]
+    elif args.quick:
+        configs = [(64, 15.0), (96, 25.0), (128, 15.0), (512, 15.0)]
+    else:
+        configs = [(n, a) for n in (64, 128, 256) for a in (15.0, 25.0)] + list(PAPER_TABLE1)
+    samples = 100 if args.quick else 300
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = run_benchmark(images, configs, samples=samples, subsamples=8 if args.quick else 16,
+                         budget_s=10.0 if args.quick else args.budget,
+                         log=(lambda line: None) if args.quiet else (lambda line: print(line, flush=True)))
     text = (
-        f"Run time of `blur_cube` per method, whole cube (6 faces), float32, best of {args.repeats}.\n"
-        f"Machine: {machine_description()}.\n\n{timing_table(rows)}\n"
+        f"Time against error of `blur_cube`, whole cube (6 faces), float32 input. Error: relative L1\n"
+        f"(solid-angle weighted) against the brute-force continuous cap integral on {samples} random texels.\n"
+        f"≈: too slow to run whole; timed on two samples of texels and extrapolated.\n"
+        f"Machine: {machine_description()}. Command: cubefilt bench{' --quick' if args.quick else ''}.\n\n"
+        f"{error_table(rows)}\n"
     )
-    print(text)
-    if args.output:
-        Path(args.output).write_text(text, encoding="utf-8")
+    (out_dir / "bench.md").write_text(text, encoding="utf-8")
+    plot_time_vs_error(rows, out_dir / "bench.png")
+    if not args.quiet:
+        print(text)
+        print(f"wrote {out_dir / 'bench.md'} and {out_dir / 'bench.png'}")
     return 0
 
 
@@ -209,13 +242,14 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--quiet", action="store_true", help="print nothing on success")
     demo.set_defaults(run=_cmd_demo)
 
-    bench = sub.add_parser("bench", help="time the methods", description="Time every method on the bundled HDRI (or IN) and print a markdown table.")
-    bench.add_argument("--input", default=None, help="equirect HDRI to use (default: the bundled example)")
-    bench.add_argument("--sizes", type=_size, nargs="+", default=[128, 256], help="face sizes (default: 128 256)")
-    bench.add_argument("--alphas", type=_alpha, nargs="+", default=[15.0, 25.0], help="cone angles in degrees (default: 15 25)")
-    bench.add_argument("--methods", choices=[m for m in METHODS if m != "auto"], nargs="+", default=[m for m in METHODS if m != "auto"], help="methods to time (default: all)")
-    bench.add_argument("--repeats", type=_size, default=1, help="runs per configuration, best kept (default: 1)")
-    bench.add_argument("--output", default=None, help="also write the table to this markdown file")
+    bench = sub.add_parser("bench", help="time against error of every method", description="Run every method on real HDRIs at several face sizes and angles; measure wall time and error against the brute-force continuous cap integral; write bench.md (table) and bench.png (log time vs log error).")
+    bench.add_argument("--quick", action="store_true", help="a small run (under two minutes)")
+    bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
+    bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="face sizes instead of the default set")
+    bench.add_argument("--alphas", type=_alpha, nargs="+", default=None, help="cone angles in degrees instead of the default set")
+    bench.add_argument("--budget", type=float, default=60.0, help="seconds above which a per-texel method is timed on samples and extrapolated (default: 60)")
+    bench.add_argument("--out", default="out/bench", help="output folder (default: out/bench)")
+    bench.add_argument("--quiet", action="store_true", help="print nothing on success")
     bench.set_defaults(run=_cmd_bench)
     return parser
 

@@ -292,7 +292,9 @@ class _Filter:
         n = self.n
         e_dn, e_da, e_db, e_a, e_base = e_par
         vc = v.copy()
-        x0, x1 = self._interval(kind, v, e_dn.copy(), e_da.copy(), e_db.copy(), e_a)
+        x0u, x1u = self._interval(kind, v, e_dn.copy(), e_da.copy(), e_db.copy(), e_a, clip=False)
+        x0 = np.clip(x0u, 0.0, n)
+        x1 = np.clip(x1u, 0.0, n)
         m = x0.size
         # Sweep per row from the neighbouring rows of the same group.
         sweep = np.zeros(m)
@@ -328,7 +330,8 @@ class _Filter:
         scnt = np.bincount(grp, minlength=cnt.size)
         snz = scnt > 0
         sstarts = (np.cumsum(scnt) - scnt)[snz]
-        self._accumulate_chord(lo_edge, hi_edge, e_base[steep], sstarts, tex_g[snz], sums)
+        self._accumulate_chord(kind, lo_edge, (x0u[steep], x1u[steep]), hi_edge, e_base[steep],
+                               sstarts, tex_g[snz], sums)
 
     # ----------------------------------------------------------------
     def _elements(self, gr):
@@ -523,42 +526,70 @@ class _Filter:
             sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
 
     # ----------------------------------------------------------------
-    def _accumulate_chord(self, lo_edge, hi_edge, base, starts, seg_tex, sums):
-        """Add rows integrated with interval ends moving linearly across the row.
+    def _accumulate_chord(self, kind, lo_edge, centre, hi_edge, base, starts, seg_tex, sums):
+        """Add rows integrated with the interval's ends moving across the row.
 
-        lo_edge, hi_edge: (x0, x1) at the row's lower and upper edge. The row's
-        sum is mean_v F(x1(v)) - mean_v F(x0(v)), and the mean of F over a
-        linear x(v) from a to b is (G(b) - G(a)) / (b - a), G = int F (from Q,
-        P, W; extended linearly beyond the face), or (F(a) + F(b)) / 2 when
-        |b - a| < 1/2.
+        lo_edge, centre, hi_edge: the unclipped (x0, x1) at the row's lower
+        edge, centre and upper edge. The row's sum is mean_v F(x1(v)) -
+        mean_v F(x0(v)) (F the row's prefix sum, interpolated, constant beyond
+        the face). For an end moving from a to b the mean over the chord is
+        (G(b) - G(a)) / (b - a), G = int F (from the tables Q, P, W), exact for
+        a straight boundary however many columns it crosses; the boundary's
+        curvature adds -(2/3) delta F' with delta = (a + b) / 2 - x(centre)
+        (the parabola through the three points), F' taken as
+        (F(b) - F(a)) / (b - a). Ends that move less than half a texel use the
+        trapezoid (F(a) + F(b)) / 2 with the same correction, F' = W(b).
         """
         n = self.n
         c1 = self.c1
-        acc = None
-        for (a, b), sign in (((lo_edge[1], hi_edge[1]), 1.0), ((lo_edge[0], hi_edge[0]), -1.0)):
+        m = base.size
+        acc = np.zeros((c1, m))
+        moving = []
+        if kind in (0, 3):  # x1 = n: mean F = P[n]
+            acc += np.take(self.tp, base + n, axis=1, mode="clip")
+            moving.append((0, -1.0))
+        elif kind in (1, 4):  # x0 = 0: mean F = 0
+            moving.append((1, 1.0))
+        else:
+            moving = [(1, 1.0), (0, -1.0)]
+        coef = np.empty((3, 1, m))
+        for end, sign in moving:
+            a = lo_edge[end]
+            b = hi_edge[end]
             d = b - a
             big = np.abs(d) >= 0.5
             with np.errstate(divide="ignore", invalid="ignore"):
-                inv = np.where(big, sign / np.where(big, d, 1.0), 0.0)
+                inv = np.divide(sign, d)
+            inv[~big] = 0.0
+            delta = a + b
+            delta *= 0.5
+            delta -= centre[end]
+            kappa = (-2.0 / 3.0) * delta * inv  # curvature, on F(b) - F(a)
             half = np.where(big, 0.0, 0.5 * sign)
             for x, s_g in ((b, 1.0), (a, -1.0)):
                 xc = np.clip(x, 0.0, n)
                 i = np.minimum(xc.astype(np.int64), n - 1)
                 f = xc - i
-                e = x - xc
-                cg = inv * s_g  # coefficient of G(x)
+                e = np.subtract(x, xc, out=xc)
+                cg = inv if s_g > 0 else -inv  # coefficient of G(x)
+                cf = kappa + half if s_g > 0 else half - kappa  # coefficient of F(x)
                 # G(x) = Q + (f + e) P + (f^2 / 2 + e f) W;  F(x) = P + f W
-                coef = np.empty((3, 1, x.size))
                 coef[0, 0] = cg
-                coef[1, 0] = cg * (f + e) + half
-                coef[2, 0] = cg * (f * (0.5 * f + e)) + half * f
-                g = np.take(self.tab, i + base, axis=1, mode="clip").reshape(3, c1, -1)
+                np.multiply(cg, f + e, out=coef[1, 0])
+                coef[1, 0] += cf
+                t = 0.5 * f
+                t += e
+                t *= cg
+                t += cf
+                np.multiply(t, f, out=coef[2, 0])
+                if s_g > 0:
+                    coef[2, 0] -= (2.0 / 3.0) * sign * np.where(big, 0.0, delta)
+                i += base
+                g = np.take(self.tab, i, axis=1, mode="clip").reshape(3, c1, m)
                 g *= coef
-                term = g.sum(axis=0)
-                if acc is None:
-                    acc = term
-                else:
-                    acc += term
+                acc += g[0]
+                acc += g[1]
+                acc += g[2]
         if self.nonneg:
             np.maximum(acc, 0.0, out=acc)  # mathematically >= 0; rounding of G
         seg = np.add.reduceat(acc, starts, axis=1)

@@ -1,0 +1,85 @@
+"""Brute-force continuous cap integral: the accuracy reference of the benchmark.
+
+For an output direction t and half-angle theta this computes SPEC.md's
+ground truth, ``B(t) = (1 / |cap|) * integral over the cap of L``, with L
+piecewise constant over the input texels, in float64. Every texel the cap may
+reach is classified exactly (`block_max_cosine` on the texel's rectangle):
+wholly inside (all corners in the cap; the cap meets the face plane in a convex
+set) counts whole, wholly outside is skipped, and a texel the cap's edge cuts
+is split into ``subsamples x subsamples`` sub-texels with exact solid angles,
+each counted by its centre. It is slow (O(cap area) per direction) and meant
+for a few hundred directions; it shares no code with the "exact" filter.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .filters._block import block_max_cosine
+from .filters._cap import cap_texel_ranges
+from .geometry import _area_integral, face_st_to_directions, texel_edges, texel_solid_angles
+
+__all__ = ["continuous_cap_mean"]
+
+
+def continuous_cap_mean(
+    faces: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsamples: int = 16
+) -> np.ndarray:
+    """The continuous cap mean of a cube map in given directions.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float
+    alpha_deg : float
+        Full cone angle in degrees, in (0, 180].
+    dirs : (M, 3) ndarray of float
+        Unit output directions.
+    subsamples : int
+        Sub-texels per axis in texels the cap's edge cuts.
+
+    Returns
+    -------
+    (M, C) ndarray of float64
+    """
+    n, channels = faces.shape[1], faces.shape[3]
+    theta = math.radians(alpha_deg) / 2.0
+    cos_theta = math.cos(theta)
+    omega = texel_solid_angles(n)
+    edges = texel_edges(n)
+    data = faces.astype(np.float64)
+    k = subsamples
+    sub = (np.arange(k) + 0.5) / k
+    out = np.empty((dirs.shape[0], channels))
+    for m, t in enumerate(np.asarray(dirs, dtype=np.float64)):
+        num = np.zeros(channels)
+        den = 0.0
+        for g in range(6):
+            # widened by a texel's half-diagonal (< 1.5 / n rad) to reach partly covered texels
+            touches, c0, c1, r0, r1 = cap_texel_ranges(t[None], theta + 1.5 / n, g, n)
+            if not touches[0]:
+                continue
+            rows, cols = np.meshgrid(np.arange(r0[0], r1[0] + 1), np.arange(c0[0], c1[0] + 1), indexing="ij")
+            rows, cols = rows.reshape(-1), cols.reshape(-1)
+            s0, s1, v0, v1 = edges[cols], edges[cols + 1], edges[rows], edges[rows + 1]
+            face = np.full(rows.size, g)
+            max_cos, min_corner = block_max_cosine(np.broadcast_to(t, (rows.size, 3)), face, s0, s1, v0, v1)
+            whole = min_corner >= cos_theta
+            cut = ~whole & (max_cos >= cos_theta)
+            num += (omega[rows[whole], cols[whole], None] * data[g, rows[whole], cols[whole]]).sum(axis=0)
+            den += omega[rows[whole], cols[whole]].sum()
+            if cut.any():
+                ss = s0[cut, None] + (s1 - s0)[cut, None] * sub[None, :]  # (P, k) sub-texel centres
+                vv = v0[cut, None] + (v1 - v0)[cut, None] * sub[None, :]
+                se = s0[cut, None] + (s1 - s0)[cut, None] * np.linspace(0, 1, k + 1)[None, :]
+                ve = v0[cut, None] + (v1 - v0)[cut, None] * np.linspace(0, 1, k + 1)[None, :]
+                a = _area_integral(ve[:, :, None], se[:, None, :])  # (P, k+1, k+1), [row edge, col edge]
+                sub_omega = a[:, :-1, :-1] - a[:, :-1, 1:] - a[:, 1:, :-1] + a[:, 1:, 1:]
+                d = face_st_to_directions(g, ss[:, None, :], vv[:, :, None])
+                inside = (d @ t) >= cos_theta * np.linalg.norm(d, axis=-1)
+                covered = (sub_omega * inside).sum(axis=(1, 2))
+                num += (covered[:, None] * data[g, rows[cut], cols[cut]]).sum(axis=0)
+                den += covered.sum()
+        out[m] = num / den
+    return out
