@@ -7,6 +7,7 @@ validates, converts to float64, dispatches, and converts back.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -14,14 +15,32 @@ import numpy as np
 from . import _validate
 from .errors import InvalidCubeError
 from .filters import FILTERS
-from .geometry import directions_to_face_st, face_directions, texel_solid_angles
+from .geometry import (
+    directions_to_face_st,
+    equirect_directions,
+    equirect_solid_angles,
+    equirect_uv_to_directions,
+    face_directions,
+    texel_solid_angles,
+)
 from .metrics import relative_l1, sample_texels
 from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, refine
 from .progress import ProgressCallback, report, scaled
-from .resample import cube_to_equirect, equirect_to_cube, resize_cube, sample_cube
+from .reference import equirect_cap_mean
+from .resample import (
+    cube_to_equirect,
+    downsample_equirect,
+    equirect_to_cube,
+    resize_cube,
+    sample_cube,
+    upsample_equirect,
+)
 
 #: Texels the ``auto`` self-check evaluates with the full-resolution exact filter.
 CHECK_TEXELS = 300
+
+#: Pixels the equirect ``auto`` self-check evaluates against the source.
+EQUIRECT_CHECK_PIXELS = 200
 
 __all__ = ["METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
@@ -286,6 +305,7 @@ def blur_equirect(
     method: str = "auto",
     *,
     face_size: int | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
     progress: ProgressCallback | None = None,
     return_info: bool = False,
     **options: object,
@@ -301,7 +321,12 @@ def blur_equirect(
     method : str
         See `blur_cube`.
     face_size : int, optional
-        Cube face size the filter runs at; default `default_face_size(W)`.
+        Cube face size of the full-resolution cube; default `default_face_size(W)`.
+        With "auto" the filter may run at a smaller size (`cubefilt_core.planner`).
+    tolerance : float
+        With "auto": the relative L1 error to meet. The check compares the
+        result, at `EQUIRECT_CHECK_PIXELS` random pixels, with the continuous cap
+        mean of the source equirect itself (`cubefilt_core.reference`).
     progress, return_info, **options
         See `blur_cube`.
 
@@ -316,12 +341,89 @@ def blur_equirect(
     _validate.check_choice("method", method, METHODS)
     height, width = img.shape[:2]
     n = default_face_size(width) if face_size is None else _validate.check_size("face_size", face_size)
+    if method == "auto":
+        return _blur_equirect_auto(img, alpha, n, face_size is None, tolerance, progress, return_info, **options)
     faces = equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
     blurred, info = blur_cube(
         faces, alpha, method, progress=scaled(progress, 0.1, 0.9), return_info=True, **options
     )
-    if info.method == "copy":
-        out = img.copy()
-    else:
-        out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
+    out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
+    return (out, info) if return_info else out
+
+
+def _equirect_to_work_cube(img: np.ndarray, size: int) -> np.ndarray:
+    """Float64 cube of face size `size` from an equirect, halving the equirect first.
+
+    The equirect is halved (`downsample_equirect`, energy-exact) while it keeps
+    at least pi * size rows, about two rows per cube texel, so the footprint
+    averaging of `equirect_to_cube` sees a few sub-samples per texel, not dozens.
+    """
+    while img.shape[0] % 2 == 0 and img.shape[0] // 2 >= math.pi * size:
+        img = downsample_equirect(img)
+    return equirect_to_cube(img, size).astype(np.float64)
+
+
+def _cube_to_large_equirect(faces: np.ndarray, width: int, height: int) -> np.ndarray:
+    """`cube_to_equirect` of a smooth cube, via an intermediate of 2-4 pixels per cube texel.
+
+    An equirect much finer than the (blurred, coarse) cube is made at the
+    smallest halving of (width, height) with at least 2 pixels per cube texel
+    along the equator, then enlarged bilinearly, which is cheaper than sampling
+    the cube at every output pixel.
+    """
+    n = faces.shape[1]
+    w, h = width, height
+    while h % 2 == 0 and w // 2 >= 8 * n:
+        w, h = w // 2, h // 2
+    small = cube_to_equirect(faces, w, h)
+    return small if w == width else upsample_equirect(small, width, height)
+
+
+def _blur_equirect_auto(
+    img: np.ndarray,
+    alpha: float,
+    n: int,
+    beyond: bool,
+    tolerance: float,
+    progress: ProgressCallback | None,
+    return_info: bool,
+    threads: int | None = None,
+) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
+    """`blur_equirect` with method "auto": plan, blur at the working size, check against the source."""
+    start = time.perf_counter()
+    height, width = img.shape[:2]
+    plan = plan_blur(n, alpha, tolerance)
+    if plan.method == "copy":
+        info = BlurInfo("copy", alpha, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan)
+        return (img.copy(), info) if return_info else img.copy()
+    # self-check: the continuous cap mean of the source itself at random pixels
+    rng = np.random.default_rng(0)
+    count = min(EQUIRECT_CHECK_PIXELS, height * width)
+    pick = rng.choice(height * width, size=count, replace=False)
+    rows, cols = np.divmod(pick, width)
+    check_dirs = equirect_directions(width, height)[rows, cols] if height * width <= 1 << 22 else \
+        equirect_uv_to_directions((cols + 0.5) / width, 1.0 - (rows + 0.5) / height)
+    reference = equirect_cap_mean(img, alpha, check_dirs)
+    omega = equirect_solid_angles(width, height)[rows]
+    notes: list[str] = []
+    report(progress, 0.05)
+    while True:
+        work = _equirect_to_work_cube(img, plan.work_size)
+        coarse = FILTERS["exact"](work, alpha, threads=threads, progress=scaled(progress, 0.1, 0.85))
+        out = _cube_to_large_equirect(coarse.astype(np.float32 if img.dtype != np.float64 else np.float64), width, height)
+        out = out.astype(img.dtype, copy=False)
+        measured = relative_l1(out[rows, cols], reference, omega)
+        finer = refine(plan)
+        if finer is None and beyond and plan.work_size < 2 * n:
+            # small alpha: the cube at W / 4 texels resamples the source too coarsely
+            finer = dataclasses.replace(plan, work_size=2 * plan.work_size, output_size=2 * plan.work_size,
+                                        reason=f"refined to N = {2 * plan.work_size}, beyond width / 4, for the tolerance.")
+        if measured <= tolerance or finer is None:
+            break
+        notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
+        plan = finer
+    if measured > tolerance:
+        notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at N = {plan.work_size}.")
+    report(progress, 1.0)
+    info = BlurInfo("exact", alpha, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured, count)
     return (out, info) if return_info else out

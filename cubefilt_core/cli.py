@@ -54,16 +54,19 @@ def _cmd_blur(args: argparse.Namespace) -> int:
 
     pixels, meta = read_environment(args.input, layout=args.layout)
     bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
+    options = {"tolerance": args.tolerance} if args.method == "auto" else {}
+    if args.threads is not None and args.method in ("auto", "exact"):
+        options["threads"] = args.threads
     if meta.layout == "equirect":
         out, info = blur_equirect(
-            pixels, args.alpha, args.method, face_size=args.size, progress=bar, return_info=True
+            pixels, args.alpha, args.method, face_size=args.size, progress=bar, return_info=True, **options
         )
     else:
         if args.size is not None and args.size != pixels.shape[1]:
             raise CubefiltError(
                 f"--size applies to equirect input; this cube has face size {pixels.shape[1]}."
             )
-        out, info = blur_cube(pixels, args.alpha, args.method, progress=bar, return_info=True)
+        out, info = blur_cube(pixels, args.alpha, args.method, progress=bar, return_info=True, **options)
     protect = _input_paths(args.input, meta.layout)
     write_environment(args.output, out, meta, meta.layout, protect=protect)
     if not args.quiet:
@@ -71,6 +74,11 @@ def _cmd_blur(args: argparse.Namespace) -> int:
             f"{args.output}: alpha {info.alpha_deg:g} deg, method {info.method}, "
             f"face size {info.face_size}, {info.seconds:.2f} s"
         )
+        if info.plan is not None and info.method != "copy":
+            print(f"plan: {info.plan.reason}")
+        if info.measured_error is not None:
+            print(f"measured error: {info.measured_error:.3g} relative L1 on {info.check_texels} random samples "
+                  f"(tolerance {info.plan.tolerance:g})")
         for note in info.notes:
             print(f"note: {note}")
     return 0
@@ -200,6 +208,16 @@ def _alpha(text: str) -> float:
     return value
 
 
+def _tolerance(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1); got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1) (relative L1 error); got {text}")
+    return value
+
+
 def _size(text: str) -> int:
     try:
         value = int(text)
@@ -226,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     blur.add_argument("--alpha", type=_alpha, required=True, help="full cone opening angle in degrees, in (0, 180]")
     blur.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
     blur.add_argument("--size", type=_size, default=None, help="cube face size in texels to filter an equirect at (default: width / 4)")
+    blur.add_argument("--tolerance", type=_tolerance, default=0.005, help="with --method auto: the relative L1 error to meet (default: 0.005)")
+    blur.add_argument("--threads", type=_size, default=None, help="threads for the exact filter (default: all cores); the result does not depend on it")
     blur.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
     blur.add_argument("--quiet", action="store_true", help="print nothing on success")
     blur.set_defaults(run=_cmd_blur)

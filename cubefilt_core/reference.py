@@ -83,3 +83,76 @@ def continuous_cap_mean(
                 den += covered.sum()
         out[m] = num / den
     return out
+
+
+def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsamples: int = 8) -> np.ndarray:
+    """The continuous cap mean of an equirect image in given directions.
+
+    The same ground truth as `continuous_cap_mean`, for an equirect input:
+    pixels wholly inside or outside the cap count by their centre; a pixel
+    whose centre is within its half-diagonal (at most pi / H) of the cap's edge
+    is split into ``subsamples x subsamples`` sub-pixels with exact solid
+    angles, each counted by its centre.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float, Blender equirect (`cubefilt_core.geometry`)
+    alpha_deg : float
+        Full cone angle in degrees, in (0, 180].
+    dirs : (M, 3) ndarray of float
+        Unit output directions.
+
+    Returns
+    -------
+    (M, C) ndarray of float64
+    """
+    from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
+
+    height, width = img.shape[:2]
+    theta = math.radians(alpha_deg) / 2.0
+    cos_theta = math.cos(theta)
+    margin = math.pi / height
+    lat_edges = np.pi / 2 - np.pi * np.arange(height + 1) / height
+    row_omega = (2 * np.pi / width) * (np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:]))
+    k = subsamples
+    out = np.empty((dirs.shape[0], img.shape[2]))
+    for m, t in enumerate(np.asarray(dirs, dtype=np.float64)):
+        lat = math.asin(max(-1.0, min(1.0, t[2])))
+        top = max(0, int((math.pi / 2 - (lat + theta + margin)) / math.pi * height))
+        bottom = min(height, int(math.ceil((math.pi / 2 - (lat - theta - margin)) / math.pi * height)))
+        rows = np.arange(top, bottom)
+        # a cap not holding a pole spans asin(sin theta / cos lat) of longitude either side
+        reach = math.sin(theta + margin) / max(math.cos(lat), 1e-300)
+        if reach < 1.0 and top > 0 and bottom < height:
+            u0, _ = directions_to_equirect_uv(t)
+            half = (math.asin(reach) + 2.0 * math.pi / width) / (2.0 * math.pi) * width
+            cols = np.arange(math.floor(u0 * width - 0.5 - half), math.ceil(u0 * width - 0.5 + half) + 1) % width
+        else:
+            cols = np.arange(width)
+        u = (cols + 0.5) / width
+        v = 1.0 - (rows + 0.5) / height
+        lat_r, lon_c = (v - 0.5) * np.pi, (0.5 - u) * 2.0 * np.pi
+        # t . centre, separably: cos(lat) (t_x cos(lon) + t_y sin(lon)) + t_z sin(lat)
+        dot = np.cos(lat_r)[:, None] * (t[0] * np.cos(lon_c) + t[1] * np.sin(lon_c))[None, :]
+        dot += t[2] * np.sin(lat_r)[:, None]
+        inside = dot >= math.cos(max(theta - margin, 0.0))
+        cut = ~inside & (dot > math.cos(min(theta + margin, math.pi)))
+        weights = inside * row_omega[rows, None]
+        block = img[top:bottom][:, cols].astype(np.float64)  # (R, W', C)
+        num = np.tensordot(weights, block, axes=([0, 1], [0, 1]))
+        den = weights.sum()
+        rr, cc = np.nonzero(cut)
+        cc = cols[cc]
+        if rr.size:
+            sub = (np.arange(k) + 0.5) / k
+            su = (cc[:, None] + sub[None, :]) / width  # (P, k) sub-pixel u
+            row = rows[rr]
+            sv = 1.0 - (row[:, None] + sub[None, :]) / height  # (P, k) sub-pixel v
+            d = equirect_uv_to_directions(su[:, None, :], sv[:, :, None])  # (P, k, k, 3)
+            sub_lat = np.pi / 2 - np.pi * (row[:, None] + np.arange(k + 1)[None, :] / k) / height
+            sub_omega = (2 * np.pi / width / k) * (np.sin(sub_lat[:, :-1]) - np.sin(sub_lat[:, 1:]))  # (P, k)
+            covered = ((d @ t >= cos_theta) * sub_omega[:, :, None]).sum(axis=(1, 2))
+            num += (covered[:, None] * img[row, cc].astype(np.float64)).sum(axis=0)
+            den += covered.sum()
+        out[m] = num / den
+    return out

@@ -36,6 +36,7 @@ __all__ = [
     "downsample_cube",
     "resize_cube",
     "downsample_equirect",
+    "upsample_equirect",
 ]
 
 #: Target texels are computed in bands of about this many sub-samples.
@@ -376,3 +377,37 @@ def downsample_equirect(img: np.ndarray) -> np.ndarray:
     num = (pairs[:, 0].sum(axis=2) * w[0::2, None, None] + pairs[:, 1].sum(axis=2) * w[1::2, None, None])
     den = 2.0 * (w[0::2] + w[1::2])
     return (num / den[:, None, None]).astype(img.dtype)
+
+
+def upsample_equirect(img: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Enlarge an equirect image bilinearly (separable), wrapping in longitude.
+
+    For smooth (blurred) images only: rows beyond the first and last pixel
+    centres are clamped, and there is no footprint averaging.
+
+    Parameters
+    ----------
+    img : (h, w, C) ndarray of float, w == 2 h
+    width, height : int
+        Target size, width == 2 height, height >= h.
+
+    Returns
+    -------
+    (height, width, C) ndarray, dtype of `img`
+    """
+    h, w = img.shape[:2]
+    x = (np.arange(width) + 0.5) * (w / width) - 0.5
+    x0 = np.floor(x).astype(np.int64)
+    fx = (x - x0).astype(img.dtype)[None, :, None]
+    c0, c1 = x0 % w, (x0 + 1) % w
+    y = np.clip((np.arange(height) + 0.5) * (h / height) - 0.5, 0.0, h - 1.0)
+    y0 = np.minimum(np.floor(y).astype(np.int64), max(h - 2, 0))
+    y1 = np.minimum(y0 + 1, h - 1)
+    fy = (y - y0).astype(img.dtype)
+    wide = img[:, c0] + (img[:, c1] - img[:, c0]) * fx  # (h, width, C): columns first, on the small image
+    out = np.empty((height, width, img.shape[2]), dtype=img.dtype)
+    for r in range(height):
+        a, b = wide[y0[r]], wide[y1[r]]
+        np.multiply(b - a, fy[r], out=out[r])
+        out[r] += a
+    return out

@@ -139,3 +139,37 @@ def test_equirect_to_cube_invalid():
         cf.equirect_to_cube(np.zeros((8, 16, 3), np.float32), 0)
     with pytest.raises(ValueError, match="width must be 2 \\* height"):
         cf.cube_to_equirect(np.zeros((6, 4, 4, 3), np.float32), 30, 10)
+
+
+@pytest.mark.parametrize("size", [8, 5, 24, 48])
+def test_resize_cube_matches_closed_form_and_energy(size):
+    from cubefilt_core.resample import resize_cube
+
+    faces = zonal(cf.face_directions(16), degree=1)
+    out = resize_cube(faces, size)
+    assert out.shape == (6, size, size, 1)
+    energy = lambda f: (f * cf.texel_solid_angles(f.shape[1])[None, :, :, None]).sum()
+    assert energy(out) == pytest.approx(energy(faces), rel=2e-3)
+    np.testing.assert_allclose(out, zonal(cf.face_directions(size), degree=1), atol=0.03)
+
+
+def test_downsample_equirect_keeps_energy():
+    from cubefilt_core.resample import downsample_equirect
+
+    img = np.random.default_rng(4).random((32, 64, 2))
+    half = downsample_equirect(img)
+    assert half.shape == (16, 32, 2)
+    e = lambda i: (i * cf.equirect_solid_angles(i.shape[1], i.shape[0])[:, None, None]).sum(axis=(0, 1))
+    np.testing.assert_allclose(e(half), e(img), rtol=1e-12)
+
+
+def test_upsample_equirect_matches_smooth_field():
+    from cubefilt_core.resample import upsample_equirect
+
+    small = zonal(cf.equirect_directions(256, 128), degree=2).astype(np.float32)
+    big = upsample_equirect(small, 1024, 512)
+    assert big.shape == (512, 1024, 1) and big.dtype == np.float32
+    exact = zonal(cf.equirect_directions(1024, 512), degree=2)
+    # rows beyond the first/last source pixel centre (2 at each pole) are clamped
+    np.testing.assert_allclose(big[2:-2], exact[2:-2], atol=1e-3)
+    np.testing.assert_allclose(big, exact, atol=0.02)

@@ -24,7 +24,19 @@ DEFAULT_SUBROWS = 2
 #: Target number of (output texel, row sample) pairs per chunk: large enough to
 #: amortise NumPy's per-call overhead, small enough to stay in cache-sized
 #: temporaries (about 300 bytes live per pair, so ~40 MB per chunk).
-_CHUNK_ELEMENTS = 1 << 16
+_CHUNK_ELEMENTS = 1 << 18
+
+#: End rows take enough samples that the boundary moves at most this many
+#: columns between samples (at least `subrows`).
+_END_SWEEP = 2.0
+
+#: Interior rows whose interval ends move more than this many columns per row
+#: are candidates for the chord rule ...
+_STEEP = 1.0
+
+#: ... which is applied where the midpoint rule's error bound exceeds this
+#: fraction of the texel's value.
+_CHORD_TOL = 1e-3
 
 #: Most samples per row (steep rows near a tangent, or the end rows).
 _MAX_SAMPLES = 32
@@ -138,7 +150,7 @@ class _Filter:
 
     def __init__(self, faces: np.ndarray, alpha_deg: float, end_subrows: int,
                  interior_subrows: int, end_rule: str, sweep: float | None,
-                 steep: float | None) -> None:
+                 steep: float | None, tol: float = 0.0) -> None:
         n = faces.shape[1]
         nch = faces.shape[3]
         self.n = n
@@ -187,6 +199,15 @@ class _Filter:
         self.tp = self.tab[c1 : 2 * c1]
         self.tw = self.tab[2 * c1 :]
         self.nonneg = bool(np.all(faces >= 0.0))
+        self.tol = float(tol)
+        # U[i] = sum_{c < i} u[c], u[c] = |W[c] - W[c-1]| + |W[c+1] - W[c]| summed
+        # over the colour channels (W[-1] = W[n] = 0): bounds the jumps of the
+        # interpolated prefix sum's slope over columns [ca, cb] by U[cb+1] - U[ca].
+        wc = tab[2, :nch, :, :, :n]
+        jump = np.abs(np.diff(wc, axis=3, prepend=0.0, append=0.0)).sum(axis=0)
+        tu = np.zeros((6, n, n + 1))
+        np.cumsum(jump[..., :-1] + jump[..., 1:], axis=2, out=tu[..., 1:])
+        self.tu = tu.reshape(-1)
         self.dirs = face_directions(n).reshape(-1, 3)
 
     # ----------------------------------------------------------------
@@ -258,6 +279,7 @@ class _Filter:
             )
         base = (face * n + jlo) * (n + 1)
         sums = np.zeros((self.c1, kt))
+        cands = []
         for kind, sel in enumerate(kinds):
             gs = np.flatnonzero(sel)
             if gs.size == 0:
@@ -272,66 +294,106 @@ class _Filter:
                 nz = cnt > 0
                 starts = np.cumsum(cnt) - cnt
                 if wt is None and self.steep is not None:
-                    self._plain_rows(kind, v, e_par, cnt, starts, tex_g, sums)
+                    cand = self._plain_rows(kind, v, jrel, e_par, cnt, starts, tex_g, par, sub["jlo"], sums)
+                    if cand is not None:
+                        cands.append(cand)
                     continue
                 x0, x1 = self._interval(kind, v, *e_par[:4])
                 # Elements come grouped by (texel, face), in texel order.
                 self._accumulate(x0, x1, e_base, wt, starts[nz], tex_g[nz], sums)
+        if cands:
+            # Steep rows whose midpoint-rule error bound exceeds `tol` of the
+            # texel's (midpoint) value are redone with the chord rule.
+            total = sums[: self.nch].sum(axis=0)
+            for kind, est, tex_r, grp, jrel, rbase, par, jlo_g in cands:
+                redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
+                if redo.size == 0:
+                    continue
+                rows = self._redo_rows(kind, grp[redo], jrel[redo], rbase[redo], par, jlo_g)
+                t_r = tex_r[redo]
+                for c in range(self.c1):
+                    sums[c] += np.bincount(t_r, weights=rows[c], minlength=kt)
+            if self.nonneg:
+                np.maximum(sums, 0.0, out=sums)
         return (sums[: self.nch] / sums[self.nch]).T
 
     # ----------------------------------------------------------------
-    def _plain_rows(self, kind, v, e_par, cnt, starts, tex_g, sums):
-        """Interior rows: one sample at the centre, or the chord rule where steep.
+    def _plain_rows(self, kind, v, jrel, e_par, cnt, starts, tex_g, par, jlo_g, sums):
+        """Interior rows at the centre; returns the steep rows to check, or None.
 
-        A row whose interval ends move by more than `steep` columns between the
-        neighbouring rows' centres is integrated as a trapezoid instead: the
-        interval is found at the row's lower and upper edge and the ends are
-        taken to move linearly in between (exact coverage for a straight
-        boundary, however many columns it crosses).
+        A row is steep where its interval's ends move by more than `steep`
+        columns per row (central difference of the neighbouring rows of the
+        same group, one-sided at the group's first and last row). For those
+        the midpoint rule's error is bounded by (b - a) / 4 times the jumps of
+        the texels' weight over the columns [a, b] the end sweeps; the caller
+        redoes the rows where that bound is not small (`_redo_rows`).
         """
-        n = self.n
+        n = float(self.n)
         e_dn, e_da, e_db, e_a, e_base = e_par
-        vc = v.copy()
-        x0u, x1u = self._interval(kind, v, e_dn.copy(), e_da.copy(), e_db.copy(), e_a, clip=False)
-        x0 = np.clip(x0u, 0.0, n)
-        x1 = np.clip(x1u, 0.0, n)
+        x0, x1 = self._interval(kind, v, e_dn, e_da, e_db, e_a)
         m = x0.size
-        # Sweep per row from the neighbouring rows of the same group.
-        sweep = np.zeros(m)
-        ends = np.cumsum(cnt) - 1
         nz = cnt > 0
         first = starts[nz]
-        last = ends[nz]
-        for x in (x0, x1) if kind == 2 else ((x0,) if kind in (0, 3) else (x1,)):
-            dx = np.empty(m)
-            if m > 2:
-                np.subtract(x[2:], x[:-2], out=dx[1:-1])
-                dx[1:-1] *= 0.5
-            # one-sided at the groups' first and last rows
-            one = cnt[nz] > 1
-            f1 = first[one]
-            l1 = last[one]
-            dx[f1] = x[f1 + 1] - x[f1]
-            dx[l1] = x[l1] - x[l1 - 1]
-            dx[first[~one]] = 0.0
-            np.abs(dx, out=dx)
-            np.maximum(sweep, dx, out=sweep)
+        ends = (x0, x1) if kind == 2 else ((x0,) if kind in (0, 3) else (x1,))
+        sweep = np.zeros(m)
+        if m > 2:
+            inner = sweep[1:-1]
+            for x in ends:
+                dx = np.subtract(x[2:], x[:-2])
+                np.abs(dx, out=dx)
+                np.maximum(inner, dx, out=inner)
+            inner *= 0.5
+        # one-sided at each group's first and last row
+        last = first + cnt[nz] - 1
+        one = first < last
+        fo = first[one]
+        lo_ = last[one]
+        sf = np.zeros(fo.size)
+        sl = np.zeros(fo.size)
+        for x in ends:
+            np.maximum(sf, np.abs(x[fo + 1] - x[fo]), out=sf)
+            np.maximum(sl, np.abs(x[lo_] - x[lo_ - 1]), out=sl)
+        sweep[first[~one]] = 0.0
+        sweep[fo] = sf
+        sweep[lo_] = sl
         steep = np.flatnonzero(sweep > self.steep)
-        if steep.size:
-            x1[steep] = x0[steep]  # done by the chord rule below
-        self._accumulate(x0, x1, e_base.copy(), None, starts[nz], tex_g[nz], sums)
         if steep.size == 0:
-            return
-        grp = np.repeat(np.arange(cnt.size), cnt)[steep]
+            self._accumulate(x0, x1, e_base, None, first, tex_g[nz], sums)
+            return None
+        hw = 0.5 * sweep[steep]
+        est = np.zeros(steep.size)
+        b_ = e_base[steep]
+        for x in ends:
+            xm = x[steep]
+            ca = np.maximum(xm - hw, 0.0).astype(np.int64)
+            cb = np.minimum(np.minimum(xm + hw, n).astype(np.int64), self.n - 1)
+            ca += b_
+            cb += b_ + 1
+            jumps = np.take(self.tu, cb, mode="clip")
+            jumps -= np.take(self.tu, ca, mode="clip")
+            est += jumps
+        est *= 0.5 * hw
+        self._accumulate(x0, x1, e_base, None, first, tex_g[nz], sums)
+        grp = np.flatnonzero(nz)[np.searchsorted(first, steep, side="right") - 1]
+        return kind, est, tex_g[grp], grp, jrel[steep], b_, par, jlo_g
+
+    # ----------------------------------------------------------------
+    def _redo_rows(self, kind, grp, jrel, base, par, jlo_g):
+        """Chord-rule sums minus midpoint-rule sums, (C + 1, rows), of the given rows."""
+        n = self.n
         h = 1.0 / n
-        sp = [np.take(p, steep) for p in (e_dn, e_da, e_db, e_a)]
-        lo_edge = self._interval(kind, vc[steep] - h, *[p.copy() for p in sp], clip=False)
-        hi_edge = self._interval(kind, vc[steep] + h, *sp, clip=False)
-        scnt = np.bincount(grp, minlength=cnt.size)
-        snz = scnt > 0
-        sstarts = (np.cumsum(scnt) - scnt)[snz]
-        self._accumulate_chord(kind, lo_edge, (x0u[steep], x1u[steep]), hi_edge, e_base[steep],
-                               sstarts, tex_g[snz], sums)
+        vc = (jlo_g[grp] + jrel + 0.5) * (2.0 * h) - 1.0
+        sp = [np.take(p, grp) for p in par[:4]]
+        mid = self._interval(kind, vc.copy(), *[p.copy() for p in sp])
+        centre = self._interval(kind, vc.copy(), *[p.copy() for p in sp], clip=False)
+        lo_edge = self._interval(kind, vc - h, *[p.copy() for p in sp], clip=False)
+        hi_edge = self._interval(kind, vc + h, *sp, clip=False)
+        rows = self._chord(kind, lo_edge, centre, hi_edge, base)
+        m = base.size
+        store = np.zeros((self.c1, m))
+        self._accumulate(mid[0], mid[1], base, None, np.arange(m), np.arange(m), store)
+        rows -= store
+        return rows
 
     # ----------------------------------------------------------------
     def _elements(self, gr):
@@ -490,8 +552,11 @@ class _Filter:
         return x0, x1
 
     # ----------------------------------------------------------------
-    def _accumulate(self, x0, x1, base, wt, starts, seg_tex, sums):
-        """Add the rows' weighted sums over [x0, x1] to sums: segment s (from starts[s]) to texel seg_tex[s]."""
+    def _accumulate(self, x0, x1, base, wt, starts, seg_tex, sums, keep=None):
+        """Add the rows' weighted sums over [x0, x1] to sums: segment s (from starts[s]) to texel seg_tex[s].
+
+        Returns the (C + 1, len(keep)) sums of the rows `keep`, if given.
+        """
         n = self.n
         i0 = x0.astype(np.int64)
         np.minimum(i0, n - 1, out=i0)
@@ -524,10 +589,13 @@ class _Filter:
         kt = sums.shape[1]
         for c in range(self.c1):
             sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
+        if keep is not None:
+            return p1[:, keep]
+        return None
 
     # ----------------------------------------------------------------
-    def _accumulate_chord(self, kind, lo_edge, centre, hi_edge, base, starts, seg_tex, sums):
-        """Add rows integrated with the interval's ends moving across the row.
+    def _chord(self, kind, lo_edge, centre, hi_edge, base):
+        """Sums (C + 1, rows) of rows integrated with the interval's ends moving across the row.
 
         lo_edge, centre, hi_edge: the unclipped (x0, x1) at the row's lower
         edge, centre and upper edge. The row's sum is mean_v F(x1(v)) -
@@ -592,10 +660,7 @@ class _Filter:
                 acc += g[2]
         if self.nonneg:
             np.maximum(acc, 0.0, out=acc)  # mathematically >= 0; rounding of G
-        seg = np.add.reduceat(acc, starts, axis=1)
-        kt = sums.shape[1]
-        for c in range(c1):
-            sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
+        return acc
 
 
 # --------------------------------------------------------------------------
@@ -604,12 +669,26 @@ class _Filter:
 
 
 def _chunks(texels: np.ndarray, n: int, alpha_deg: float, subrows: int) -> list[np.ndarray]:
-    """Split the output texels into chunks fixed by (N, alpha, subrows) only."""
+    """Split the output texels (sorted flat indices) into square tiles of a face.
+
+    The tile edge depends on (N, alpha, subrows) only, never on the thread
+    count, so the result is the same however the tiles are scheduled. Square
+    tiles keep the rows that one chunk reads few and its reads along each row
+    close together (the caps of neighbouring texels overlap).
+    """
     theta = math.radians(alpha_deg) / 2.0
     rows = n * min(1.5 * math.tan(min(theta, 1.5)) + 0.02, 5.0)
     per_texel = rows + 6.0 * subrows + 4.0
-    size = int(min(max(_CHUNK_ELEMENTS // per_texel, 8), 1 << 16))
-    return [texels[i : i + size] for i in range(0, texels.size, size)]
+    edge = int(min(max(math.sqrt(_CHUNK_ELEMENTS / per_texel), 1.0), n))
+    nt = -(-n // edge)
+    face = texels // (n * n)
+    row = (texels // n) % n
+    col = texels % n
+    tile = (face * nt + row // edge) * nt + col // edge
+    order = np.argsort(tile, kind="stable")
+    tile = tile[order]
+    cuts = np.flatnonzero(np.diff(tile)) + 1
+    return np.split(texels[order], cuts)
 
 
 def exact_filter(
@@ -622,8 +701,9 @@ def exact_filter(
     progress: ProgressCallback | None = None,
     _interior_subrows: int = 1,
     _end_rule: str = "gauss",
-    _sweep: float | None = None,
-    _steep: float | None = None,
+    _sweep: float | None = _END_SWEEP,
+    _steep: float | None = _STEEP,
+    _tol: float = _CHORD_TOL,
 ) -> np.ndarray:
     """Placeholder."""
     if not (0.0 < alpha_deg <= 180.0):
@@ -647,9 +727,9 @@ def exact_filter(
     if texels.size == 0:
         report(progress, 1.0)
         return out
-    filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule, _sweep, _steep)
+    filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule, _sweep, _steep, _tol)
     chunks = _chunks(texels, n, float(alpha_deg), subrows)
-    flat = out.reshape(6 * n * n, faces.shape[3])
+    flat = out.reshape(6 * n * n, faces.shape[3])  # written per chunk, disjoint
     total = len(chunks)
     if threads == 1 or total == 1:
         for i, ch in enumerate(chunks):
