@@ -31,6 +31,7 @@ __all__ = [
     "run_benchmark",
     "error_table",
     "plot_time_vs_error",
+    "measure_goals",
 ]
 
 #: The paper's Table 1: (face size, alpha) -> seconds per face for ФУМ, БМ, ИР
@@ -334,3 +335,55 @@ def plot_time_vs_error(rows: list[dict], path: str | Path) -> None:
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def measure_goals(img: np.ndarray, log=print) -> list[dict]:
+    """The exact-filter issue's four goals, measured on equirect `img` (the bundled forest).
+
+    1. exact vs angular at N = 96, alpha = 25 (time ratio).
+    2. exact at N = 512, alpha = 24 with 1 and 2 threads (cmft: 160 s / 82 s).
+    3. auto at N = 1024, alpha = 15 vs exact at N = 256 (time ratio, measured error).
+    4. blur_equirect auto of an 8192 x 4096 equirect (the example enlarged 8x,
+       nearest), alpha = 15: seconds and measured error (peak memory: run under
+       ``/usr/bin/time -v``).
+
+    Returns one dict per measurement: name, seconds, and extra figures.
+    """
+    from .blur import blur_equirect
+
+    rows = []
+
+    def cube(n: int) -> np.ndarray:
+        return equirect_to_cube(img, n).astype(np.float32)
+
+    f96 = cube(96)
+    _, t_angular = _timed(f96, 25.0, "angular", {})
+    _, t_exact = _timed(f96, 25.0, "exact", {})
+    rows.append(dict(name="N=96, α=25: angular / exact", seconds=t_exact, ratio=t_angular / t_exact, angular=t_angular))
+    log(f"goal 1: angular {t_angular:.2f} s, exact {t_exact:.2f} s: exact {t_angular / t_exact:.1f}x faster")
+    f512 = cube(512)
+    for threads in (1, 2):
+        _, t = _timed(f512, 24.0, "exact", {"threads": threads})
+        rows.append(dict(name=f"N=512, α=24: exact, {threads} thread(s)", seconds=t))
+        log(f"goal 2: exact N=512 alpha=24 threads={threads}: {t:.1f} s (cmft: {160 if threads == 1 else 82} s)")
+    del f512
+    f256 = cube(256)
+    _, t256 = _timed(f256, 15.0, "exact", {})
+    del f256
+    f1024 = cube(1024)
+    start = time.perf_counter()
+    _, info = blur_cube(f1024, 15.0, "auto", return_info=True)
+    t1024 = time.perf_counter() - start
+    del f1024
+    rows.append(dict(name="N=1024, α=15: auto vs exact at N=256", seconds=t1024, ratio=t1024 / t256,
+                     error=info.measured_error, work_size=info.plan.work_size))
+    log(f"goal 3: auto N=1024: {t1024:.1f} s = {t1024 / t256:.2f}x exact at 256 ({t256:.1f} s); "
+        f"measured error {info.measured_error:.2e} at work size {info.plan.work_size}")
+    big = np.repeat(np.repeat(img, 8, axis=0), 8, axis=1)
+    start = time.perf_counter()
+    _, info = blur_equirect(big, 15.0, "auto", return_info=True)
+    t8k = time.perf_counter() - start
+    rows.append(dict(name="8192x4096 equirect, α=15: auto end to end", seconds=t8k, error=info.measured_error,
+                     work_size=info.plan.work_size))
+    log(f"goal 4: 8192x4096 auto: {t8k:.1f} s, measured error {info.measured_error:.2e} at work size {info.plan.work_size}")
+    return rows

@@ -165,6 +165,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import EXAMPLE_HDRI, PAPER_TABLE1, error_table, machine_description, plot_time_vs_error, run_benchmark
     from .imageio import read_image
 
+    if args.goals:
+        from .bench import measure_goals
+
+        measure_goals(np.maximum(read_image(EXAMPLE_HDRI)[0], 0.0))
+        print(f"Machine: {machine_description()}.")
+        return 0
     sources = {"forest": EXAMPLE_HDRI}
     if not args.quick and _studio_hdri("city") is not None:
         sources["city"] = _studio_hdri("city")
@@ -264,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="time against error of every method", description="Run every method on real HDRIs at several face sizes and angles; measure wall time and error against the brute-force continuous cap integral; write bench.md (table) and bench.png (log time vs log error).")
     bench.add_argument("--quick", action="store_true", help="a small run (under two minutes)")
+    bench.add_argument("--goals", action="store_true", help="measure the speed goals (exact vs angular, N=512, auto at 1024, an 8K equirect) instead")
     bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
     bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="face sizes instead of the default set")
     bench.add_argument("--alphas", type=_alpha, nargs="+", default=None, help="cone angles in degrees instead of the default set")

@@ -32,11 +32,16 @@ _END_SWEEP = 2.0
 
 #: Interior rows whose interval ends move more than this many columns per row
 #: are candidates for the chord rule ...
-_STEEP = 1.0
+_STEEP = 0.5
 
 #: ... which is applied where the midpoint rule's error bound exceeds this
 #: fraction of the texel's value.
 _CHORD_TOL = 1e-3
+
+#: Slices per row in the chord rule, and the least move of an interval end
+#: (texels) integrated by G's difference quotient.
+_CHORDS = 1
+_CHORD_MIN = 1.0 / 64.0
 
 #: Most samples per row (steep rows near a tangent, or the end rows).
 _MAX_SAMPLES = 32
@@ -145,6 +150,38 @@ def _axis_extent(dn: np.ndarray, p: np.ndarray, s2: float) -> tuple[np.ndarray, 
 # --------------------------------------------------------------------------
 
 
+class _Tables:
+    """Prefix-sum tables of the lines of one orientation (read-only).
+
+    For w = (Omega L_0, ..., Omega L_{C-1}, Omega) on each line of texels,
+    channel-planar, index (f n + j) (n + 1) + i for line j, i = 0 .. n:
+
+    - P[i] = sum_{i' < i} w[i'], the prefix sum;
+    - W[i] = P[i + 1] - P[i], the texel's weight (0 at i = n), re-derived from
+      P so that P[i] - P[i] == 0 and P[j] - P[i + 1] >= 0 for j > i hold
+      exactly (cumsums of non-negative numbers are monotone);
+    - Q[i] = sum_{i' < i} (P[i'] + W[i'] / 2) = int_0^i F, F the prefix sum
+      linearly interpolated at fractional i;
+    - U[i] = sum_{c < i} u[c] with u[c] = |W[c] - W[c-1]| + |W[c+1] - W[c]|
+      summed over the colour channels (W[-1] = W[n] = 0): U[cb + 1] - U[ca]
+      bounds the jumps of F's slope over the texels ca .. cb.
+    """
+
+    def __init__(self, x: np.ndarray, nch: int) -> None:
+        c1, _, n, _ = x.shape
+        tab = np.zeros((3, c1, 6, n, n + 1))
+        np.cumsum(x, axis=3, out=tab[1, ..., 1:])
+        np.subtract(tab[1, ..., 1:], tab[1, ..., :-1], out=tab[2, ..., :-1])
+        np.cumsum(tab[1, ..., :-1] + 0.5 * tab[2, ..., :-1], axis=3, out=tab[0, ..., 1:])
+        self.tab = tab.reshape(3 * c1, -1)  # rows: Q (c1), P (c1), W (c1)
+        self.tp = self.tab[c1 : 2 * c1]
+        self.tw = self.tab[2 * c1 :]
+        jump = np.abs(np.diff(tab[2, :nch, :, :, :n], axis=3, prepend=0.0, append=0.0)).sum(axis=0)
+        tu = np.zeros((6, n, n + 1))
+        np.cumsum(jump[..., :-1] + jump[..., 1:], axis=2, out=tu[..., 1:])
+        self.tu = tu.reshape(-1)
+
+
 class _Filter:
     """Tables shared by all chunks of one `exact_filter` call (read-only)."""
 
@@ -191,23 +228,11 @@ class _Filter:
         x = np.empty((c1, 6, n, n))
         np.multiply(np.moveaxis(faces, 3, 0), omega, out=x[:nch])
         x[nch] = omega
-        tab = np.zeros((3, c1, 6, n, n + 1))
-        np.cumsum(x, axis=3, out=tab[1, ..., 1:])
-        np.subtract(tab[1, ..., 1:], tab[1, ..., :-1], out=tab[2, ..., :-1])
-        np.cumsum(tab[1, ..., :-1] + 0.5 * tab[2, ..., :-1], axis=3, out=tab[0, ..., 1:])
-        self.tab = tab.reshape(3 * c1, -1)  # rows: Q (c1), P (c1), W (c1)
-        self.tp = self.tab[c1 : 2 * c1]
-        self.tw = self.tab[2 * c1 :]
         self.nonneg = bool(np.all(faces >= 0.0))
         self.tol = float(tol)
-        # U[i] = sum_{c < i} u[c], u[c] = |W[c] - W[c-1]| + |W[c+1] - W[c]| summed
-        # over the colour channels (W[-1] = W[n] = 0): bounds the jumps of the
-        # interpolated prefix sum's slope over columns [ca, cb] by U[cb+1] - U[ca].
-        wc = tab[2, :nch, :, :, :n]
-        jump = np.abs(np.diff(wc, axis=3, prepend=0.0, append=0.0)).sum(axis=0)
-        tu = np.zeros((6, n, n + 1))
-        np.cumsum(jump[..., :-1] + jump[..., 1:], axis=2, out=tu[..., 1:])
-        self.tu = tu.reshape(-1)
+        # tables[0] along rows (lines of constant t, coordinate s), tables[1]
+        # along columns (the faces transposed: lines of constant s, coordinate t).
+        self.tables = (_Tables(x, nch), _Tables(np.swapaxes(x, 2, 3), nch))
         self.dirs = face_directions(n).reshape(-1, 3)
 
     # ----------------------------------------------------------------
@@ -226,6 +251,46 @@ class _Filter:
         keep = front & (np.minimum(vhi, 1.0) > np.maximum(vlo, -1.0))
         keep &= np.minimum(shi, 1.0) > np.maximum(slo, -1.0)
         g = np.flatnonzero(keep)
+        # Scan each (texel, face) footprint along rows or along columns,
+        # whichever crosses fewer lines (the footprint is stretched towards the
+        # face's edges); the columns use the transposed tables, with the face's
+        # axes a and b swapped.
+        nv = np.minimum(vhi[g], 1.0) - np.maximum(vlo[g], -1.0)
+        ns = np.minimum(shi[g], 1.0) - np.maximum(slo[g], -1.0)
+        cols = ns < nv
+        sums = np.zeros((self.c1, kt))
+        cands = []
+        for orient in (0, 1):
+            go = g[cols] if orient else g[~cols]
+            if go.size == 0:
+                continue
+            if orient:
+                self._scan(self.tables[1], go, dn, db, da, slo, shi, sums, cands)
+            else:
+                self._scan(self.tables[0], go, dn, da, db, vlo, vhi, sums, cands)
+        if cands:
+            # Steep rows whose midpoint-rule error bound exceeds `tol` of the
+            # texel's (midpoint) value are redone with the chord rule.
+            total = sums[: self.nch].sum(axis=0)
+            for tb, kind, est, tex_r, grp, jrel, rbase, par, jlo_g in cands:
+                redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
+                if redo.size == 0:
+                    continue
+                rows = self._redo_rows(tb, kind, grp[redo], jrel[redo], rbase[redo], par, jlo_g)
+                t_r = tex_r[redo]
+                for c in range(self.c1):
+                    sums[c] += np.bincount(t_r, weights=rows[c], minlength=kt)
+            if self.nonneg:
+                np.maximum(sums, 0.0, out=sums)
+        return (sums[: self.nch] / sums[self.nch]).T
+
+    # ----------------------------------------------------------------
+    def _scan(self, tb, g, dn, da, db, vlo, vhi, sums, cands):
+        """Add the footprints of the (texel, face) groups g (k = 6 texel + face),
+        scanned along lines of the orientation of `tb`: da is the cap centre's
+        component along the lines, db across them, (vlo, vhi) the exact range
+        of the across coordinate."""
+        n = self.n
         dn = dn[g]
         da = da[g]
         db = db[g]
@@ -235,7 +300,7 @@ class _Filter:
         face = g - 6 * tex
         a_coef = da * da - self.c2
 
-        # Rows, in texel-row units y = (v + 1) n / 2.
+        # Lines, in texel units y = (v + 1) n / 2.
         half = 0.5 * n
         yl = (np.maximum(vlo, -1.0) + 1.0) * half
         yh = (np.minimum(vhi, 1.0) + 1.0) * half
@@ -278,8 +343,6 @@ class _Filter:
                 (a_coef == 0.0) & (da < 0.0),
             )
         base = (face * n + jlo) * (n + 1)
-        sums = np.zeros((self.c1, kt))
-        cands = []
         for kind, sel in enumerate(kinds):
             gs = np.flatnonzero(sel)
             if gs.size == 0:
@@ -294,31 +357,16 @@ class _Filter:
                 nz = cnt > 0
                 starts = np.cumsum(cnt) - cnt
                 if wt is None and self.steep is not None:
-                    cand = self._plain_rows(kind, v, jrel, e_par, cnt, starts, tex_g, par, sub["jlo"], sums)
+                    cand = self._plain_rows(tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, sub["jlo"], sums)
                     if cand is not None:
-                        cands.append(cand)
+                        cands.append((tb,) + cand)
                     continue
                 x0, x1 = self._interval(kind, v, *e_par[:4])
                 # Elements come grouped by (texel, face), in texel order.
-                self._accumulate(x0, x1, e_base, wt, starts[nz], tex_g[nz], sums)
-        if cands:
-            # Steep rows whose midpoint-rule error bound exceeds `tol` of the
-            # texel's (midpoint) value are redone with the chord rule.
-            total = sums[: self.nch].sum(axis=0)
-            for kind, est, tex_r, grp, jrel, rbase, par, jlo_g in cands:
-                redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
-                if redo.size == 0:
-                    continue
-                rows = self._redo_rows(kind, grp[redo], jrel[redo], rbase[redo], par, jlo_g)
-                t_r = tex_r[redo]
-                for c in range(self.c1):
-                    sums[c] += np.bincount(t_r, weights=rows[c], minlength=kt)
-            if self.nonneg:
-                np.maximum(sums, 0.0, out=sums)
-        return (sums[: self.nch] / sums[self.nch]).T
+                self._accumulate(tb, x0, x1, e_base, wt, starts[nz], tex_g[nz], sums)
 
     # ----------------------------------------------------------------
-    def _plain_rows(self, kind, v, jrel, e_par, cnt, starts, tex_g, par, jlo_g, sums):
+    def _plain_rows(self, tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, jlo_g, sums):
         """Interior rows at the centre; returns the steep rows to check, or None.
 
         A row is steep where its interval's ends move by more than `steep`
@@ -358,7 +406,7 @@ class _Filter:
         sweep[lo_] = sl
         steep = np.flatnonzero(sweep > self.steep)
         if steep.size == 0:
-            self._accumulate(x0, x1, e_base, None, first, tex_g[nz], sums)
+            self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums)
             return None
         hw = 0.5 * sweep[steep]
         est = np.zeros(steep.size)
@@ -369,41 +417,49 @@ class _Filter:
             cb = np.minimum(np.minimum(xm + hw, n).astype(np.int64), self.n - 1)
             ca += b_
             cb += b_ + 1
-            jumps = np.take(self.tu, cb, mode="clip")
-            jumps -= np.take(self.tu, ca, mode="clip")
+            jumps = np.take(tb.tu, cb, mode="clip")
+            jumps -= np.take(tb.tu, ca, mode="clip")
             est += jumps
         est *= 0.5 * hw
-        self._accumulate(x0, x1, e_base, None, first, tex_g[nz], sums)
+        self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums)
         grp = np.flatnonzero(nz)[np.searchsorted(first, steep, side="right") - 1]
         return kind, est, tex_g[grp], grp, jrel[steep], b_, par, jlo_g
 
     # ----------------------------------------------------------------
-    def _redo_rows(self, kind, grp, jrel, base, par, jlo_g):
-        """Chord-rule sums minus midpoint-rule sums, (C + 1, rows), of the given rows."""
+    def _redo_rows(self, tb, kind, grp, jrel, base, par, jlo_g):
+        """Chord-rule sums minus midpoint-rule sums, (C + 1, rows), of the given rows.
+
+        The row is split into `_CHORDS` slices across, each integrated by
+        `_chord` from the interval at its two edges and its centre.
+        """
         n = self.n
         h = 1.0 / n
         vc = (jlo_g[grp] + jrel + 0.5) * (2.0 * h) - 1.0
         sp = [np.take(p, grp) for p in par[:4]]
         mid = self._interval(kind, vc.copy(), *[p.copy() for p in sp])
-        centre = self._interval(kind, vc.copy(), *[p.copy() for p in sp], clip=False)
-        lo_edge = self._interval(kind, vc - h, *[p.copy() for p in sp], clip=False)
-        hi_edge = self._interval(kind, vc + h, *sp, clip=False)
-        rows = self._chord(kind, lo_edge, centre, hi_edge, base)
+        k2 = 2 * _CHORDS
+        pts = [self._interval(kind, vc + (2.0 * j / k2 - 1.0) * h, *[p.copy() for p in sp], clip=False)
+               for j in range(k2 + 1)]
+        rows = self._chord(tb, kind, pts[0], pts[1], pts[2], base)
+        for j in range(2, k2, 2):
+            rows += self._chord(tb, kind, pts[j], pts[j + 1], pts[j + 2], base)
+        rows *= 1.0 / _CHORDS
         m = base.size
         store = np.zeros((self.c1, m))
-        self._accumulate(mid[0], mid[1], base, None, np.arange(m), np.arange(m), store)
+        self._accumulate(tb, mid[0], mid[1], base, None, np.arange(m), np.arange(m), store)
         rows -= store
         return rows
 
     # ----------------------------------------------------------------
     def _elements(self, gr):
-        """Row samples of a set of groups.
+        """Line samples of a set of groups.
 
-        Yields (count per group, row - jlo, v, weight or None) for two lists,
-        each in group order: interior rows (one sample at the centre, or `si`
-        at sub-row centres) and the two end segments [yl, jlo + 1] and
-        [jhi, yh] (quadrature nodes from `rules`, as many as the boundary
-        sweeps columns / tau near a tangent, at least `se`).
+        Yields (count per group, line - jlo, v, weight or None) for two lists,
+        each in group order: the interior lines (one sample at the centre, or
+        `si` at sub-line centres) and the two end segments [yl, jlo + 1] and
+        [jhi, yh] (quadrature nodes from `rules`: at least `se`, and enough
+        that near a tangent the boundary moves at most `tau` texels between
+        samples).
         """
         n = self.n
         si = self.si
@@ -415,7 +471,7 @@ class _Filter:
         yh = gr["yh"]
         ng = jlo.size
         scale = 2.0 / n
-        # -- interior rows
+        # -- interior lines
         cnt = np.maximum(jhi - jlo - 1, 0) * si
         tot = int(cnt.sum())
         if tot:
@@ -439,7 +495,7 @@ class _Filter:
                 v *= scale
                 v -= 1.0
                 yield cnt, jrel, v, np.full(tot, 1.0 / si)
-        # -- end segments: [yl, min(jlo + 1, yh)] and, with two or more rows, [jhi, yh]
+        # -- end segments: [yl, min(jlo + 1, yh)] and, with two or more lines, [jhi, yh]
         two = jhi > jlo
         nseg = 1 + two
         loc = np.repeat(np.arange(ng), nseg)
@@ -478,7 +534,7 @@ class _Filter:
 
     # ----------------------------------------------------------------
     def _interval(self, kind, v, dn, da, db, a, clip=True):
-        """Texel coordinates x0 <= x1 of the cap's interval on rows at v.
+        """Texel coordinates x0 <= x1 of the cap's interval on lines at v.
 
         Clipped to the face, [0, n], or with ``clip=False`` to [-2 n, 3 n]
         (the unclipped ends, for the chord rule; an end at infinity is n or 0).
@@ -515,7 +571,7 @@ class _Filter:
         u += kk
         u *= c2  # B^2 - A C = c^2 (k^2 + A (1 + v^2))
         with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.sqrt(u, out=u)  # NaN where the row misses the cone (bounded kind)
+            q = np.sqrt(u, out=u)  # NaN where the line misses the cone (bounded kind)
             b = np.multiply(k, da, out=da)
             np.copysign(q, b, out=q)
             q += b
@@ -552,10 +608,11 @@ class _Filter:
         return x0, x1
 
     # ----------------------------------------------------------------
-    def _accumulate(self, x0, x1, base, wt, starts, seg_tex, sums, keep=None):
-        """Add the rows' weighted sums over [x0, x1] to sums: segment s (from starts[s]) to texel seg_tex[s].
+    def _accumulate(self, tb, x0, x1, base, wt, starts, seg_tex, sums):
+        """Add the lines' (weighted) sums over [x0, x1] to sums.
 
-        Returns the (C + 1, len(keep)) sums of the rows `keep`, if given.
+        Segment s of the lines (from starts[s] to starts[s + 1]) goes to texel
+        seg_tex[s]. x0 and x1 are overwritten.
         """
         n = self.n
         i0 = x0.astype(np.int64)
@@ -567,7 +624,7 @@ class _Filter:
         i0 += base
         i1 += base
         # sum = (P[i1] - P[i0 + diff]) + W[i1] f1 + W[i0] (diff - f0), diff = [i1 > i0]:
-        # every term is >= 0 for non-negative input (P is monotone along a row;
+        # every term is >= 0 for non-negative input (P is monotone along a line;
         # when i1 == i0 it is W f1 - W f0 with f1 >= f0).
         diff = np.greater(i1, i0)
         a0 = np.subtract(diff, f0, out=f0)
@@ -575,26 +632,23 @@ class _Filter:
         if wt is not None:
             a0 *= wt
             f1 *= wt
-        p1 = np.take(self.tp, i1, axis=1, mode="clip")
-        p1 -= np.take(self.tp, i0s, axis=1, mode="clip")
+        p1 = np.take(tb.tp, i1, axis=1, mode="clip")
+        p1 -= np.take(tb.tp, i0s, axis=1, mode="clip")
         if wt is not None:
             p1 *= wt
-        w = np.take(self.tw, i1, axis=1, mode="clip")
+        w = np.take(tb.tw, i1, axis=1, mode="clip")
         w *= f1
         p1 += w
-        np.take(self.tw, i0, axis=1, out=w, mode="clip")
+        np.take(tb.tw, i0, axis=1, out=w, mode="clip")
         w *= a0
         p1 += w
         seg = np.add.reduceat(p1, starts, axis=1)
         kt = sums.shape[1]
         for c in range(self.c1):
             sums[c] += np.bincount(seg_tex, weights=seg[c], minlength=kt)
-        if keep is not None:
-            return p1[:, keep]
-        return None
 
     # ----------------------------------------------------------------
-    def _chord(self, kind, lo_edge, centre, hi_edge, base):
+    def _chord(self, tb, kind, lo_edge, centre, hi_edge, base):
         """Sums (C + 1, rows) of rows integrated with the interval's ends moving across the row.
 
         lo_edge, centre, hi_edge: the unclipped (x0, x1) at the row's lower
@@ -605,8 +659,9 @@ class _Filter:
         a straight boundary however many columns it crosses; the boundary's
         curvature adds -(2/3) delta F' with delta = (a + b) / 2 - x(centre)
         (the parabola through the three points), F' taken as
-        (F(b) - F(a)) / (b - a). Ends that move less than half a texel use the
-        trapezoid (F(a) + F(b)) / 2 with the same correction, F' = W(b).
+        (F(b) - F(a)) / (b - a). Ends that move less than `_CHORD_MIN` texels
+        use the trapezoid (F(a) + F(b)) / 2 with the same correction, F' = W(b)
+        (G's differences lose ~ eps n P / (b - a) to cancellation).
         """
         n = self.n
         c1 = self.c1
@@ -614,7 +669,7 @@ class _Filter:
         acc = np.zeros((c1, m))
         moving = []
         if kind in (0, 3):  # x1 = n: mean F = P[n]
-            acc += np.take(self.tp, base + n, axis=1, mode="clip")
+            acc += np.take(tb.tp, base + n, axis=1, mode="clip")
             moving.append((0, -1.0))
         elif kind in (1, 4):  # x0 = 0: mean F = 0
             moving.append((1, 1.0))
@@ -625,7 +680,7 @@ class _Filter:
             a = lo_edge[end]
             b = hi_edge[end]
             d = b - a
-            big = np.abs(d) >= 0.5
+            big = np.abs(d) >= _CHORD_MIN
             with np.errstate(divide="ignore", invalid="ignore"):
                 inv = np.divide(sign, d)
             inv[~big] = 0.0
@@ -653,7 +708,7 @@ class _Filter:
                 if s_g > 0:
                     coef[2, 0] -= (2.0 / 3.0) * sign * np.where(big, 0.0, delta)
                 i += base
-                g = np.take(self.tab, i, axis=1, mode="clip").reshape(3, c1, m)
+                g = np.take(tb.tab, i, axis=1, mode="clip").reshape(3, c1, m)
                 g *= coef
                 acc += g[0]
                 acc += g[1]
