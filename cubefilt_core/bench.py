@@ -118,8 +118,8 @@ def time_methods(
 def timing_table(rows: list[dict]) -> str:
     """Markdown table of `time_methods` rows: one line per (size, alpha).
 
-    Columns: seconds per method for the whole cube (6 faces), and each method's
-    time relative to "angular" where that was run.
+    Columns: seconds per method for the whole cube (6 faces), and in brackets
+    each method's speed-up over "angular" (angular's time / its time).
     """
     methods = list(dict.fromkeys(r["method"] for r in rows))
     keys = list(dict.fromkeys((r["size"], r["alpha"]) for r in rows))
@@ -134,7 +134,7 @@ def timing_table(rows: list[dict]) -> str:
             r = by_key[(n, alpha, m)]
             cell = f"{r['seconds']:.2f}"
             if ref is not None and m != "angular":
-                cell += f" ({r['seconds'] / ref['seconds']:.2g}×)"
+                cell += f" ({ref['seconds'] / r['seconds']:.2g}× faster)"
             cells.append(cell)
         line = f"| {n} | {alpha:g} | " + " | ".join(cells)
         if "block" in methods:
@@ -172,7 +172,7 @@ def run_benchmark(
     configs: list[tuple[int, float]],
     *,
     samples: int = 300,
-    subsamples: int = 16,
+    subsamples: int | None = None,
     budget_s: float = 60.0,
     settings: tuple = BENCH_SETTINGS,
     log=print,
@@ -186,8 +186,9 @@ def run_benchmark(
     configs : list of (N, alpha_deg)
     samples : int
         Random texels (fixed seed) the error is measured on.
-    subsamples : int
-        Sub-texels per axis of the reference in texels the cap's edge cuts.
+    subsamples : int, optional
+        Sub-texels per axis of the reference in texels the cap's edge cuts;
+        default 64 for N <= 128, 32 for N <= 512, 16 above.
     budget_s : float
         A per-texel method whose full run is predicted to take longer is timed on
         two samples of texels instead and its full time extrapolated (linear in
@@ -208,8 +209,11 @@ def run_benchmark(
             check = sample_texels(n, samples, seed=1)
             dirs = np.broadcast_to(_face_dirs(n), (6, n, n, 3))[check]
             start = time.perf_counter()
-            reference = continuous_cap_mean(faces, alpha, dirs, subsamples)
-            log(f"{name} N={n} alpha={alpha:g}: reference on {int(check.sum())} texels in {time.perf_counter() - start:.1f} s")
+            # sub-texel centre counting errs ~ (sub-texel / cap radius): finer for small N
+            k = subsamples or (64 if n <= 128 else 32 if n <= 512 else 16)
+            reference = continuous_cap_mean(faces, alpha, dirs, k)
+            log(f"{name} N={n} alpha={alpha:g}: reference ({k}x{k} sub-texels) on {int(check.sum())} texels "
+                f"in {time.perf_counter() - start:.1f} s")
             omega = np.broadcast_to(_omega(n), (6, n, n))[check]
             for label, method, options in settings:
                 extrapolated = False
@@ -271,7 +275,7 @@ def error_table(rows: list[dict]) -> str:
     a sample of texels. The paper's column gives its seconds per face × 6.
     """
     lines = [
-        "| image | N | α | method | seconds | × vs angular | rel. L1 error | paper (6 faces, s) |",
+        "| image | N | α | method | seconds | speed-up vs angular | rel. L1 error | paper (6 faces, s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     angular = {(r["image"], r["size"], r["alpha"]): r["seconds"] for r in rows if r["method"] == "angular"}

@@ -68,7 +68,11 @@ class BlurInfo:
     alpha_deg : float
         Full cone angle in degrees.
     face_size : int
-        Face size N the filter ran at.
+        Face size N of the full-resolution cube (for an equirect: the cube the
+        equirect corresponds to, width / 4 unless given).
+    work_size : int
+        Face size the filter actually ran at (smaller with "auto" when the
+        result cannot show more detail).
     seconds : float
         Wall time of the filter.
     notes : tuple of str
@@ -87,6 +91,7 @@ class BlurInfo:
     method: str
     alpha_deg: float
     face_size: int
+    work_size: int
     seconds: float
     notes: tuple[str, ...] = ()
     stats: dict = dataclasses.field(default_factory=dict)
@@ -123,8 +128,9 @@ def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
     """Texels of a face-size-`size` cube that bilinear upsampling of `where` reads.
 
     Marks the coarse texels containing each masked fine texel's direction
-    offset by up to one coarse texel along both face axes, so the texels a
-    bilinear sample needs are all computed, across seams too.
+    offset by up to two coarse texels along both face axes, so the texels a
+    bilinear sample needs are all computed, across seams too (where the
+    padding it reads is itself interpolated).
     """
     n = where.shape[1]
     from .geometry import FACE_FRAMES, texel_centres
@@ -133,8 +139,11 @@ def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
     c = texel_centres(n)
     mask = np.zeros((6, size, size), dtype=bool)
     step = 2.0 / size
-    for ds in (-step, 0.0, step):
-        for dt in (-step, 0.0, step):
+    # a bilinear sample next to a seam reads padding, itself a bilinear read one
+    # texel further into the neighbour face: two coarse texels either way
+    offsets = tuple(k * step for k in (-2, -1, 0, 1, 2))
+    for ds in offsets:
+        for dt in offsets:
             frames = FACE_FRAMES[f]
             d = frames[:, 0] + (c[i] + ds)[:, None] * frames[:, 1] + (c[j] + dt)[:, None] * frames[:, 2]
             face, s, t = directions_to_face_st(d)
@@ -177,12 +186,12 @@ def _blur_auto(
             out = exact(faces, alpha, where=where, threads=threads, progress=sub)
         measured = relative_l1(out[check], reference, omega)
         finer = refine(plan)
-        if measured <= tolerance or finer is None:
+        if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
             break
         notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer
         done += 0.9 * share
-    if measured > tolerance:
+    if not measured <= tolerance:
         notes.append(
             f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at full resolution "
             f"(the check compares with exact at N = {n} on {int(check.sum())} texels)."
@@ -287,7 +296,8 @@ def blur_cube(
         result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
         out = result.astype(faces.dtype)
     report(progress, 1.0)
-    info = BlurInfo(ran, alpha, n, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked)
+    work = plan.work_size if plan is not None else n
+    info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked)
     return (out, info) if return_info else out
 
 
@@ -394,7 +404,7 @@ def _blur_equirect_auto(
     height, width = img.shape[:2]
     plan = plan_blur(n, alpha, tolerance)
     if plan.method == "copy":
-        info = BlurInfo("copy", alpha, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan)
+        info = BlurInfo("copy", alpha, n, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan)
         return (img.copy(), info) if return_info else img.copy()
     # self-check: the continuous cap mean of the source itself at random pixels
     rng = np.random.default_rng(0)
@@ -418,12 +428,12 @@ def _blur_equirect_auto(
             # small alpha: the cube at W / 4 texels resamples the source too coarsely
             finer = dataclasses.replace(plan, work_size=2 * plan.work_size, output_size=2 * plan.work_size,
                                         reason=f"refined to N = {2 * plan.work_size}, beyond width / 4, for the tolerance.")
-        if measured <= tolerance or finer is None:
+        if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
             break
         notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer
-    if measured > tolerance:
+    if not measured <= tolerance:
         notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at N = {plan.work_size}.")
     report(progress, 1.0)
-    info = BlurInfo("exact", alpha, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured, count)
+    info = BlurInfo("exact", alpha, n, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured, count)
     return (out, info) if return_info else out

@@ -72,7 +72,9 @@ def _cmd_blur(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(
             f"{args.output}: alpha {info.alpha_deg:g} deg, method {info.method}, "
-            f"face size {info.face_size}, {info.seconds:.2f} s"
+            f"face size {info.face_size}"
+            + (f" (computed at {info.work_size})" if info.work_size != info.face_size else "")
+            + f", {info.seconds:.2f} s"
         )
         if info.plan is not None and info.method != "copy":
             print(f"plan: {info.plan.reason}")
@@ -186,7 +188,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     samples = 100 if args.quick else 300
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = run_benchmark(images, configs, samples=samples, subsamples=8 if args.quick else 16,
+    rows = run_benchmark(images, configs, samples=samples, subsamples=None,
                          budget_s=10.0 if args.quick else args.budget,
                          log=(lambda line: None) if args.quiet else (lambda line: print(line, flush=True)))
     text = (
@@ -287,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (CubefiltError, ValueError, TypeError, OSError) as error:
+    except (CubefiltError, ValueError, TypeError, OSError, MemoryError) as error:
         if args.debug:
             raise
         message = str(error).splitlines()[0] if str(error) else type(error).__name__

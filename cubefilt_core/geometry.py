@@ -45,6 +45,7 @@ __all__ = [
     "directions_to_face_st",
     "texel_solid_angles",
     "cube_pixel_angle",
+    "smallest_texel_angle",
     "equirect_directions",
     "equirect_uv_to_directions",
     "directions_to_equirect_uv",
@@ -189,6 +190,35 @@ def texel_solid_angles(n: int) -> np.ndarray:
 def cube_pixel_angle(n: int) -> float:
     """Angular size (radians) of a texel at a face centre: 2 atan(1/n)."""
     return 2.0 * float(np.arctan(1.0 / n))
+
+
+def smallest_texel_angle(n: int) -> float:
+    """Twice the least angle from any texel's centre direction to its texel's edge (radians).
+
+    A cap of this diameter centred on any texel centre lies within that
+    texel. A texel edge lies on the great circle through its end points; the
+    centre's angle to it is ``asin(|c . m|)`` with m that circle's unit normal
+    (a lower bound on the angle to the edge segment). About ``sqrt(2) / 3`` of
+    `cube_pixel_angle` for large n (the corner texels).
+    """
+    c = texel_centres(n)
+    e = texel_edges(n)
+    t, s = np.meshgrid(c, c, indexing="ij")
+    centre = np.stack([np.ones_like(s), s, t], axis=-1)
+    centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
+    lo_s, hi_s = e[:-1][None, :], e[1:][None, :]
+    lo_t, hi_t = e[:-1][:, None], e[1:][:, None]
+    corners = {
+        (k, m): np.stack(np.broadcast_arrays(1.0, sv, tv), axis=-1)
+        for k, sv in (("lo", lo_s), ("hi", hi_s))
+        for m, tv in (("lo", lo_t), ("hi", hi_t))
+    }
+    least = np.full(s.shape, np.inf)
+    for a, b in ((("lo", "lo"), ("hi", "lo")), (("hi", "lo"), ("hi", "hi")), (("hi", "hi"), ("lo", "hi")), (("lo", "hi"), ("lo", "lo"))):
+        normal = np.cross(corners[a], corners[b])
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        least = np.minimum(least, np.arcsin(np.abs((centre * normal).sum(axis=-1))))
+    return 2.0 * float(least.min())
 
 
 def equirect_uv_to_directions(u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ import dataclasses
 import math
 
 from . import _validate
-from .geometry import cube_pixel_angle
+from .geometry import smallest_texel_angle
 
 __all__ = ["DEFAULT_TOLERANCE", "Plan", "plan_blur", "refine", "texels_per_radius"]
 
@@ -72,8 +72,9 @@ def texels_per_radius(tolerance: float) -> float:
         city          0.041   0.018   0.0063  0.0034
         interior      0.075   0.034   0.012   0.0059
 
-    The error falls like r^-1.3 to r^-1.5 and depends on the sky: 12 texels
-    meet 0.5 % for most skies, and the self-check refines for the rest.
+    The error falls like r^-1.3 to r^-1.5 and depends on the sky: about 12
+    texels meet 0.5 % for half the measured skies; the self-check refines for
+    the rest.
     """
     return 12.0 * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / 1.3)
 
@@ -106,9 +107,10 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     n = _validate.check_size("face_size", face_size)
     alpha = _validate.check_alpha(alpha_deg)
     tol = _check_tolerance(tolerance)
-    texel_deg = math.degrees(cube_pixel_angle(n))
-    if alpha < texel_deg:
-        return Plan("copy", n, n, tol, f"alpha = {alpha:g} deg is below one texel ({texel_deg:.3g} deg at N = {n}): nothing to blur.")
+    texel_deg = math.degrees(smallest_texel_angle(n))
+    if alpha <= texel_deg:
+        return Plan("copy", n, n, tol, f"alpha = {alpha:g} deg is within the smallest texel ({texel_deg:.3g} deg at N = {n}): "
+                    "every cap lies inside its own texel, so the blur is the input.")
     theta = math.radians(min(alpha, 179.0)) / 2.0
     need = texels_per_radius(tol)
     work = n

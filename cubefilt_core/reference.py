@@ -19,7 +19,7 @@ import numpy as np
 
 from .filters._block import block_max_cosine
 from .filters._cap import cap_texel_ranges
-from .geometry import _area_integral, face_st_to_directions, texel_edges, texel_solid_angles
+from .geometry import _area_integral, directions_to_face_st, face_st_to_directions, texel_edges, texel_solid_angles
 
 __all__ = ["continuous_cap_mean"]
 
@@ -81,7 +81,13 @@ def continuous_cap_mean(
                 covered = (sub_omega * inside).sum(axis=(1, 2))
                 num += (covered[:, None] * data[g, rows[cut], cols[cut]]).sum(axis=0)
                 den += covered.sum()
-        out[m] = num / den
+        if den > 0:
+            out[m] = num / den
+        else:  # a cap smaller than a sub-texel: the limit is the texel holding t
+            face, s, v = directions_to_face_st(t)
+            i = min(int((s + 1.0) * 0.5 * n), n - 1)
+            j = min(int((v + 1.0) * 0.5 * n), n - 1)
+            out[m] = data[int(face), j, i]
     return out
 
 
@@ -154,5 +160,9 @@ def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsa
             covered = ((d @ t >= cos_theta) * sub_omega[:, :, None]).sum(axis=(1, 2))
             num += (covered[:, None] * img[row, cc].astype(np.float64)).sum(axis=0)
             den += covered.sum()
-        out[m] = num / den
+        if den > 0:
+            out[m] = num / den
+        else:  # a cap smaller than a sub-pixel: the limit is the pixel holding t
+            u0, v0 = directions_to_equirect_uv(t)
+            out[m] = img[min(int((1.0 - v0) * height), height - 1), min(int(u0 * width), width - 1)]
     return out

@@ -373,7 +373,7 @@ def downsample_equirect(img: np.ndarray) -> np.ndarray:
         raise _validate.InvalidCubeError(f"img must have an even height to halve; got {height}.")
     lat_edges = np.pi / 2 - np.pi * np.arange(height + 1, dtype=np.float64) / height
     w = (np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:])).astype(np.float32 if img.dtype != np.float64 else np.float64)
-    pairs = img.reshape(height // 2, 2, width // 2, 2, -1)
+    pairs = img.astype(w.dtype, copy=False).reshape(height // 2, 2, width // 2, 2, -1)  # float16 would overflow
     num = (pairs[:, 0].sum(axis=2) * w[0::2, None, None] + pairs[:, 1].sum(axis=2) * w[1::2, None, None])
     den = 2.0 * (w[0::2] + w[1::2])
     return (num / den[:, None, None]).astype(img.dtype)

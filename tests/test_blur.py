@@ -104,12 +104,56 @@ def test_blur_cube_progress_reaches_one_and_cancel_stops(method):
     np.testing.assert_array_equal(faces, before)
 
 
-def test_blur_cube_auto_skips_alpha_below_a_texel():
+def test_blur_cube_auto_skips_alpha_within_the_smallest_texel():
+    from cubefilt_core.geometry import smallest_texel_angle
+
     faces = random_cube(n=16)
-    out, info = cf.blur_cube(faces, 1.0, "auto", return_info=True)  # a texel is ~7.2 deg at N = 16
-    assert info.method == "copy" and "below one texel" in info.notes[0]
+    alpha = 0.99 * math.degrees(smallest_texel_angle(16))
+    out, info = cf.blur_cube(faces, alpha, "auto", return_info=True)
+    assert info.method == "copy" and "within the smallest texel" in info.notes[0]
     np.testing.assert_array_equal(out, faces)
     assert out is not faces
+    # the skip is right: every such cap lies inside its own texel, so the
+    # continuous cap mean (brute force) is the texel's own value
+    from cubefilt_core.reference import continuous_cap_mean
+
+    dirs = cf.face_directions(16).reshape(-1, 3)[::7]
+    np.testing.assert_allclose(continuous_cap_mean(faces, alpha, dirs, 16), faces.reshape(-1, 3)[::7], rtol=1e-12)
+    # and just above it, auto does blur
+    assert cf.blur_cube(faces, 1.2 * alpha, "auto", return_info=True)[1].method == "exact"
+
+
+def circle_stays_in_texel(n: int, radius: float) -> bool:
+    """Brute force: do circles of this angular radius around every texel centre stay in the texel?"""
+    dirs = cf.face_directions(n).reshape(-1, 3)
+    helper = np.where(np.abs(dirs[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+    u = np.cross(dirs, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(dirs, u)
+    phi = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    ring = (math.cos(radius) * dirs[:, None] + math.sin(radius)
+            * (np.cos(phi)[None, :, None] * u[:, None] + np.sin(phi)[None, :, None] * w[:, None]))
+    face, s, t = cf.directions_to_face_st(ring)
+    col = np.floor((s + 1) * n / 2).clip(0, n - 1)
+    row = np.floor((t + 1) * n / 2).clip(0, n - 1)
+    index = (face * n + row) * n + col
+    return bool((index == np.arange(6 * n * n)[:, None]).all())
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 16])
+def test_smallest_texel_angle_is_the_largest_cap_inside_every_texel(n):
+    from cubefilt_core.geometry import smallest_texel_angle
+
+    half = smallest_texel_angle(n) / 2
+    assert circle_stays_in_texel(n, 0.999 * half)
+    assert not circle_stays_in_texel(n, 1.02 * half)
+
+
+def test_block_levels_invalid():
+    with pytest.raises(ValueError, match=r"0 <= lower <= upper <= 3 .*; got lower=-1"):
+        cf.blur_cube(random_cube(), 30.0, "block", lower=-1)
+    with pytest.raises(ValueError, match=r"got lower=2, upper=9"):
+        cf.blur_cube(random_cube(), 30.0, "block", lower=2, upper=9)
 
 
 def test_block_stats_report_h1_share():

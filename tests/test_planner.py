@@ -12,8 +12,12 @@ from cubefilt_core.reference import continuous_cap_mean, equirect_cap_mean
 
 
 def test_plan_blur_copies_below_one_texel():
-    plan = plan_blur(64, 1.0)  # one texel at N = 64 is 1.79 deg
-    assert plan.method == "copy" and "below one texel" in plan.reason
+    from cubefilt_core.geometry import smallest_texel_angle
+
+    smallest = math.degrees(smallest_texel_angle(64))
+    plan = plan_blur(64, 0.99 * smallest)
+    assert plan.method == "copy" and "within the smallest texel" in plan.reason
+    assert plan_blur(64, 1.01 * smallest).method == "exact"
 
 
 def test_plan_blur_works_below_full_resolution_for_wide_cones():

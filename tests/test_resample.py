@@ -173,3 +173,12 @@ def test_upsample_equirect_matches_smooth_field():
     # rows beyond the first/last source pixel centre (2 at each pole) are clamped
     np.testing.assert_allclose(big[2:-2], exact[2:-2], atol=1e-3)
     np.testing.assert_allclose(big, exact, atol=0.02)
+
+
+def test_downsample_equirect_float16_sun_does_not_overflow():
+    from cubefilt_core.resample import downsample_equirect
+
+    img = np.full((8, 16, 3), 0.01, np.float16)
+    img[3, 5] = 40000.0  # a sum of two such pixels overflows float16
+    half = downsample_equirect(img)
+    assert half.dtype == np.float16 and np.isfinite(half).all()

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from ..errors import InvalidCubeError
 from ..geometry import FACE_FRAMES, face_directions, texel_solid_angles
 from ..progress import ProgressCallback, report
 from ._cap import INCLUSION_TOLERANCE, cap_texel_ranges
@@ -167,8 +168,14 @@ def block_filter(
     theta = math.radians(alpha_deg) / 2.0
     cos_theta = math.cos(theta) - INCLUSION_TOLERANCE  # closed cone, see _cap
     d_lower, d_upper = default_levels(n, alpha_deg)
+    top_level = max(0, math.ceil(math.log2(n)))
     lower = d_lower if lower is None else int(lower)
-    upper = max(lower, d_upper if upper is None else int(upper))
+    upper = max(lower, d_upper) if upper is None else int(upper)
+    if not 0 <= lower <= upper <= top_level:
+        raise InvalidCubeError(
+            f"block levels must satisfy 0 <= lower <= upper <= {top_level} (ceil(log2 N) for N = {n}); "
+            f"got lower={lower}, upper={upper}."
+        )
     dirs = face_directions(n)
     omega = texel_solid_angles(n)
     weighted = faces * omega[None, :, :, None]

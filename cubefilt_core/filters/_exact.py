@@ -1,6 +1,111 @@
-"""The "exact" cap filter: continuous coverage, O(rows) per output texel.
+"""The "exact" cap filter: continuous coverage in O(lines) per output texel.
 
-Placeholder docstring, replaced below once measured.
+B(t) = (1/|cap|) int_cap L (SPEC.md) over the piecewise-constant input texels,
+each texel's weight ``w = Omega L`` spread evenly over its (s, t) extent
+(partial coverage along a line is exact for that model; the model differs
+from the true partial solid angle at first order in the texel size: at N = 32
+the two references differ by ~3e-4 relative L1 on the studio HDRIs, at
+N = 1 .. 3 by up to 14 %).
+
+Method
+------
+For an output direction t and a face with frame (n, a, b) (`FACE_FRAMES`),
+the cap ``t.w >= cos(theta)`` meets the face plane ``P = n + s a + v b`` in
+``t.P >= cos(theta) |P|, t.P > 0``: for the line at v, with ``k = t.n + v t.b``,
+``A s^2 + 2 B s + C >= 0`` with ``A = (t.a)^2 - cos^2``, ``B = k t.a``,
+``C = k^2 - cos^2 (1 + v^2)`` and ``B^2 - A C = cos^2 (k^2 + A (1 + v^2))``,
+solved with the stable formula (q = -(B + sign(B) sqrt(disc)), roots q/A and
+C/q). The interval is a ray towards +s or -s (A > 0; A == 0, a cone edge
+parallel to the lines, is the limit and also needs k > 0), or bounded (A < 0;
+empty if the discriminant is negative or k <= 0, the other nappe); alpha = 180
+is the half-space k + s t.a >= 0. The lines' range is exact (`_axis_extent`:
+the planes through the origin containing a line that touch the cone), so only
+the faces and lines the cap reaches are visited; each (texel, face) footprint
+is scanned along rows or along columns, whichever crosses fewer lines (-23 %
+lines at alpha = 24; the columns use transposed tables).
+
+Each line's sum is ``F(x1) - F(x0)`` with F the line's float64 prefix sum of
+(w, Omega) interpolated at the fractional texel coordinate x = (s + 1) N / 2,
+computed as ``(P[i1] - P[i0 + 1]) + W[i1] f1 + W[i0] (1 - f0)`` (or
+``W (f1 - f0)`` within one texel): every term is >= 0 for non-negative input,
+and a far-field texel next to a 1e5 sun on a 1e-3 sky comes out at 1e-3 to
+1.4e-7 (the cancellation is bounded by the line's own sum). The result is
+normalised by the Omega actually summed: a constant input gives the constant
+to rounding (1e-16).
+
+Across the lines (v) the integral is a quadrature:
+
+- lines wholly inside the range: the midpoint rule, plus the curvature term
+  ``F'(x) x'' / 24`` (x'' from the neighbouring lines);
+- partial lines at the range's ends, where the boundary is tangent to the
+  lines and the interval's length goes like sqrt: Gauss-Jacobi nodes for the
+  weight sqrt(y - y_t) (Gauss-Chebyshev U when both ends are tangent), at
+  least `subrows` of them and one per `_END_SWEEP` = 2 columns the boundary
+  moves (from its radius of curvature rho at the tangent, sqrt(2 rho dy));
+- adaptive refinement, after the first pass, with a bound on the midpoint
+  rule's error from the jumps of W over the columns an interval end sweeps
+  within the line (a prefix table of |W[c+1] - W[c]|): lines sweeping more
+  than `_STEEP` = 0.5 column whose bound exceeds `_CHORD_TOL` = 1e-3 of the
+  texel's value are redone with the chord rule (the interval at the line's
+  edges; the mean of F along a straight end is (G(b) - G(a)) / (b - a), G the
+  second-order prefix sum, exact however many columns it crosses, plus a
+  parabola correction, in `_CHORDS` = 2 slices); partial lines likewise with
+  a fine substituted midpoint rule (a sample every 1/16 column of sweep).
+  For natural HDRIs this touches few lines (0.08 per texel at N = 512 on
+  sunrise.exr) but fixes the bright, small texels (suns) that the cap's edge
+  cuts where it is nearly parallel to the lines: there plain point sampling
+  in v is as bad as texel-centre inclusion.
+
+Output texels are processed in square tiles of a face (fixed by N, alpha and
+`subrows`, never by the thread count; each tile's texels are summed in a
+fixed order), vectorised over (texel, face, line) with NumPy, the tiles in a
+``ThreadPoolExecutor``: the result is bit-identical for any thread count and
+with or without ``where``.
+
+Measured accuracy and cost
+--------------------------
+Relative L1 error (solid-angle weighted, SPEC.md) against the continuous
+integral (brute force, 32 x 32 sub-texels at the cap's edge), mean / worst
+of the eight studio HDRIs of Blender (equirect -> cube N = 64 by 4 x 4
+nearest-neighbour samples, 100 random texels each); the worst abs error on
+the zonal closed form (P_l, l in {1, 4, 8}, alpha in {10, 40}, N = 64); and
+the CPU time for sunrise.exr at N = 256, alpha = 24, one thread (seconds; the
+machine was shared, +-10 %):
+
+================================  ===============  ===============  ===============  ========  =====
+variant                           alpha = 10       alpha = 24       alpha = 40       Legendre  N=256
+================================  ===============  ===============  ===============  ========  =====
+angular filter (centre inclusion) 2.8e-2 / 7.6e-2  1.5e-2 / 4.3e-2  1.2e-2 / 4.5e-2
+midpoint, subrows 1 at the ends   9.8e-3 / 5.7e-2  1.6e-3 / 4.8e-3  4.7e-3 / 1.9e-2  2.3e-3    2.5
+midpoint, subrows 2 at the ends   8.1e-3 / 5.6e-2  1.2e-3 / 3.7e-3  4.5e-3 / 1.9e-2  2.3e-3    2.7
+midpoint, subrows 4 at the ends   8.2e-3 / 5.6e-2  1.1e-3 / 3.4e-3  4.4e-3 / 1.9e-2  2.3e-3    2.9
+midpoint, subrows 8 at the ends   8.2e-3 / 5.6e-2  1.1e-3 / 3.3e-3  4.4e-3 / 1.9e-2  2.3e-3    3.1
+midpoint, subrows 2 everywhere    1.3e-3 / 4.4e-3  5.2e-4 / 1.9e-3  5.8e-4 / 1.4e-3  2.1e-3    5.0
+midpoint, subrows 4 everywhere    6.2e-4 / 2.7e-3  3.2e-4 / 1.2e-3  3.4e-4 / 1.0e-3  2.1e-3    9.2
+midpoint, subrows 8 everywhere    4.7e-4 / 2.3e-3  2.5e-4 / 8.7e-4  2.0e-4 / 4.7e-4  2.1e-3    23.5
+adaptive, subrows 1               5.1e-4 / 1.8e-3  4.1e-4 / 1.3e-3  3.3e-4 / 7.4e-4  2.1e-3    4.9
+adaptive, subrows 2 (default)     5.1e-4 / 1.8e-3  4.1e-4 / 1.3e-3  3.3e-4 / 7.4e-4  2.1e-3    5.3
+================================  ===============  ===============  ===============  ========  =====
+
+("midpoint": one sample per line at its centre, `subrows` in the partial
+lines at the ends or in every line, no refinement.) Sub-rows only at the ends
+do not help: the error comes from bright texels that the edge cuts in lines
+where it is nearly parallel to them, anywhere along the footprint. The
+adaptive scheme matches "subrows 4 everywhere" at ~0.55 of its cost and is 35
+to 55 times better than the angular filter (worst image: 34 to 61 times);
+`subrows` (the least number of samples in a partial line) hardly matters
+with it, 2 is kept for the degenerate tangents (A == 0) that have no radius
+of curvature.
+
+Speed (sunrise.exr; wall seconds on this 2-core machine, shared with other
+work, so the 2-thread figures vary with the load): see the summary in the
+report of the session that wrote this module; at N = 512, alpha = 24 one
+thread takes 28 to 33 s and two threads 21 to 27 s when the second core is
+free (cmft, the C++ reference, 82 s). Per output texel at N = 512 (single
+thread, ~176 lines and samples per texel, ~110 ns each): solving the
+quadratics 2.5 us, gathering and summing the prefix tables 8.3 us, the
+refinement's bookkeeping (sweeps, curvature, error bounds) 4.5 us, chord
+rule 0.7 us, per-tile geometry and line generation ~4 us.
 """
 
 from __future__ import annotations
@@ -17,14 +122,15 @@ from ..progress import ProgressCallback, report
 
 __all__ = ["exact_filter", "DEFAULT_SUBROWS"]
 
-#: Samples per end row (the first and last texel row of the cap's footprint on
-#: each face); interior rows take one sample at the row centre.
+#: Least number of samples in a partial line at an end of a cap's footprint on
+#: a face (the lines wholly inside take one, at the centre).
 DEFAULT_SUBROWS = 2
 
-#: Target number of (output texel, row sample) pairs per chunk: large enough to
-#: amortise NumPy's per-call overhead, small enough to stay in cache-sized
-#: temporaries (about 300 bytes live per pair, so ~40 MB per chunk).
-_CHUNK_ELEMENTS = 1 << 18
+#: Target number of (output texel, line sample) pairs per tile: large enough
+#: to amortise NumPy's per-call overhead (~0.4 ms per tile), small enough that
+#: a tile's reads of the tables stay in cache (1 << 16: 16 x 16 texels at
+#: N = 512, alpha = 24; 1 << 17 and 1 << 18 measured 3 % and 18 % slower).
+_CHUNK_ELEMENTS = 1 << 16
 
 #: End rows take enough samples that the boundary moves at most this many
 #: columns between samples (at least `subrows`).
@@ -40,8 +146,13 @@ _CHORD_TOL = 1e-3
 
 #: Slices per row in the chord rule, and the least move of an interval end
 #: (texels) integrated by G's difference quotient.
-_CHORDS = 1
+_CHORDS = 2
 _CHORD_MIN = 1.0 / 64.0
+
+#: Partial lines redone with the fine rule get samples every this many
+#: columns the boundary moves, at most `_END_MAX`.
+_END_FINE = 1.0 / 16.0
+_END_MAX = 256
 
 #: Most samples per row (steep rows near a tangent, or the end rows).
 _MAX_SAMPLES = 32
@@ -143,6 +254,14 @@ def _axis_extent(dn: np.ndarray, p: np.ndarray, s2: float) -> tuple[np.ndarray, 
     vlo[whole] = -np.inf
     vhi[whole] = np.inf
     return vlo, vhi
+
+
+def _tangent_sweep(rho: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Columns an interval end moves across the line whose centre is `dist`
+    lines from a tangent of radius of curvature rho (texels): the end is at
+    sqrt(2 rho d) from the tangent point at distance d."""
+    d = np.maximum(dist, 0.0)
+    return np.sqrt(2.0 * rho) * (np.sqrt(d + 0.5) - np.sqrt(np.maximum(d - 0.5, 0.0)))
 
 
 # --------------------------------------------------------------------------
@@ -272,11 +391,20 @@ class _Filter:
             # Steep rows whose midpoint-rule error bound exceeds `tol` of the
             # texel's (midpoint) value are redone with the chord rule.
             total = sums[: self.nch].sum(axis=0)
-            for tb, kind, est, tex_r, grp, jrel, rbase, par, jlo_g in cands:
-                redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
-                if redo.size == 0:
-                    continue
-                rows = self._redo_rows(tb, kind, grp[redo], jrel[redo], rbase[redo], par, jlo_g)
+            for cand in cands:
+                if cand[1] == "ends":
+                    tb, _, kind, est, tex_r, segs, par = cand
+                    redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
+                    if redo.size == 0:
+                        continue
+                    rows = self._redo_ends(tb, kind, segs, redo, par)
+                else:
+                    tb, kind, est, tex_r, grp, jrel, rbase, cs, par, jlo_g = cand
+                    redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
+                    if redo.size == 0:
+                        continue
+                    cr = tuple(None if c is None else c[redo] for c in cs)
+                    rows = self._redo_rows(tb, kind, grp[redo], jrel[redo], rbase[redo], cr, par, jlo_g)
                 t_r = tex_r[redo]
                 for c in range(self.c1):
                     sums[c] += np.bincount(t_r, weights=rows[c], minlength=kt)
@@ -323,10 +451,12 @@ class _Filter:
                 if self.hemisphere:
                     ok[:] = False
                 tangent = ok & (np.abs(s_t) < 1.0)  # the tangent point lies on the face
-                ends.append((np.where(ok, rho, 0.0), tangent))
+                x_t = np.where(ok, (s_t + 1.0) * half, 0.0)
+                ends.append((np.where(ok, rho, 0.0), tangent, x_t))
         groups = {
             "jlo": jlo, "jhi": jhi, "yl": yl, "yh": yh,
-            "rho_lo": ends[0][0], "tan_lo": ends[0][1], "rho_hi": ends[1][0], "tan_hi": ends[1][1],
+            "rho_lo": ends[0][0], "tan_lo": ends[0][1], "xt_lo": ends[0][2],
+            "rho_hi": ends[1][0], "tan_hi": ends[1][1], "xt_hi": ends[1][2],
         }
 
         # Group kinds: the row interval is a ray towards +s (0), towards -s (1),
@@ -350,23 +480,38 @@ class _Filter:
             par = (dn[gs], da[gs], db[gs], a_coef[gs], base[gs])
             tex_g = tex[gs]
             sub = {key: val[gs] for key, val in groups.items()}
-            for cnt, jrel, v, wt in self._elements(sub):
-                e_par = [np.repeat(p, cnt) for p in par]
+            for cnt, loc, jrel, v, wt, segs in self._elements(sub):
+                if loc is None:
+                    e_par = [np.repeat(p, cnt) for p in par]
+                else:
+                    e_par = [np.take(p, loc) for p in par]
                 e_base = e_par[4]
                 e_base += jrel * (n + 1)
                 nz = cnt > 0
                 starts = np.cumsum(cnt) - cnt
-                if wt is None and self.steep is not None:
-                    cand = self._plain_rows(tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, sub["jlo"], sums)
+                if segs is None and wt is None and self.steep is not None:
+                    cand = self._plain_rows(tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, sub, sums)
                     if cand is not None:
                         cands.append((tb,) + cand)
                     continue
                 x0, x1 = self._interval(kind, v, *e_par[:4])
                 # Elements come grouped by (texel, face), in texel order.
                 self._accumulate(tb, x0, x1, e_base, wt, starts[nz], tex_g[nz], sums)
+                if segs is not None and self.steep is not None:
+                    # Error bound of the partial lines' point samples: the ends
+                    # move sweep / ss columns per sample across the jumps of W
+                    # over the columns the boundary crosses near the tangent.
+                    xt = segs["xt"]
+                    reach = segs["sweep"] + 1.0
+                    b_ = np.take(par[4], segs["loc"]) + segs["jrel"] * (n + 1)
+                    ca = np.clip(xt - reach, 0.0, n - 1).astype(np.int64) + b_
+                    cb = np.clip(xt + reach, 0.0, n - 1).astype(np.int64) + b_ + 1
+                    est = np.take(tb.tu, cb, mode="clip") - np.take(tb.tu, ca, mode="clip")
+                    est *= segs["len"] * segs["sweep"] / (4.0 * segs["ss"])
+                    cands.append((tb, "ends", kind, est, tex_g[segs["loc"]], segs, par))
 
     # ----------------------------------------------------------------
-    def _plain_rows(self, tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, jlo_g, sums):
+    def _plain_rows(self, tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, gr, sums):
         """Interior rows at the centre; returns the steep rows to check, or None.
 
         A row is steep where its interval's ends move by more than `steep`
@@ -382,37 +527,63 @@ class _Filter:
         m = x0.size
         nz = cnt > 0
         first = starts[nz]
-        ends = (x0, x1) if kind == 2 else ((x0,) if kind in (0, 3) else (x1,))
+        last = first + cnt[nz] - 1
+        moving = (0, 1) if kind == 2 else ((0,) if kind in (0, 3) else (1,))
+        xs = (x0, x1)
         sweep = np.zeros(m)
+        # The boundary's curvature within a line: the midpoint rule misses
+        # F' x'' / 24 (x'' from the neighbouring lines, 0 at a group's ends).
+        curv = [None, None]
         if m > 2:
             inner = sweep[1:-1]
-            for x in ends:
+            for end in moving:
+                x = xs[end]
                 dx = np.subtract(x[2:], x[:-2])
+                dd = np.zeros(m)
+                np.subtract(x[2:], x[1:-1], out=dd[1:-1])
+                dd[1:-1] -= x[1:-1]
+                dd[1:-1] += x[:-2]
+                dd *= 1.0 / 24.0
+                dd[first] = 0.0
+                dd[last] = 0.0
+                curv[end] = dd
                 np.abs(dx, out=dx)
                 np.maximum(inner, dx, out=inner)
             inner *= 0.5
         # one-sided at each group's first and last row
-        last = first + cnt[nz] - 1
         one = first < last
         fo = first[one]
         lo_ = last[one]
         sf = np.zeros(fo.size)
         sl = np.zeros(fo.size)
-        for x in ends:
+        for end in moving:
+            x = xs[end]
             np.maximum(sf, np.abs(x[fo + 1] - x[fo]), out=sf)
             np.maximum(sl, np.abs(x[lo_] - x[lo_ - 1]), out=sl)
-        sweep[first[~one]] = 0.0
-        sweep[fo] = sf
-        sweep[lo_] = sl
+        # Next to a tangent end the sweep changes fastest (x ~ sqrt(2 rho d) at
+        # distance d from the tangent): take at least the model's value there,
+        # and only it for a group's single whole line.
+        gz = np.flatnonzero(nz)
+        yl = gr["yl"][gz]
+        yh = gr["yh"][gz]
+        y_first = gr["jlo"][gz] + jrel[first] + 0.5
+        y_last = gr["jlo"][gz] + jrel[last] + 0.5
+        m_first = np.maximum(_tangent_sweep(gr["rho_lo"][gz], y_first - yl),
+                             _tangent_sweep(gr["rho_hi"][gz], yh - y_first))
+        m_last = np.maximum(_tangent_sweep(gr["rho_lo"][gz], y_last - yl),
+                            _tangent_sweep(gr["rho_hi"][gz], yh - y_last))
+        sweep[first[~one]] = m_first[~one]
+        sweep[fo] = np.maximum(sf, m_first[one])
+        sweep[lo_] = np.maximum(sl, m_last[one])
         steep = np.flatnonzero(sweep > self.steep)
         if steep.size == 0:
-            self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums)
+            self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums, curv)
             return None
         hw = 0.5 * sweep[steep]
         est = np.zeros(steep.size)
         b_ = e_base[steep]
-        for x in ends:
-            xm = x[steep]
+        for end in moving:
+            xm = xs[end][steep]
             ca = np.maximum(xm - hw, 0.0).astype(np.int64)
             cb = np.minimum(np.minimum(xm + hw, n).astype(np.int64), self.n - 1)
             ca += b_
@@ -421,12 +592,13 @@ class _Filter:
             jumps -= np.take(tb.tu, ca, mode="clip")
             est += jumps
         est *= 0.5 * hw
-        self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums)
+        cs = tuple(None if c is None else c[steep] for c in curv)
+        self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums, curv)
         grp = np.flatnonzero(nz)[np.searchsorted(first, steep, side="right") - 1]
-        return kind, est, tex_g[grp], grp, jrel[steep], b_, par, jlo_g
+        return kind, est, tex_g[grp], grp, jrel[steep], b_, cs, par, gr["jlo"]
 
     # ----------------------------------------------------------------
-    def _redo_rows(self, tb, kind, grp, jrel, base, par, jlo_g):
+    def _redo_rows(self, tb, kind, grp, jrel, base, curv, par, jlo_g):
         """Chord-rule sums minus midpoint-rule sums, (C + 1, rows), of the given rows.
 
         The row is split into `_CHORDS` slices across, each integrated by
@@ -446,7 +618,7 @@ class _Filter:
         rows *= 1.0 / _CHORDS
         m = base.size
         store = np.zeros((self.c1, m))
-        self._accumulate(tb, mid[0], mid[1], base, None, np.arange(m), np.arange(m), store)
+        self._accumulate(tb, mid[0], mid[1], base, None, np.arange(m), np.arange(m), store, curv)
         rows -= store
         return rows
 
@@ -454,83 +626,143 @@ class _Filter:
     def _elements(self, gr):
         """Line samples of a set of groups.
 
-        Yields (count per group, line - jlo, v, weight or None) for two lists,
-        each in group order: the interior lines (one sample at the centre, or
-        `si` at sub-line centres) and the two end segments [yl, jlo + 1] and
-        [jhi, yh] (quadrature nodes from `rules`: at least `se`, and enough
-        that near a tangent the boundary moves at most `tau` texels between
-        samples).
+        Yields (count per group, group per sample or None, line - jlo, v,
+        weight or None, segments or None) for two lists, each in group order: the lines that lie wholly in
+        the range [yl, yh] (one sample at the centre, or `si` at sub-line
+        centres) and the partial lines at the range's ends, [yl, ceil(yl)] and
+        [floor(yh), yh] (or [yl, yh] within one line), where the cap's
+        boundary is tangent to the lines; those get quadrature nodes from
+        `rules`, at least `se` and enough that near the tangent the boundary
+        moves at most `tau` texels between samples. `segments` describes the
+        partial lines (for `_redo_ends`).
         """
         n = self.n
         si = self.si
-        tau = self.tau
-        smax = self.smax
         jlo = gr["jlo"]
-        jhi = gr["jhi"]
         yl = gr["yl"]
         yh = gr["yh"]
         ng = jlo.size
         scale = 2.0 / n
-        # -- interior lines
-        cnt = np.maximum(jhi - jlo - 1, 0) * si
+        jf = np.ceil(yl).astype(np.int64)  # first whole line
+        jl = np.floor(yh).astype(np.int64)  # one past the last whole line
+        # -- whole lines
+        cnt = np.maximum(jl - jf, 0) * si
         tot = int(cnt.sum())
         if tot:
+            # np.take rather than np.repeat for the per-line values: it
+            # releases the GIL (numpy 1.26's repeat does not).
+            loc = np.repeat(np.arange(ng), cnt)
             start = np.cumsum(cnt) - cnt
             m = np.arange(tot, dtype=np.int64)
-            m -= np.repeat(start, cnt)
+            m -= np.take(start, loc)
+            first = jf - jlo
             if si == 1:
                 jrel = m
-                jrel += 1
-                v = np.repeat(jlo.astype(np.float64) + 0.5, cnt)
+                jrel += np.take(first, loc)
+                v = np.take(jlo.astype(np.float64) + 0.5, loc)
                 v += jrel
                 v *= scale
                 v -= 1.0
-                yield cnt, jrel, v, None
+                yield cnt, loc, jrel, v, None, None
             else:
                 jrel = m // si
                 v = (m - jrel * si + 0.5) / si
-                jrel += 1
+                jrel += np.take(first, loc)
                 v += jrel
-                v += np.repeat(jlo.astype(np.float64), cnt)
+                v += np.take(jlo.astype(np.float64), loc)
                 v *= scale
                 v -= 1.0
-                yield cnt, jrel, v, np.full(tot, 1.0 / si)
-        # -- end segments: [yl, min(jlo + 1, yh)] and, with two or more lines, [jhi, yh]
-        two = jhi > jlo
-        nseg = 1 + two
+                yield cnt, loc, jrel, v, np.full(tot, 1.0 / si), None
+        # -- partial lines
+        low = yl < jf  # [yl, min(jf, yh)] in line jlo
+        up = (yh > jl) & (jl >= jf)  # [jl, yh] in line jl
+        nseg = low.astype(np.int64) + up
         loc = np.repeat(np.arange(ng), nseg)
-        last = np.zeros(loc.size, dtype=bool)
-        last[np.cumsum(nseg)[two] - 1] = True
-        first = ~last
-        two_s = two[loc]
-        jlo_s = jlo[loc]
-        jhi_s = jhi[loc]
-        seg_jrel = np.where(last, jhi_s - jlo_s, 0)
-        seg_a = np.where(last, jhi_s.astype(np.float64), yl[loc])
-        seg_b = np.where(first & two_s, jlo_s + 1.0, yh[loc])
+        if loc.size == 0:
+            return
+        is_up = np.zeros(loc.size, dtype=bool)
+        is_up[np.cumsum(nseg)[up] - 1] = True
+        seg_a = np.where(is_up, jl[loc].astype(np.float64), yl[loc])
+        seg_b = np.where(is_up, yh[loc], np.minimum(jf[loc], yh[loc]))
+        seg_jrel = np.where(is_up, jl[loc] - jlo[loc], 0)
+        at_lo = ~is_up
+        at_hi = is_up | (yh[loc] <= jf[loc])
         seg_len = seg_b - seg_a
-        at_lo = first
-        at_hi = last | ~two_s
-        seg_mode = (at_lo & gr["tan_lo"][loc]).astype(np.int64) + 2 * (at_hi & gr["tan_hi"][loc])
-        if tau is not None:
-            rho = np.maximum(np.where(at_lo, gr["rho_lo"][loc], 0.0), np.where(at_hi, gr["rho_hi"][loc], 0.0))
-            ss = np.ceil(np.sqrt(2.0 * rho * seg_len) / tau)
-            ss = np.clip(ss, self.se, smax).astype(np.int64)
+        mode = (at_lo & gr["tan_lo"][loc]).astype(np.int64) + 2 * (at_hi & gr["tan_hi"][loc])
+        rho = np.maximum(np.where(at_lo, gr["rho_lo"][loc], 0.0), np.where(at_hi, gr["rho_hi"][loc], 0.0))
+        xt = np.where(at_lo & (gr["rho_lo"][loc] >= rho), gr["xt_lo"][loc], gr["xt_hi"][loc])
+        sweep = np.sqrt(2.0 * rho * seg_len)  # columns the ends move across the segment
+        if self.tau is not None:
+            ss = np.clip(np.ceil(sweep / self.tau), self.se, self.smax).astype(np.int64)
         else:
             ss = np.full(loc.size, self.se, np.int64)
+        e_cnt, v, w = self._segment_nodes(seg_a, seg_len, mode, ss, fine=False)
+        cnt = np.bincount(loc, weights=e_cnt, minlength=ng).astype(np.int64)
+        segs = dict(loc=loc, a=seg_a, len=seg_len, mode=mode, jrel=seg_jrel, ss=ss, sweep=sweep, xt=xt)
+        yield cnt, None, np.repeat(seg_jrel, e_cnt), v, w, segs
+
+    # ----------------------------------------------------------------
+    def _segment_nodes(self, seg_a, seg_len, mode, ss, fine):
+        """Quadrature nodes (v) and weights (in lines) of partial-line segments.
+
+        ``fine=False``: the rules of `_end_rules` (Gauss-Jacobi near a tangent).
+        ``fine=True``: the midpoint rule after the substitution y - y_t ~ u^2
+        at each tangent end (u (1 - u) ~ 1 - cos at both), which spaces the
+        samples evenly in how far the boundary has moved across the line.
+        Returns (samples per segment, v, w).
+        """
+        n = self.n
         ne = int(ss.sum())
         m = np.arange(ne, dtype=np.int64) - np.repeat(np.cumsum(ss) - ss, ss)
-        ridx = np.repeat(self.rule_off[ss], ss) + m
-        mode = np.repeat(seg_mode, ss)
-        tau_e = self.rule_tau[mode, ridx]
-        w_e = self.rule_w[mode, ridx]
-        seg_len_e = np.repeat(seg_len, ss)
-        v = np.repeat(seg_a, ss) + seg_len_e * tau_e
-        v *= scale
+        mode_e = np.repeat(mode, ss)
+        len_e = np.repeat(seg_len, ss)
+        if fine:
+            s_e = np.repeat(ss.astype(np.float64), ss)
+            u = (m + 0.5) / s_e
+            tau = u.copy()
+            w = 1.0 / s_e
+            for md, t_fn, w_fn in (
+                (1, lambda u: u * u, lambda u: 2.0 * u),
+                (2, lambda u: 1.0 - (1.0 - u) ** 2, lambda u: 2.0 * (1.0 - u)),
+                (3, lambda u: 0.5 * (1.0 - np.cos(np.pi * u)), lambda u: 0.5 * np.pi * np.sin(np.pi * u)),
+            ):
+                sel = mode_e == md
+                tau[sel] = t_fn(u[sel])
+                w[sel] = w[sel] * w_fn(u[sel])
+        else:
+            ridx = np.repeat(self.rule_off[ss], ss) + m
+            tau = self.rule_tau[mode_e, ridx]
+            w = self.rule_w[mode_e, ridx]
+        v = np.repeat(seg_a, ss) + len_e * tau
+        v *= 2.0 / n
         v -= 1.0
-        w_e *= seg_len_e
-        cnt = np.bincount(loc, weights=ss, minlength=ng).astype(np.int64)
-        yield cnt, np.repeat(seg_jrel, ss), v, w_e
+        w *= len_e
+        return ss, v, w
+
+    # ----------------------------------------------------------------
+    def _redo_ends(self, tb, kind, segs, redo, par):
+        """Fine-rule sums minus first-pass sums, (C + 1, segments), of the partial lines `redo`."""
+        loc = segs["loc"][redo]
+        a = segs["a"][redo]
+        ln = segs["len"][redo]
+        mode = segs["mode"][redo]
+        jrel = segs["jrel"][redo]
+        ss = segs["ss"][redo]
+        fine = np.clip(np.ceil(segs["sweep"][redo] / _END_FINE), ss, _END_MAX).astype(np.int64)
+        nseg = loc.size
+        store = np.zeros((self.c1, nseg))
+        for rule_fine, counts, sign in ((True, fine, 1.0), (False, ss, -1.0)):
+            e_cnt, v, w = self._segment_nodes(a, ln, mode, counts, fine=rule_fine)
+            e_loc = np.repeat(loc, e_cnt)
+            x0, x1 = self._interval(kind, v, *[np.take(p, e_loc) for p in par[:4]])
+            base = np.take(par[4], e_loc) + np.repeat(jrel, e_cnt) * (self.n + 1)
+            part = np.zeros((self.c1, nseg))
+            self._accumulate(tb, x0, x1, base, w, np.cumsum(e_cnt) - e_cnt, np.arange(nseg), part)
+            if sign > 0:
+                store += part
+            else:
+                store -= part
+        return store
 
     # ----------------------------------------------------------------
     def _interval(self, kind, v, dn, da, db, a, clip=True):
@@ -608,11 +840,13 @@ class _Filter:
         return x0, x1
 
     # ----------------------------------------------------------------
-    def _accumulate(self, tb, x0, x1, base, wt, starts, seg_tex, sums):
+    def _accumulate(self, tb, x0, x1, base, wt, starts, seg_tex, sums, curv=(None, None)):
         """Add the lines' (weighted) sums over [x0, x1] to sums.
 
         Segment s of the lines (from starts[s] to starts[s + 1]) goes to texel
-        seg_tex[s]. x0 and x1 are overwritten.
+        seg_tex[s]. x0 and x1 are overwritten. curv: optional shifts (texels)
+        of the two ends' fractional positions in the texels' weight terms
+        (the curvature correction).
         """
         n = self.n
         i0 = x0.astype(np.int64)
@@ -623,12 +857,20 @@ class _Filter:
         f1 = np.subtract(x1, i1, out=x1)
         i0 += base
         i1 += base
-        # sum = (P[i1] - P[i0 + diff]) + W[i1] f1 + W[i0] (diff - f0), diff = [i1 > i0]:
-        # every term is >= 0 for non-negative input (P is monotone along a line;
-        # when i1 == i0 it is W f1 - W f0 with f1 >= f0).
+        # sum = (P[i1] - P[i0 + diff]) + W[i1] a1 + W[i0] a0 with diff = [i1 > i0],
+        # a1 = f1, a0 = 1 - f0 if diff, else a1 = f1 - f0, a0 = 0: every term is
+        # >= 0 for non-negative input (P is monotone along a line).
         diff = np.greater(i1, i0)
-        a0 = np.subtract(diff, f0, out=f0)
+        same = ~diff
+        a0 = np.subtract(1.0, f0)
+        a0 *= diff
+        f0 *= same
+        f1 -= f0
         i0s = i0 + diff
+        if curv[0] is not None:
+            a0 -= curv[0]
+        if curv[1] is not None:
+            f1 += curv[1]
         if wt is not None:
             a0 *= wt
             f1 *= wt
@@ -642,6 +884,8 @@ class _Filter:
         np.take(tb.tw, i0, axis=1, out=w, mode="clip")
         w *= a0
         p1 += w
+        if (curv[0] is not None or curv[1] is not None) and self.nonneg:
+            np.maximum(p1, 0.0, out=p1)  # a corrected sliver of a line
         seg = np.add.reduceat(p1, starts, axis=1)
         kt = sums.shape[1]
         for c in range(self.c1):
@@ -760,7 +1004,50 @@ def exact_filter(
     _steep: float | None = _STEEP,
     _tol: float = _CHORD_TOL,
 ) -> np.ndarray:
-    """Placeholder."""
+    """Blur a cube map with the continuous uniform cap filter (the "exact" method).
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float64
+        Validated input cube (the caller validates and casts); not modified.
+    alpha_deg : float
+        Full cone opening angle in degrees, in (0, 180]; the cap's half-angle
+        is alpha / 2 (180 is the hemisphere).
+    subrows : int, optional
+        Least number of samples in a partial line at the ends of a cap's
+        footprint (more are taken where the boundary sweeps several texels);
+        default `DEFAULT_SUBROWS`.
+    threads : int, optional
+        Worker threads; None means ``os.cpu_count()``. The result does not
+        depend on it.
+    where : (6, N, N) ndarray of bool, optional
+        Output texels to compute; the others keep the input's value.
+    progress : callable, optional
+        Called with the fraction done between tiles (`cubefilt_core.progress`);
+        returning False raises `Cancelled`.
+
+    Returns
+    -------
+    (6, N, N, C) ndarray of float64
+        ``B(t) = (1/|cap|) int_cap L`` for every (selected) texel direction t.
+
+    Raises
+    ------
+    InvalidCubeError
+        If alpha_deg, subrows, threads or where is out of range.
+    Cancelled
+        If `progress` asks to stop.
+
+    Other parameters
+    ----------------
+    _interior_subrows, _end_rule, _sweep, _steep, _tol
+        Quadrature knobs for measurements (see the module's docstring).
+
+    Notes
+    -----
+    Conventions: `cubefilt_core.geometry`. Accuracy and cost: this module's
+    docstring.
+    """
     if not (0.0 < alpha_deg <= 180.0):
         raise InvalidCubeError(f"alpha_deg must be in (0, 180]; got {alpha_deg}.")
     if isinstance(subrows, bool) or not isinstance(subrows, (int, np.integer)) or subrows < 1:
