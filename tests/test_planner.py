@@ -164,3 +164,17 @@ def test_equirect_cap_mean_matches_cube_reference():
     exact = 2.0 + (dirs @ k)[:, None] * (1 + math.cos(theta)) / 2
     np.testing.assert_allclose(equirect_cap_mean(img, 30.0, dirs), exact, rtol=2e-4)
     np.testing.assert_allclose(continuous_cap_mean(faces, 30.0, dirs), exact, rtol=2e-4)
+
+
+def test_auto_where_mask_matches_the_full_run_across_seams():
+    # a sparse mask: every masked texel must get the value the full run gives,
+    # including texels next to seams, whose bilinear upsampling reads padding
+    faces = np.random.default_rng(8).random((6, 64, 64, 1))
+    faces[1, 27, 63] = 100.0
+    where = np.random.default_rng(9).random((6, 64, 64)) < 0.05
+    where[:, :, [0, -1]] = True
+    full, info_full = cf.blur_cube(faces, 60.0, "auto", tolerance=0.05, return_info=True)
+    part, info_part = cf.blur_cube(faces, 60.0, "auto", tolerance=0.05, where=where, return_info=True)
+    assert info_full.plan.downsampled and info_part.plan.work_size == info_full.plan.work_size
+    np.testing.assert_allclose(part[where], full[where], rtol=1e-10)
+    np.testing.assert_array_equal(part[~where], faces[~where])
