@@ -28,8 +28,8 @@ Each line's sum is ``F(x1) - F(x0)`` with F the line's float64 prefix sum of
 (w, Omega) interpolated at the fractional texel coordinate x = (s + 1) N / 2,
 computed as ``(P[i1] - P[i0 + 1]) + W[i1] f1 + W[i0] (1 - f0)`` (or
 ``W (f1 - f0)`` within one texel): every term is >= 0 for non-negative input,
-and a far-field texel next to a 1e5 sun on a 1e-3 sky comes out at 1e-3 to
-1.4e-7 (the cancellation is bounded by the line's own sum). The result is
+and a far-field texel next to a 1e5 sun on a 1e-3 sky comes out at 1e-3 within
+1.4e-7 relative (the cancellation is bounded by the line's own sum). The result is
 normalised by the Omega actually summed: a constant input gives the constant
 to rounding (1e-16).
 
@@ -51,7 +51,7 @@ Across the lines (v) the integral is a quadrature:
   second-order prefix sum, exact however many columns it crosses, plus a
   parabola correction, in `_CHORDS` = 2 slices); partial lines likewise with
   a fine substituted midpoint rule (a sample every 1/16 column of sweep).
-  For natural HDRIs this touches few lines (0.08 per texel at N = 512 on
+  For natural HDRIs this touches few lines (0.1 per texel at N = 512 on
   sunrise.exr) but fixes the bright, small texels (suns) that the cap's edge
   cuts where it is nearly parallel to the lines: there plain point sampling
   in v is as bad as texel-centre inclusion.
@@ -69,43 +69,60 @@ integral (brute force, 32 x 32 sub-texels at the cap's edge), mean / worst
 of the eight studio HDRIs of Blender (equirect -> cube N = 64 by 4 x 4
 nearest-neighbour samples, 100 random texels each); the worst abs error on
 the zonal closed form (P_l, l in {1, 4, 8}, alpha in {10, 40}, N = 64); and
-the CPU time for sunrise.exr at N = 256, alpha = 24, one thread (seconds; the
-machine was shared, +-10 %):
+the CPU time for sunrise.exr at N = 256, alpha = 24, one thread (seconds, on
+a machine shared with other work: repeat runs of the same variant differed by
+up to 1.6x, so compare within a column only roughly):
 
-================================  ===============  ===============  ===============  ========  =====
+================================  ===============  ===============  ===============  ========  ======
 variant                           alpha = 10       alpha = 24       alpha = 40       Legendre  N=256
-================================  ===============  ===============  ===============  ========  =====
+================================  ===============  ===============  ===============  ========  ======
 angular filter (centre inclusion) 2.8e-2 / 7.6e-2  1.5e-2 / 4.3e-2  1.2e-2 / 4.5e-2
-midpoint, subrows 1 at the ends   9.8e-3 / 5.7e-2  1.6e-3 / 4.8e-3  4.7e-3 / 1.9e-2  2.3e-3    2.5
+midpoint, subrows 1 at the ends   9.8e-3 / 5.7e-2  1.6e-3 / 4.8e-3  4.7e-3 / 1.9e-2  2.3e-3    2.8
 midpoint, subrows 2 at the ends   8.1e-3 / 5.6e-2  1.2e-3 / 3.7e-3  4.5e-3 / 1.9e-2  2.3e-3    2.7
 midpoint, subrows 4 at the ends   8.2e-3 / 5.6e-2  1.1e-3 / 3.4e-3  4.4e-3 / 1.9e-2  2.3e-3    2.9
 midpoint, subrows 8 at the ends   8.2e-3 / 5.6e-2  1.1e-3 / 3.3e-3  4.4e-3 / 1.9e-2  2.3e-3    3.1
-midpoint, subrows 2 everywhere    1.3e-3 / 4.4e-3  5.2e-4 / 1.9e-3  5.8e-4 / 1.4e-3  2.1e-3    5.0
-midpoint, subrows 4 everywhere    6.2e-4 / 2.7e-3  3.2e-4 / 1.2e-3  3.4e-4 / 1.0e-3  2.1e-3    9.2
-midpoint, subrows 8 everywhere    4.7e-4 / 2.3e-3  2.5e-4 / 8.7e-4  2.0e-4 / 4.7e-4  2.1e-3    23.5
-adaptive, subrows 1               5.1e-4 / 1.8e-3  4.1e-4 / 1.3e-3  3.3e-4 / 7.4e-4  2.1e-3    4.9
-adaptive, subrows 2 (default)     5.1e-4 / 1.8e-3  4.1e-4 / 1.3e-3  3.3e-4 / 7.4e-4  2.1e-3    5.3
-================================  ===============  ===============  ===============  ========  =====
+midpoint, subrows 2 everywhere    1.3e-3 / 4.4e-3  5.2e-4 / 1.9e-3  5.8e-4 / 1.4e-3  2.1e-3    6.4
+midpoint, subrows 4 everywhere    6.2e-4 / 2.7e-3  3.2e-4 / 1.2e-3  3.4e-4 / 1.0e-3  2.1e-3    9.2-15
+midpoint, subrows 8 everywhere    4.7e-4 / 2.3e-3  2.5e-4 / 8.7e-4  2.0e-4 / 4.7e-4  2.1e-3    23-35
+adaptive, subrows 1               5.2e-4 / 1.7e-3  4.1e-4 / 1.3e-3  3.6e-4 / 7.3e-4  2.1e-3    5.1
+adaptive, subrows 2 (default)     5.2e-4 / 1.7e-3  4.1e-4 / 1.3e-3  3.6e-4 / 7.3e-4  2.1e-3    5.0
+adaptive, subrows 4               5.2e-4 / 1.7e-3  4.1e-4 / 1.3e-3  3.6e-4 / 7.3e-4  2.1e-3    4.5
+================================  ===============  ===============  ===============  ========  ======
 
 ("midpoint": one sample per line at its centre, `subrows` in the partial
-lines at the ends or in every line, no refinement.) Sub-rows only at the ends
-do not help: the error comes from bright texels that the edge cuts in lines
-where it is nearly parallel to them, anywhere along the footprint. The
-adaptive scheme matches "subrows 4 everywhere" at ~0.55 of its cost and is 35
-to 55 times better than the angular filter (worst image: 34 to 61 times);
-`subrows` (the least number of samples in a partial line) hardly matters
-with it, 2 is kept for the degenerate tangents (A == 0) that have no radius
-of curvature.
+lines at the ends or in every line, no refinement and no curvature term.)
+Sub-rows only at the ends do not help: the error comes from bright texels
+that the edge cuts in lines where it is nearly parallel to them, anywhere
+along the footprint. The adaptive scheme is about as accurate as "subrows 4
+everywhere" at about half its cost or less, and 32 to 55 times better than
+the angular filter (worst image: 34 to 62 times). `subrows` (the least
+number of samples in a partial line) hardly matters with it; 2 is kept for
+the degenerate tangents (A == 0) that have no radius of curvature to size
+the sampling.
 
-Speed (sunrise.exr; wall seconds on this 2-core machine, shared with other
-work, so the 2-thread figures vary with the load): see the summary in the
-report of the session that wrote this module; at N = 512, alpha = 24 one
-thread takes 28 to 33 s and two threads 21 to 27 s when the second core is
-free (cmft, the C++ reference, 82 s). Per output texel at N = 512 (single
-thread, ~176 lines and samples per texel, ~110 ns each): solving the
-quadratics 2.5 us, gathering and summing the prefix tables 8.3 us, the
-refinement's bookkeeping (sweeps, curvature, error bounds) 4.5 us, chord
-rule 0.7 us, per-tile geometry and line generation ~4 us.
+Speed, sunrise.exr, alpha = 24, wall seconds on this project's 2-core
+machine (shared with other work; ranges over repeated runs):
+
+======  =========  =================
+N       1 thread   2 threads
+======  =========  =================
+128     1.1 - 1.3  1.2 - 1.4
+256     5.2 - 6.1  5.2 - 6.1
+512     30.7-34.4  26.5 - 32.1
+======  =========  =================
+
+(cmft, the C++ filter, takes 82 s at N = 512.) Two threads gain little:
+they contend for the memory bus and for the GIL between NumPy's many calls,
+and the worker threads' malloc arenas are trimmed and faulted in again after
+every tile (0.7 - 1.3 million page faults, ~5 s of kernel time at 512; with
+glibc's MALLOC_TRIM_THRESHOLD_ / MALLOC_MMAP_THRESHOLD_ raised in the
+environment, 67 thousand and 28.6 s). Peak memory at N = 512: 0.5 GB (the
+prefix tables, both orientations: 0.23 GB). Profile at N = 512 (one thread,
+19.5 us per output texel, ~177 line samples each): gathering and summing the
+prefix tables 8.2 us, the refinement's bookkeeping (sweeps, curvature,
+candidates) 3.8 us, solving the quadratics 2.4 us, generating the lines 1.4
+us, per-group geometry 1.4 us, error bounds 1.0 us, chord and fine rules 0.3
+us, the rest 0.8 us.
 """
 
 from __future__ import annotations
@@ -126,11 +143,13 @@ __all__ = ["exact_filter", "DEFAULT_SUBROWS"]
 #: a face (the lines wholly inside take one, at the centre).
 DEFAULT_SUBROWS = 2
 
-#: Target number of (output texel, line sample) pairs per tile: large enough
-#: to amortise NumPy's per-call overhead (~0.4 ms per tile), small enough that
-#: a tile's reads of the tables stay in cache (1 << 16: 16 x 16 texels at
-#: N = 512, alpha = 24; 1 << 17 and 1 << 18 measured 3 % and 18 % slower).
-_CHUNK_ELEMENTS = 1 << 16
+#: Target number of (output texel, line sample) pairs per tile (22 x 22
+#: texels at N = 512, alpha = 24). Measured there (sunrise.exr, wall s, one /
+#: two threads): 1 << 16: 33.5 / 34.5, 1 << 17: 31.9 / 26.1, 1 << 18:
+#: 36.8 / 25.8, 1 << 19: 47.1 / 26.2. Smaller tiles spend more in NumPy's
+#: per-call overhead (~0.4 ms per tile, under the GIL), larger ones fall out
+#: of the cache.
+_CHUNK_ELEMENTS = 1 << 17
 
 #: End rows take enough samples that the boundary moves at most this many
 #: columns between samples (at least `subrows`).
@@ -279,30 +298,53 @@ class _Tables:
     - W[i] = P[i + 1] - P[i], the texel's weight (0 at i = n), re-derived from
       P so that P[i] - P[i] == 0 and P[j] - P[i + 1] >= 0 for j > i hold
       exactly (cumsums of non-negative numbers are monotone);
-    - Q[i] = sum_{i' < i} (P[i'] + W[i'] / 2) = int_0^i F, F the prefix sum
-      linearly interpolated at fractional i;
     - U[i] = sum_{c < i} u[c] with u[c] = |W[c] - W[c-1]| + |W[c+1] - W[c]|
       summed over the colour channels (W[-1] = W[n] = 0): U[cb + 1] - U[ca]
-      bounds the jumps of F's slope over the texels ca .. cb.
+      bounds the jumps of F's slope over the texels ca .. cb; umax, the
+      largest u[c] of each line.
     """
 
     def __init__(self, x: np.ndarray, nch: int) -> None:
         c1, _, n, _ = x.shape
-        tab = np.zeros((3, c1, 6, n, n + 1))
-        np.cumsum(x, axis=3, out=tab[1, ..., 1:])
-        np.subtract(tab[1, ..., 1:], tab[1, ..., :-1], out=tab[2, ..., :-1])
-        np.cumsum(tab[1, ..., :-1] + 0.5 * tab[2, ..., :-1], axis=3, out=tab[0, ..., 1:])
-        self.tab = tab.reshape(3 * c1, -1)  # rows: Q (c1), P (c1), W (c1)
-        self.tp = self.tab[c1 : 2 * c1]
-        self.tw = self.tab[2 * c1 :]
-        jump = np.abs(np.diff(tab[2, :nch, :, :, :n], axis=3, prepend=0.0, append=0.0)).sum(axis=0)
+        self.n = n
+        tab = np.zeros((2, c1, 6, n, n + 1))
+        np.cumsum(x, axis=3, out=tab[0, ..., 1:])
+        np.subtract(tab[0, ..., 1:], tab[0, ..., :-1], out=tab[1, ..., :-1])
+        self.tp = tab[0].reshape(c1, -1)
+        self.tw = tab[1].reshape(c1, -1)
+        jump = np.abs(np.diff(tab[1, :nch, :, :, :n], axis=3, prepend=0.0, append=0.0)).sum(axis=0)
+        u = jump[..., :-1] + jump[..., 1:]
         tu = np.zeros((6, n, n + 1))
-        np.cumsum(jump[..., :-1] + jump[..., 1:], axis=2, out=tu[..., 1:])
+        np.cumsum(u, axis=2, out=tu[..., 1:])
         self.tu = tu.reshape(-1)
+        self.umax = u.max(axis=2).reshape(-1)  # per line, index f n + j
+
+    def gather_qpw(self, idx: np.ndarray) -> np.ndarray:
+        """(3, C + 1, len(idx)): Q, P and W at the table indices idx.
+
+        Q[i] = sum_{i' < i} (P[i'] + W[i'] / 2) = int_0^i F (F the prefix sum
+        linearly interpolated at fractional i) is only needed for the few
+        lines the chord rule redoes, so it is built for their lines here
+        rather than stored.
+        """
+        n1 = self.n + 1
+        line, inv = np.unique(idx // n1, return_inverse=True)
+        cells = (line[:, None] * n1 + np.arange(n1)).reshape(-1)
+        p = np.take(self.tp, cells, axis=1).reshape(-1, line.size, n1)
+        w = np.take(self.tw, cells, axis=1).reshape(-1, line.size, n1)
+        q = np.zeros_like(p)
+        np.cumsum(p[..., :-1] + 0.5 * w[..., :-1], axis=2, out=q[..., 1:])
+        local = inv.reshape(-1) * n1 + idx % n1
+        out = np.empty((3, p.shape[0], idx.size))
+        out[0] = q.reshape(p.shape[0], -1)[:, local]
+        out[1] = np.take(self.tp, idx, axis=1)
+        out[2] = np.take(self.tw, idx, axis=1)
+        return out
 
 
 class _Filter:
-    """Tables shared by all chunks of one `exact_filter` call (read-only)."""
+    """One `exact_filter` call: its tables and settings, read-only once built,
+    shared by the threads that run `run_chunk` on the tiles."""
 
     def __init__(self, faces: np.ndarray, alpha_deg: float, end_subrows: int,
                  interior_subrows: int, end_rule: str, sweep: float | None,
@@ -335,14 +377,7 @@ class _Filter:
         rules = [_end_rules(s, end_rule) for s in range(1, self.smax + 1)]
         self.rule_tau = np.concatenate([r[:, 0] for r in rules], axis=1)
         self.rule_w = np.concatenate([r[:, 1] for r in rules], axis=1)
-        # Channel-planar row tables of w = (Omega L_0, ..., Omega L_{C-1}, Omega),
-        # index (f n + j) (n + 1) + i for i = 0 .. n:
-        #   P[i] = sum_{i' < i} w[i']           (the prefix sum)
-        #   W[i] = P[i + 1] - P[i]              (the texel's weight; 0 at i = n)
-        #   Q[i] = sum_{i' < i} (P[i'] + W[i'] / 2)   (= int_0^i F, F the prefix
-        #          sum linearly interpolated at fractional i)
-        # W is re-derived from P so that P[i] - P[i] == 0 and P[j] - P[i+1] >= 0
-        # for j > i hold exactly (cumsums of non-negative numbers are monotone).
+        # w = (Omega L_0, ..., Omega L_{C-1}, Omega), channel first (`_Tables`).
         omega = texel_solid_angles(n)
         x = np.empty((c1, 6, n, n))
         np.multiply(np.moveaxis(faces, 3, 0), omega, out=x[:nch])
@@ -357,7 +392,6 @@ class _Filter:
     # ----------------------------------------------------------------
     def run_chunk(self, texels: np.ndarray) -> np.ndarray:
         """Filtered values (K, C) of the output texels with flat indices `texels`."""
-        n = self.n
         kt = texels.shape[0]
         d = self.dirs[texels]
         proj = (d @ _FRAMES_T).reshape(kt * 6, 3)
@@ -399,8 +433,8 @@ class _Filter:
                         continue
                     rows = self._redo_ends(tb, kind, segs, redo, par)
                 else:
-                    tb, kind, est, tex_r, grp, jrel, rbase, cs, par, jlo_g = cand
-                    redo = np.flatnonzero(est > self.tol * np.abs(total[tex_r]))
+                    tb, kind, tex_r, xe, hw, rbase, grp, jrel, cs, par, jlo_g = cand
+                    redo = self._check_rows(tb, xe, hw, rbase, self.tol * np.abs(total[tex_r]))
                     if redo.size == 0:
                         continue
                     cr = tuple(None if c is None else c[redo] for c in cs)
@@ -433,8 +467,6 @@ class _Filter:
         yl = (np.maximum(vlo, -1.0) + 1.0) * half
         yh = (np.minimum(vhi, 1.0) + 1.0) * half
         jlo = np.minimum(yl.astype(np.int64), n - 1)
-        jhi = np.minimum(np.ceil(yh).astype(np.int64) - 1, n - 1)
-        jhi = np.maximum(jhi, jlo)
         # At an unclipped end of the row range the cap's boundary is tangent to
         # the row; near it the boundary is y - y_t ~ (x - x_t)^2 / (2 rho), so
         # in the end row the interval's ends sweep sqrt(2 rho dy) columns (rho:
@@ -454,7 +486,7 @@ class _Filter:
                 x_t = np.where(ok, (s_t + 1.0) * half, 0.0)
                 ends.append((np.where(ok, rho, 0.0), tangent, x_t))
         groups = {
-            "jlo": jlo, "jhi": jhi, "yl": yl, "yh": yh,
+            "jlo": jlo, "yl": yl, "yh": yh,
             "rho_lo": ends[0][0], "tan_lo": ends[0][1], "xt_lo": ends[0][2],
             "rho_hi": ends[1][0], "tan_hi": ends[1][1], "xt_hi": ends[1][2],
         }
@@ -512,16 +544,16 @@ class _Filter:
 
     # ----------------------------------------------------------------
     def _plain_rows(self, tb, kind, v, jrel, e_par, cnt, starts, tex_g, par, gr, sums):
-        """Interior rows at the centre; returns the steep rows to check, or None.
+        """Whole lines at their centre; returns the steep lines to check, or None.
 
-        A row is steep where its interval's ends move by more than `steep`
-        columns per row (central difference of the neighbouring rows of the
-        same group, one-sided at the group's first and last row). For those
-        the midpoint rule's error is bounded by (b - a) / 4 times the jumps of
-        the texels' weight over the columns [a, b] the end sweeps; the caller
-        redoes the rows where that bound is not small (`_redo_rows`).
+        A line is steep where its interval's ends move by more than `steep`
+        columns per line (central difference of the neighbouring lines of the
+        same group; next to a tangent end at least the sweep of the boundary's
+        osculating parabola). For those the midpoint rule's error is bounded by
+        (b - a) / 4 times the jumps of W over the columns [a, b] an end sweeps;
+        once the texels' values are known, the lines where that bound is not
+        small are redone (`_check_rows`, `_redo_rows`).
         """
-        n = float(self.n)
         e_dn, e_da, e_db, e_a, e_base = e_par
         x0, x1 = self._interval(kind, v, e_dn, e_da, e_db, e_a)
         m = x0.size
@@ -530,27 +562,29 @@ class _Filter:
         last = first + cnt[nz] - 1
         moving = (0, 1) if kind == 2 else ((0,) if kind in (0, 3) else (1,))
         xs = (x0, x1)
-        sweep = np.zeros(m)
+        # sweep2: twice the columns an end moves per line
+        sweep2 = np.zeros(m)
         # The boundary's curvature within a line: the midpoint rule misses
         # F' x'' / 24 (x'' from the neighbouring lines, 0 at a group's ends).
         curv = [None, None]
         if m > 2:
-            inner = sweep[1:-1]
+            inner = sweep2[1:-1]
             for end in moving:
                 x = xs[end]
                 dx = np.subtract(x[2:], x[:-2])
-                dd = np.zeros(m)
-                np.subtract(x[2:], x[1:-1], out=dd[1:-1])
-                dd[1:-1] -= x[1:-1]
-                dd[1:-1] += x[:-2]
-                dd *= 1.0 / 24.0
+                np.abs(dx, out=dx)
+                np.maximum(inner, dx, out=inner)
+                dd = np.empty(m)
+                dm = dd[1:-1]
+                np.add(x[2:], x[:-2], out=dm)
+                dm -= x[1:-1]
+                dm -= x[1:-1]
+                dm *= 1.0 / 24.0
+                dd[0] = dd[-1] = 0.0
                 dd[first] = 0.0
                 dd[last] = 0.0
                 curv[end] = dd
-                np.abs(dx, out=dx)
-                np.maximum(inner, dx, out=inner)
-            inner *= 0.5
-        # one-sided at each group's first and last row
+        # one-sided at each group's first and last line
         one = first < last
         fo = first[one]
         lo_ = last[one]
@@ -572,30 +606,48 @@ class _Filter:
                              _tangent_sweep(gr["rho_hi"][gz], yh - y_first))
         m_last = np.maximum(_tangent_sweep(gr["rho_lo"][gz], y_last - yl),
                             _tangent_sweep(gr["rho_hi"][gz], yh - y_last))
-        sweep[first[~one]] = m_first[~one]
-        sweep[fo] = np.maximum(sf, m_first[one])
-        sweep[lo_] = np.maximum(sl, m_last[one])
-        steep = np.flatnonzero(sweep > self.steep)
+        sweep2[first[~one]] = 2.0 * m_first[~one]
+        sweep2[fo] = 2.0 * np.maximum(sf, m_first[one])
+        sweep2[lo_] = 2.0 * np.maximum(sl, m_last[one])
+        steep = np.flatnonzero(sweep2 > 2.0 * self.steep)
         if steep.size == 0:
             self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums, curv)
             return None
-        hw = 0.5 * sweep[steep]
-        est = np.zeros(steep.size)
+        xe = tuple(xs[end][steep] for end in moving)
+        hw = 0.25 * sweep2[steep]
         b_ = e_base[steep]
-        for end in moving:
-            xm = xs[end][steep]
-            ca = np.maximum(xm - hw, 0.0).astype(np.int64)
-            cb = np.minimum(np.minimum(xm + hw, n).astype(np.int64), self.n - 1)
-            ca += b_
-            cb += b_ + 1
-            jumps = np.take(tb.tu, cb, mode="clip")
-            jumps -= np.take(tb.tu, ca, mode="clip")
-            est += jumps
-        est *= 0.5 * hw
         cs = tuple(None if c is None else c[steep] for c in curv)
         self._accumulate(tb, x0, x1, e_base, None, first, tex_g[nz], sums, curv)
-        grp = np.flatnonzero(nz)[np.searchsorted(first, steep, side="right") - 1]
-        return kind, est, tex_g[grp], grp, jrel[steep], b_, cs, par, gr["jlo"]
+        grp = gz[np.searchsorted(first, steep, side="right") - 1]
+        return kind, tex_g[grp], xe, hw, b_, grp, jrel[steep], cs, par, gr["jlo"]
+
+    # ----------------------------------------------------------------
+    def _check_rows(self, tb, xe, hw, base, limit):
+        """Indices of the steep lines whose midpoint-rule error bound exceeds `limit`.
+
+        First the cheap bound from the line's largest jump (`_Tables.umax`),
+        then, for the lines it does not clear, the sum of the jumps over the
+        columns each end sweeps.
+        """
+        n = self.n
+        line = base // (n + 1)
+        upper = (0.5 * len(xe)) * hw * (2.0 * hw + 2.0) * np.take(tb.umax, line)
+        maybe = np.flatnonzero(upper > limit)
+        if maybe.size == 0:
+            return maybe
+        h = hw[maybe]
+        b_ = base[maybe]
+        est = np.zeros(maybe.size)
+        for x in xe:
+            xm = x[maybe]
+            ca = np.maximum(xm - h, 0.0).astype(np.int64)
+            cb = np.minimum(np.minimum(xm + h, float(n)).astype(np.int64), n - 1)
+            ca += b_
+            cb += b_ + 1
+            est += np.take(tb.tu, cb, mode="clip")
+            est -= np.take(tb.tu, ca, mode="clip")
+        est *= 0.5 * h
+        return maybe[est > limit[maybe]]
 
     # ----------------------------------------------------------------
     def _redo_rows(self, tb, kind, grp, jrel, base, curv, par, jlo_g):
@@ -899,7 +951,7 @@ class _Filter:
         edge, centre and upper edge. The row's sum is mean_v F(x1(v)) -
         mean_v F(x0(v)) (F the row's prefix sum, interpolated, constant beyond
         the face). For an end moving from a to b the mean over the chord is
-        (G(b) - G(a)) / (b - a), G = int F (from the tables Q, P, W), exact for
+        (G(b) - G(a)) / (b - a), G = int F (from Q, P, W), exact for
         a straight boundary however many columns it crosses; the boundary's
         curvature adds -(2/3) delta F' with delta = (a + b) / 2 - x(centre)
         (the parabola through the three points), F' taken as
@@ -952,7 +1004,7 @@ class _Filter:
                 if s_g > 0:
                     coef[2, 0] -= (2.0 / 3.0) * sign * np.where(big, 0.0, delta)
                 i += base
-                g = np.take(tb.tab, i, axis=1, mode="clip").reshape(3, c1, m)
+                g = tb.gather_qpw(i)
                 g *= coef
                 acc += g[0]
                 acc += g[1]
