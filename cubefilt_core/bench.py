@@ -1,7 +1,6 @@
 """Benchmarks: wall time and accuracy of each method on real HDRIs.
 
-`time_methods` / `timing_table` give plain timings; `run_benchmark` measures
-time against error (relative L1 against the brute-force continuous cap
+`run_benchmark` measures time against error (relative L1 against the brute-force continuous cap
 integral of `cubefilt_core.reference`, on a random sample of texels) and
 `error_table` / `plot_time_vs_error` report it. Timings on a shared machine are
 noisy: compare methods as ratios within one run, and quote the machine
@@ -26,8 +25,6 @@ __all__ = [
     "EXAMPLE_HDRI",
     "PAPER_TABLE1",
     "machine_description",
-    "time_methods",
-    "timing_table",
     "run_benchmark",
     "error_table",
     "plot_time_vs_error",
@@ -62,87 +59,6 @@ def machine_description() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, NumPy {np.__version__}"
-
-
-def time_methods(
-    img: np.ndarray,
-    sizes: list[int],
-    alphas: list[float],
-    methods: list[str],
-    repeats: int = 1,
-) -> list[dict]:
-    """Time `blur_cube` for every (size, alpha, method) on cubes made from `img`.
-
-    Parameters
-    ----------
-    img : (H, W, C) ndarray of float
-        Equirect source; each size gets its own cube via `equirect_to_cube`.
-    sizes : list of int
-        Face sizes N.
-    alphas : list of float
-        Full cone angles in degrees.
-    methods : list of str
-        Method names (`METHODS`).
-    repeats : int
-        Runs per configuration; the fastest is kept.
-
-    Returns
-    -------
-    list of dict
-        One row per run: size, alpha, method, seconds (best of `repeats`), and
-        h1_share for the block method.
-    """
-    rows = []
-    for n in sizes:
-        faces = equirect_to_cube(img, n).astype(np.float32)
-        for alpha in alphas:
-            for method in methods:
-                best = float("inf")
-                info = None
-                for _ in range(repeats):
-                    start = time.perf_counter()
-                    _, info = blur_cube(faces, alpha, method, return_info=True)
-                    best = min(best, time.perf_counter() - start)
-                rows.append(
-                    {
-                        "size": n,
-                        "alpha": alpha,
-                        "method": method,
-                        "seconds": best,
-                        "h1_share": info.stats.get("h1_share") if info else None,
-                    }
-                )
-    return rows
-
-
-def timing_table(rows: list[dict]) -> str:
-    """Markdown table of `time_methods` rows: one line per (size, alpha).
-
-    Columns: seconds per method for the whole cube (6 faces), and in brackets
-    each method's speed-up over "angular" (angular's time / its time).
-    """
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    keys = list(dict.fromkeys((r["size"], r["alpha"]) for r in rows))
-    by_key = {(r["size"], r["alpha"], r["method"]): r for r in rows}
-    header = "| face N | α (deg) | " + " | ".join(f"{m} (s)" for m in methods)
-    header += " | block H1 share |" if "block" in methods else " |"
-    lines = [header, "|" + "---|" * (header.count("|") - 1)]
-    for n, alpha in keys:
-        ref = by_key.get((n, alpha, "angular"))
-        cells = []
-        for m in methods:
-            r = by_key[(n, alpha, m)]
-            cell = f"{r['seconds']:.2f}"
-            if ref is not None and m != "angular":
-                cell += f" ({ref['seconds'] / r['seconds']:.2g}× faster)"
-            cells.append(cell)
-        line = f"| {n} | {alpha:g} | " + " | ".join(cells)
-        if "block" in methods:
-            line += f" | {by_key[(n, alpha, 'block')]['h1_share']:.3f} |"
-        else:
-            line += " |"
-        lines.append(line)
-    return "\n".join(lines)
 
 
 #: Method settings the benchmark runs: (label, method, options).
@@ -224,7 +140,10 @@ def run_benchmark(
                     small, big = _random_blocks(n, 4, seed=3).sum(), _random_blocks(n, 36, seed=4).sum()
                     per_texel = max(t_big - t_small, 0.0) / max(int(big - small), 1)
                     predicted = t_small + per_texel * (6 * n * n - int(small))
-                    if predicted > budget_s:
+                    # small samples stay in cache: the full run was measured up to
+                    # 5x slower than predicted (angular, N = 1024), so run whole
+                    # only what is well inside the budget
+                    if 3.0 * predicted > budget_s:
                         # angular's tiles make a sparse sample cost nearly a full run;
                         # block gives the same values (equal to rounding, tested)
                         value_method = "block" if method == "angular" else method

@@ -174,7 +174,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"Machine: {machine_description()}.")
         return 0
     sources = {"forest": EXAMPLE_HDRI}
-    if not args.quick and _studio_hdri("city") is not None:
+    if not args.quick and not args.only_example and _studio_hdri("city") is not None:
         sources["city"] = _studio_hdri("city")
     for path in args.input or []:
         sources[Path(path).stem] = Path(path)
@@ -274,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="a small run (under two minutes)")
     bench.add_argument("--goals", action="store_true", help="measure the speed goals (exact vs angular, N=512, auto at 1024, an 8K equirect) instead")
     bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
+    bench.add_argument("--only-example", action="store_true", help="use only the bundled forest HDRI (by default the full run adds Blender's city HDRI)")
     bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="face sizes instead of the default set")
     bench.add_argument("--alphas", type=_alpha, nargs="+", default=None, help="cone angles in degrees instead of the default set")
     bench.add_argument("--budget", type=float, default=60.0, help="seconds above which a per-texel method is timed on samples and extrapolated (default: 60)")
