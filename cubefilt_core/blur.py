@@ -16,11 +16,12 @@ from . import _validate
 from .errors import InvalidCubeError
 from .filters import FILTERS
 from .geometry import (
+    FACE_FRAMES,
     directions_to_face_st,
-    equirect_directions,
     equirect_solid_angles,
     equirect_uv_to_directions,
     face_directions,
+    texel_centres,
     texel_solid_angles,
 )
 from .metrics import relative_l1, sample_texels
@@ -133,8 +134,6 @@ def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
     padding it reads is itself interpolated).
     """
     n = where.shape[1]
-    from .geometry import FACE_FRAMES, texel_centres
-
     f, j, i = np.nonzero(where)
     c = texel_centres(n)
     mask = np.zeros((6, size, size), dtype=bool)
@@ -411,8 +410,7 @@ def _blur_equirect_auto(
     count = min(EQUIRECT_CHECK_PIXELS, height * width)
     pick = rng.choice(height * width, size=count, replace=False)
     rows, cols = np.divmod(pick, width)
-    check_dirs = equirect_directions(width, height)[rows, cols] if height * width <= 1 << 22 else \
-        equirect_uv_to_directions((cols + 0.5) / width, 1.0 - (rows + 0.5) / height)
+    check_dirs = equirect_uv_to_directions((cols + 0.5) / width, 1.0 - (rows + 0.5) / height)
     reference = equirect_cap_mean(img, alpha, check_dirs)
     omega = equirect_solid_angles(width, height)[rows]
     notes: list[str] = []
