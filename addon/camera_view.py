@@ -1,0 +1,102 @@
+"""What the scene camera sees of the world: frame-corner directions over the frame range, visibility.
+
+Feeds `cubefilt_core.region.camera_region`; all geometry decisions are there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: At most this many frames are sampled for an animated camera (evenly over the range).
+MAX_SAMPLED_FRAMES = 120
+
+
+def world_visible_to_camera(scene) -> tuple[bool, str]:
+    """Whether camera rays can see the world background, and why not if they cannot."""
+    if scene.render.film_transparent:
+        return False, "Film > Transparent is on: the camera sees no background."
+    world = scene.world
+    for attr in ("visibility", "cycles_visibility"):
+        visibility = getattr(world, attr, None)
+        if visibility is not None and hasattr(visibility, "camera"):
+            if not visibility.camera:
+                return False, "the world is hidden from camera rays (World > Settings > Ray Visibility)."
+            break
+    return True, ""
+
+
+def _is_animated(camera) -> bool:
+    chain = camera
+    while chain is not None:
+        if chain.animation_data is not None or chain.constraints:
+            return True
+        chain = chain.parent
+    return camera.data.animation_data is not None
+
+
+def _corners(scene, camera) -> np.ndarray | None:
+    """(4, 3) world directions through the frame corners; None for a panoramic camera (all directions)."""
+    data = camera.data
+    if data.type == "PANO":
+        return None
+    rotation = camera.matrix_world.to_3x3().normalized()
+    if data.type == "ORTHO":  # parallel rays: every pixel sees the view direction
+        forward = rotation @ _vector((0.0, 0.0, -1.0))
+        return np.repeat(np.array([tuple(forward)]), 4, axis=0)
+    return np.array([tuple(rotation @ corner) for corner in data.view_frame(scene=scene)])
+
+
+def _vector(values):
+    from mathutils import Vector
+
+    return Vector(values)
+
+
+def camera_corner_directions(scene) -> list[np.ndarray] | None:
+    """Frame-corner directions of the scene camera, one (4, 3) array per sampled frame.
+
+    A static camera gives one entry; an animated camera (or parent,
+    constraint, or lens animation) is sampled over the scene's frame range
+    (at most `MAX_SAMPLED_FRAMES` frames) and the current frame is restored.
+    Returns None when any sampled pose sees all directions (panoramic camera).
+    """
+    camera = scene.camera
+    if not _is_animated(camera):
+        corners = _corners(scene, camera)
+        return None if corners is None else [corners]
+    start, end = scene.frame_start, scene.frame_end
+    count = min(MAX_SAMPLED_FRAMES, end - start + 1)
+    frames = sorted({int(round(f)) for f in np.linspace(start, end, max(count, 1))})
+    current, subframe = scene.frame_current, scene.frame_subframe
+    result = []
+    try:
+        for frame in frames:
+            scene.frame_set(frame)
+            corners = _corners(scene, camera)
+            if corners is None:
+                return None
+            result.append(corners)
+    finally:
+        scene.frame_set(current, subframe=subframe)
+    return result
+
+
+def camera_dof_coc_deg(scene) -> float:
+    """Angular diameter (degrees) of the renderer's own depth-of-field blur of the background, 0 if DOF is off.
+
+    Used only to widen the computed region when the camera's DOF is left on.
+    """
+    data = scene.camera.data
+    dof = data.dof
+    if not dof.use_dof or data.type != "PERSP" or dof.aperture_fstop <= 0:
+        return 0.0
+    distance = dof.focus_distance
+    if dof.focus_object is not None:
+        distance = (dof.focus_object.matrix_world.translation - scene.camera.matrix_world.translation).length
+    if distance <= 0:
+        return 180.0
+    unit = scene.unit_settings.scale_length or 1.0
+    radius = data.lens * 1e-3 / unit / (2.0 * dof.aperture_fstop)  # Cycles: lens / (2 fstop), in scene units
+    return math.degrees(2.0 * math.atan(radius / distance))

@@ -1,0 +1,140 @@
+"""Pixels between Blender images and NumPy, and the blurred image's EXR.
+
+Blender's `Image.pixels` are RGBA floats with rows bottom-up; cubefilt's
+equirects are (H, W, C) with row 0 at the top (+Z). 8-bit sRGB images come
+as sRGB-encoded values and are linearised; float images are scene linear.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import bpy
+import numpy as np
+
+from cubefilt_core.imageio import srgb_to_linear
+
+from .world_nodes import WorldSetupError
+
+#: Linear colour space names, newest first (Blender 4.0 renamed "Linear" to "Linear Rec.709").
+LINEAR_COLORSPACES = ("Linear Rec.709", "Linear")
+
+
+def read_equirect(image) -> np.ndarray:
+    """The image's RGB as a (H, W, 3) float32 scene-linear equirect, row 0 at the top.
+
+    Raises WorldSetupError for an image with no pixels (a missing file) or
+    one that is not 2:1.
+    """
+    width, height = image.size[:]
+    if width == 0 or height == 0 or not image.has_data and not _load(image):
+        where = f" (file {bpy.path.abspath(image.filepath)!r})" if image.filepath else ""
+        raise WorldSetupError(
+            f"image {image.name!r} has no pixels{where}: the file is missing or unreadable. "
+            "Fix the path in the Image Editor (or File > External Data > Find Missing Files)."
+        )
+    width, height = image.size[:]
+    if width != 2 * height:
+        raise WorldSetupError(
+            f"image {image.name!r} is {width}x{height}; an equirectangular HDRI is twice as wide as high."
+        )
+    channels = image.channels
+    buffer = np.empty(width * height * channels, dtype=np.float32)
+    image.pixels.foreach_get(buffer)
+    pixels = buffer.reshape(height, width, channels)[::-1]
+    rgb = pixels[..., :3] if channels >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    if not image.is_float and image.colorspace_settings.name == "sRGB":
+        rgb = srgb_to_linear(rgb).astype(np.float32)
+    return np.ascontiguousarray(rgb)
+
+
+def _load(image) -> bool:
+    """Ask Blender to load an image's buffer; True if it has pixels afterwards."""
+    try:
+        image.pixels[0]
+    except (IndexError, RuntimeError):
+        return False
+    return image.has_data and image.size[0] > 0
+
+
+def linear_colorspace() -> str:
+    """This Blender's name for the linear Rec.709 colour space."""
+    items = bpy.types.ColorManagedInputColorspaceSettings.bl_rna.properties["name"].enum_items.keys()
+    return next(name for name in LINEAR_COLORSPACES if name in items)
+
+
+def new_float_image(name: str, pixels: np.ndarray):
+    """A new float image holding a (H, W, 3) linear equirect (alpha 1)."""
+    height, width = pixels.shape[:2]
+    image = bpy.data.images.new(name, width, height, alpha=False, float_buffer=True)
+    image.colorspace_settings.name = linear_colorspace()
+    rgba = np.ones((height, width, 4), dtype=np.float32)
+    rgba[..., :3] = pixels
+    image.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).reshape(-1))
+    return image
+
+
+def save_exr(image, path: str) -> None:
+    """Write a float image as a 32-bit float, ZIP-compressed OpenEXR at `path`, atomically.
+
+    Uses `Image.save_render` with a throw-away scene's output settings
+    (`Image.save()` would write what the image's colour space says, not the
+    float buffer). The file appears at `path` only when complete.
+    """
+    folder = os.path.dirname(path)
+    os.makedirs(folder, exist_ok=True)
+    scene = bpy.data.scenes.new("cubefilt exr settings")
+    try:
+        settings = scene.render.image_settings
+        if hasattr(settings, "media_type"):
+            settings.media_type = "IMAGE"
+        settings.file_format = "OPEN_EXR"
+        settings.color_depth = "32"
+        settings.exr_codec = "ZIP"
+        settings.color_mode = "RGB"
+        fd, temp = tempfile.mkstemp(suffix=".exr", dir=folder)
+        os.close(fd)
+        try:
+            image.save_render(temp, scene=scene)
+            os.replace(temp, path)
+        except BaseException:
+            if os.path.exists(temp):
+                os.remove(temp)
+            raise
+    finally:
+        bpy.data.scenes.remove(scene)
+
+
+def store_result(name: str, pixels: np.ndarray, blend_path: str, file_path: str | None):
+    """The blurred image as a file-backed Blender image: an EXR beside the .blend, or packed.
+
+    With a saved .blend (`file_path` given), the EXR stays at `file_path` and
+    the image refers to it (relative path); otherwise the EXR is packed into
+    the .blend and the temporary file removed. Either way the pixels are the
+    EXR's 32-bit floats, so undo and reloading keep them.
+    """
+    generated = new_float_image(name, pixels)
+    try:
+        if file_path:
+            save_exr(generated, file_path)
+            path = file_path
+        else:
+            path = os.path.join(tempfile.mkdtemp(prefix="cubefilt_"), "result.exr")
+            save_exr(generated, path)
+    finally:
+        bpy.data.images.remove(generated)
+    image = bpy.data.images.load(path, check_existing=False)
+    image.name = name
+    image.colorspace_settings.name = linear_colorspace()
+    if file_path and blend_path:
+        try:
+            image.filepath = bpy.path.relpath(path)
+        except ValueError:  # another drive on Windows
+            pass
+    else:
+        image.pack()
+        image.filepath = ""
+        os.remove(path)
+        os.rmdir(os.path.dirname(path))
+    return image

@@ -1,0 +1,398 @@
+"""World > Blur and World > Revert.
+
+`bpy.ops.world.cubefilt_blur` reads the world's HDRI, blurs it with
+`cubefilt_core.blur_equirect`, stores the result as an EXR (beside the saved
+.blend, else packed) and wires it into the world; the original image keeps a
+fake user and the change is recorded as JSON in ``world["cubefilt"]`` so
+`bpy.ops.world.cubefilt_revert` restores the node tree exactly. Run from a
+script or in background mode the blur is synchronous; from the UI it runs on
+a worker thread (a modal operator polls it), shows a quick preview first, and
+Esc cancels with the scene unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import bpy
+import numpy as np
+
+import cubefilt_core as cf
+from cubefilt_core import region as cf_region
+from cubefilt_core import request as cf_request
+from cubefilt_core.errors import CubefiltError
+from cubefilt_core.job import BlurJob
+
+from . import camera_view, image_pixels, properties, world_nodes
+
+#: ID property holding the JSON record of the last blur on a world.
+RECORD_KEY = "cubefilt"
+#: ID property on a blurred image: the request key it answers.
+IMAGE_KEY = "cubefilt_key"
+#: The interactive preview is computed on an equirect at most this wide.
+PREVIEW_WIDTH = 256
+
+
+def load_record(world) -> dict | None:
+    """The world's record of the last blur, or None."""
+    text = world.get(RECORD_KEY) if world is not None else None
+    return json.loads(text) if text else None
+
+
+def _record_tree(world, record: dict):
+    return world.node_tree if not record.get("group") else bpy.data.node_groups.get(record["group"])
+
+
+@dataclasses.dataclass
+class Request:
+    """Everything a blur needs, gathered on the main thread."""
+
+    world: object
+    tree: object
+    env_node: object
+    source: object  # the original bpy image
+    pixels: np.ndarray  # (H, W, 3) float32 linear, the output's width
+    alpha: float
+    method: str
+    tolerance: float
+    scope: str
+    resolution: int
+    region: tuple | None
+    key: str
+    notes: list
+
+
+def gather(context, alpha: float, method: str, tolerance: float, scope: str, resolution: int) -> Request:
+    """Find the source and everything the result depends on; raises CubefiltError with a user message."""
+    scene = context.scene
+    world = scene.world
+    # the UI's floats are single precision: round so equal requests have equal keys
+    alpha, tolerance = round(float(alpha), 4), round(float(tolerance), 6)
+    record = load_record(world)
+    if record is not None:
+        tree = _record_tree(world, record)
+        env_node = tree.nodes.get(record["node"]) if tree is not None else None
+        source = bpy.data.images.get(record["original"])
+        if env_node is None or source is None:
+            raise world_nodes.WorldSetupError(
+                "the world was changed since the last blur (its Environment Texture or original image is gone): "
+                "click Revert, or delete the custom property 'cubefilt' of the world."
+            )
+    else:
+        env_node, tree = world_nodes.find_environment_texture(world)
+        source = env_node.image
+    pixels = image_pixels.read_equirect(source)
+    width, _ = cf_request.output_shape(pixels.shape[1], pixels.shape[0], resolution)
+    pixels = cf_request.reduce_to_width(pixels, width)
+    notes = []
+    region = None
+    visible, why = camera_view.world_visible_to_camera(scene) if scene.camera else (False, "the scene has no camera.")
+    if scope == "BACKGROUND":
+        if not visible:
+            raise world_nodes.WorldSetupError(
+                f"nothing to blur with Scope Background: {why} Use Scope All to blur the lighting instead."
+            )
+        region, note = _camera_region(scene, env_node, width)
+        if note:
+            notes.append(note)
+    elif not visible:
+        notes.append(f"{why} Only the lighting changes.")
+    key = cf_request.request_key(
+        cf_request.pixels_digest(pixels),
+        alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None, scope=scope,
+        region=None if region is None else np.round(cf_region.region_to_list(region), 6),
+    )
+    return Request(world, tree, env_node, source, pixels, alpha, method, tolerance, scope, resolution, region, key,
+                   notes)
+
+
+def _camera_region(scene, env_node, width: int) -> tuple[tuple | None, str]:
+    """The texture-space region the camera sees over the frame range, or None (compute everything) and why."""
+    corners = camera_view.camera_corner_directions(scene)
+    if corners is None:
+        return None, "the panoramic camera sees the whole sky: all of it is blurred."
+    rotation = world_nodes.texture_rotation(env_node)
+    if rotation is None:
+        return None, "the Environment Texture's Vector input is not a plain rotation: all of the sky is blurred."
+    margin = cf_region.camera_margin_deg(width, camera_view.camera_dof_coc_deg(scene))
+    region = cf_region.camera_region(corners, margin)
+    region = cf_region.rotate_region(region, np.array(rotation))
+    if any(half >= 180.0 for _, half in region):
+        return None, ""
+    return region, ""
+
+
+def compute(req: Request, progress=None, width: int | None = None):
+    """Blur the request's pixels (optionally reduced to `width` for a preview); returns (pixels, BlurInfo)."""
+    pixels = req.pixels if width is None else cf_request.reduce_to_width(req.pixels, width)
+    return cf.blur_equirect(
+        pixels, req.alpha, req.method.lower(), tolerance=req.tolerance, where=req.region,
+        progress=progress, return_info=True,
+    )
+
+
+def find_cached(key: str):
+    """A blurred image already answering this request key (with pixels), or None."""
+    for image in bpy.data.images:
+        if image.get(IMAGE_KEY) == key and (image.packed_file is not None or image.has_data or image.filepath):
+            return image
+    return None
+
+
+def store(req: Request, pixels: np.ndarray):
+    """The blurred pixels as a file-backed image tagged with the request key."""
+    name = cf_request.result_image_name(req.source.name, req.alpha)
+    blend = bpy.data.filepath
+    path = cf_request.result_file_path(blend, name, req.key) if blend else None
+    image = image_pixels.store_result(name, pixels, blend, path)
+    image[IMAGE_KEY] = req.key
+    return image
+
+
+def unapply(world) -> None:
+    """Revert the world's recorded blur (wiring and the original's fake user); no-op without a record."""
+    record = load_record(world)
+    if record is None:
+        return
+    tree = _record_tree(world, record)
+    if tree is None:
+        raise world_nodes.WorldSetupError(f"the node group {record.get('group')!r} that cubefilt changed is gone.")
+    world_nodes.revert(tree, record)
+    original = bpy.data.images.get(record["original"])
+    if original is not None:
+        original.use_fake_user = record.get("fake_user_before", False)
+    del world[RECORD_KEY]
+
+
+def apply(req: Request, image, info=None) -> dict:
+    """Wire `image` into the world for the request's scope (after reverting any earlier blur); record it."""
+    previous = load_record(req.world)
+    fake_user_before = previous["fake_user_before"] if previous else req.source.use_fake_user
+    unapply(req.world)
+    if req.scope == "ALL":
+        record = world_nodes.wire_all(req.env_node, image)
+    else:
+        record = world_nodes.wire_background(req.tree, req.env_node, image)
+    req.source.use_fake_user = True
+    record.update(
+        group="" if req.tree == req.world.node_tree else req.tree.name,
+        fake_user_before=fake_user_before,
+        key=req.key,
+        result=image.name,
+        alpha=req.alpha,
+        requested_method=req.method,
+        tolerance=req.tolerance,
+        width=int(req.pixels.shape[1]),
+        region=None if req.region is None else cf_region.region_to_list(req.region),
+        notes=list(req.notes),
+    )
+    if info is not None:
+        record.update(
+            method=info.method,
+            seconds=round(info.seconds, 3),
+            work_size=info.work_size,
+            measured_error=info.measured_error,
+            computed_fraction=info.computed_fraction,
+            plan=info.plan.reason if info.plan is not None else "",
+            notes=list(req.notes) + list(info.notes),
+        )
+    else:
+        previous_info = {k: image.get("cubefilt_" + k) for k in ("method", "seconds", "work_size")}
+        record.update({k: v for k, v in previous_info.items() if v is not None})
+    req.world[RECORD_KEY] = json.dumps(record)
+    return record
+
+
+def _stamp(image, info) -> None:
+    """Keep the figures of the run on the image, so a cache hit can still show them."""
+    image["cubefilt_method"] = info.method
+    image["cubefilt_seconds"] = round(info.seconds, 3)
+    image["cubefilt_work_size"] = info.work_size
+
+
+def run_blocking(req: Request) -> tuple[dict, bool]:
+    """Blur (or reuse) and apply; returns (record, reused)."""
+    cached = find_cached(req.key)
+    if cached is not None:
+        return apply(req, cached), True
+    pixels, info = compute(req)
+    image = store(req, pixels)
+    _stamp(image, info)
+    return apply(req, image, info), False
+
+
+def _summary(record: dict, reused: bool) -> str:
+    if reused:
+        return f"cubefilt: reused the blur of {record['original']!r} by {record['alpha']:g} degrees (unchanged request)."
+    text = f"cubefilt: blurred {record['original']!r} by {record['alpha']:g} degrees in {record.get('seconds', 0):.1f} s"
+    if record.get("measured_error") is not None:
+        text += f", measured error {record['measured_error']:.2%}"
+    if record.get("computed_fraction", 1.0) < 1.0:
+        text += f", {record['computed_fraction']:.0%} of the sky computed (what the camera sees)"
+    return text + "."
+
+
+class WORLD_OT_cubefilt_blur(bpy.types.Operator):
+    """Blur the world's HDRI by the lens's circle of confusion (a disk on the sphere)"""
+
+    bl_idname = "world.cubefilt_blur"
+    bl_label = "Blur Background"
+    bl_options = {"REGISTER", "UNDO"}
+
+    alpha: properties.alpha_property()
+    method: properties.method_property()
+    tolerance: properties.tolerance_property()
+    scope: properties.scope_property()
+    resolution: properties.resolution_property()
+
+    _job = None
+    _timer = None
+    _request = None
+    _preview = None
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and context.scene.world is not None
+
+    def _gather(self, context) -> Request | None:
+        try:
+            return gather(context, self.alpha, self.method, self.tolerance, self.scope, self.resolution)
+        except (CubefiltError, ValueError, TypeError) as exc:
+            self.report({"ERROR"}, str(exc))
+            return None
+
+    def execute(self, context):
+        req = self._gather(context)
+        if req is None:
+            return {"CANCELLED"}
+        try:
+            record, reused = run_blocking(req)
+        except (CubefiltError, ValueError, OSError, RuntimeError) as exc:
+            self.report({"ERROR"}, f"cubefilt: {exc}")
+            return {"CANCELLED"}
+        for note in record.get("notes", []):
+            self.report({"INFO"}, f"cubefilt: {note}")
+        self.report({"INFO"}, _summary(record, reused))
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)
+        req = self._gather(context)
+        if req is None:
+            return {"CANCELLED"}
+        if find_cached(req.key) is not None:
+            return self.execute(context)
+        self._request = req
+        stages = []
+        if req.pixels.shape[1] > PREVIEW_WIDTH:
+            stages.append(("preview", lambda progress: compute(req, progress, PREVIEW_WIDTH)))
+        stages.append(("final", lambda progress: compute(req, progress)))
+        self._job = BlurJob(stages).start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 100)
+        self._previous_record = load_record(req.world)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()
+            job.wait()
+            self._restore()
+            self._finish(context)
+            self.report({"INFO"}, "cubefilt: cancelled; the world is unchanged.")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(job.fraction * 100))
+        context.workspace.status_text_set(f"cubefilt: {job.stage} {job.fraction:.0%} (Esc to cancel)")
+        for stage, (pixels, info) in job.take_results():
+            if stage == "preview":
+                self._show_preview(pixels)
+            else:
+                self._drop_preview()
+                image = store(self._request, pixels)
+                _stamp(image, info)
+                record = apply(self._request, image, info)
+                self._finish(context)
+                self.report({"INFO"}, _summary(record, False))
+                return {"FINISHED"}
+        if job.finished:
+            self._restore()
+            self._finish(context)
+            if job.error is not None:
+                self.report({"ERROR"}, f"cubefilt: {job.error}")
+            return {"CANCELLED"}
+        return {"RUNNING_MODAL"}
+
+    def _show_preview(self, pixels) -> None:
+        """Wire a temporary, unsaved low-resolution image into the world."""
+        image = image_pixels.new_float_image("cubefilt preview", pixels)
+        apply(self._request, image)
+        self._preview = image
+
+    def _drop_preview(self) -> None:
+        if self._preview is not None:
+            unapply(self._request.world)
+            bpy.data.images.remove(self._preview)
+            self._preview = None
+
+    def _restore(self) -> None:
+        """Cancelled or failed: the world as it was before the operator."""
+        self._drop_preview()
+        previous = self._previous_record
+        if previous is not None and load_record(self._request.world) is None:
+            image = bpy.data.images.get(previous["result"])
+            if image is not None:
+                req = dataclasses.replace(self._request, scope=previous["scope"], key=previous["key"])
+                apply(req, image)
+
+    def _finish(self, context) -> None:
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+
+class WORLD_OT_cubefilt_revert(bpy.types.Operator):
+    """Restore the world's original, sharp HDRI and node tree"""
+
+    bl_idname = "world.cubefilt_revert"
+    bl_label = "Revert Background"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        world = context.scene.world if context.scene else None
+        return world is not None and RECORD_KEY in world
+
+    def execute(self, context):
+        try:
+            unapply(context.scene.world)
+        except CubefiltError as exc:
+            self.report({"ERROR"}, f"cubefilt: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, "cubefilt: the original world is restored.")
+        return {"FINISHED"}
+
+
+CLASSES = (WORLD_OT_cubefilt_blur, WORLD_OT_cubefilt_revert)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister() -> None:
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
+
+
+__all__ = ["WORLD_OT_cubefilt_blur", "WORLD_OT_cubefilt_revert", "gather", "run_blocking"]

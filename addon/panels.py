@@ -1,0 +1,91 @@
+"""Properties > World > Depth of Field Blur."""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from cubefilt_core import region as cf_region
+
+from . import camera_view, operators, world_nodes
+
+
+def camera_outside_region(scene, record: dict) -> bool:
+    """True when the camera (current frame) now sees sky outside the region the last blur computed."""
+    if record.get("scope") != "BACKGROUND" or not record.get("region") or scene.camera is None:
+        return False
+    corners = camera_view.camera_corner_directions(scene)
+    if corners is None:
+        return True
+    world = scene.world
+    tree = operators._record_tree(world, record)
+    node = tree.nodes.get(record["node"]) if tree is not None else None
+    rotation = world_nodes.texture_rotation(node) if node is not None else None
+    if rotation is None:
+        return True
+    region = cf_region.region_from_list(record["region"])
+    for frame_corners in corners:
+        axis, half = cf_region.frustum_cone(frame_corners)
+        axis = np.array(rotation) @ axis
+        if not cf_region.region_covers(region, (axis, half)):
+            return True
+    return False
+
+
+class WORLD_PT_cubefilt(bpy.types.Panel):
+    bl_label = "Depth of Field Blur"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "world"
+
+    @classmethod
+    def poll(cls, context):
+        return context.world is not None
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        world = context.world
+        settings = world.cubefilt
+        column = layout.column()
+        column.prop(settings, "alpha")
+        column.prop(settings, "method")
+        row = column.row()
+        row.active = settings.method == "AUTO"
+        row.prop(settings, "tolerance")
+        column.prop(settings, "scope", expand=True)
+        column.prop(settings, "resolution")
+        row = layout.row(align=True)
+        op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, icon="SHADING_RENDERED")
+        op.alpha, op.method, op.tolerance = settings.alpha, settings.method, settings.tolerance
+        op.scope, op.resolution = settings.scope, settings.resolution
+        row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, icon="LOOP_BACK")
+        record = operators.load_record(world)
+        if record is None:
+            return
+        box = layout.box()
+        box.label(text=f"Last: {record['original']} blurred {record['alpha']:g}° ({record['scope'].title()})")
+        if "seconds" in record:
+            box.label(text=f"{record.get('method', '')} at face size {record.get('work_size', '?')}, "
+                           f"{record['seconds']:.1f} s, width {record.get('width', '?')}")
+        if record.get("measured_error") is not None:
+            box.label(text=f"Measured error {record['measured_error']:.2%}")
+        if record.get("computed_fraction", 1.0) < 1.0:
+            box.label(text=f"Computed {record['computed_fraction']:.0%} of the sky (what the camera sees)")
+        for note in record.get("notes", []):
+            box.label(text=note, icon="INFO")
+        if camera_outside_region(context.scene, record):
+            box.label(text="The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
+
+
+CLASSES = (WORLD_PT_cubefilt,)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister() -> None:
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

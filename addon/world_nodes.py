@@ -1,0 +1,235 @@
+"""The world's shader nodes: find the Environment Texture, wire the blurred image in, undo it exactly.
+
+What was changed is recorded as a plain dict (stored as JSON on the world by
+`operators`), so `revert` needs nothing but the record and the node tree.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from cubefilt_core.errors import CubefiltError
+
+#: Names of the nodes the BACKGROUND scope adds (Blender may append .001).
+BLURRED_NODE = "cubefilt blurred background"
+LIGHT_PATH_NODE = "cubefilt light path"
+MIX_NODE = "cubefilt camera mix"
+
+
+class WorldSetupError(CubefiltError):
+    """The world cannot be blurred as it is; the message says why and what to do."""
+
+
+def _linked_from(socket):
+    """(node, output socket) feeding an input socket, skipping muted links; None if unlinked."""
+    for link in socket.links:
+        if getattr(link, "is_muted", False) or not link.is_valid:
+            continue
+        return link.from_node, link.from_socket
+    return None
+
+
+def _active_output(tree, kind: str):
+    outputs = [n for n in tree.nodes if n.type == kind]
+    for node in outputs:
+        if getattr(node, "is_active_output", False):
+            return node
+    return outputs[0] if outputs else None
+
+
+def find_environment_texture(world):
+    """The Environment Texture node that feeds the world's active output.
+
+    Walks upstream from the active World Output's Surface input, through
+    reroutes, shaders and node groups (into a group through its Group Output,
+    back out through its Group Input).
+
+    Returns
+    -------
+    (node, tree): the ShaderNodeTexEnvironment and the node tree holding it
+    (the world's tree or a node group's).
+
+    Raises
+    ------
+    WorldSetupError
+        No world, no nodes, no output, no Environment Texture, no image on it,
+        or a projection other than equirectangular.
+    """
+    if world is None:
+        raise WorldSetupError("the scene has no world: add one in Properties > World, with an Environment Texture.")
+    tree = world.node_tree
+    if tree is None or (bpy.app.version < (5, 0, 0) and not world.use_nodes):
+        raise WorldSetupError(
+            f"world {world.name!r} does not use shader nodes: click Use Nodes in Properties > World "
+            "and connect an Environment Texture to the Background."
+        )
+    output = _active_output(tree, "OUTPUT_WORLD")
+    if output is None:
+        raise WorldSetupError(f"world {world.name!r} has no World Output node.")
+    # depth-first from the Surface input; groups entered through their outputs
+    start = output.inputs.get("Surface") or output.inputs[0]
+    stack = [(tree, start, ())]
+    seen = set()
+    found = []
+    while stack:
+        current_tree, socket, groups = stack.pop()
+        source = _linked_from(socket)
+        if source is None:
+            continue
+        node, out_socket = source
+        key = (current_tree.name, node.name, groups)
+        if key in seen:
+            continue
+        seen.add(key)
+        if node.bl_idname == "ShaderNodeTexEnvironment":
+            found.append((node, current_tree))
+            continue
+        if node.bl_idname == "ShaderNodeGroup" and node.node_tree is not None:
+            group_out = _active_output(node.node_tree, "GROUP_OUTPUT")
+            if group_out is not None:
+                index = list(node.outputs).index(out_socket)
+                if index < len(group_out.inputs):
+                    stack.append((node.node_tree, group_out.inputs[index], groups + ((current_tree, node),)))
+            continue
+        if node.type == "GROUP_INPUT" and groups:
+            outer_tree, group_node = groups[-1]
+            index = list(node.outputs).index(out_socket)
+            if index < len(group_node.inputs):
+                stack.append((outer_tree, group_node.inputs[index], groups[:-1]))
+            continue
+        for inp in reversed(list(node.inputs)):
+            if inp.enabled:
+                stack.append((current_tree, inp, groups))
+    if not found:
+        raise WorldSetupError(
+            f"world {world.name!r} has no Environment Texture connected to its output: "
+            "add one (Shift A > Texture > Environment Texture) and connect it to the Background's Color."
+        )
+    node, node_tree = found[0]
+    if node.image is None:
+        raise WorldSetupError(f"the Environment Texture {node.name!r} has no image: open an HDRI in it.")
+    if node.projection != "EQUIRECTANGULAR":
+        raise WorldSetupError(
+            f"the Environment Texture {node.name!r} uses {node.projection.replace('_', ' ').lower()} projection; "
+            "cubefilt blurs equirectangular images only (convert the mirror ball to an equirect first)."
+        )
+    return node, node_tree
+
+
+def texture_rotation(env_node):
+    """The 3x3 matrix taking world directions to the texture's lookup directions, or None if unknown.
+
+    Identity when the Vector input is unlinked; for a Mapping node of type
+    Point or Vector (fed by Texture Coordinate Generated, the usual world
+    rotation setup, with unlinked Rotation and Scale, a uniform scale and zero
+    Location) its rotation (the lookup normalises the direction).
+    Anything else: None, and the caller computes the whole sphere.
+    """
+    from mathutils import Euler, Matrix
+
+    source = _linked_from(env_node.inputs["Vector"])
+    if source is None:
+        return Matrix.Identity(3)
+    node, _ = source
+    if node.bl_idname != "ShaderNodeMapping" or node.vector_type not in {"POINT", "VECTOR"}:
+        return None
+    inputs = node.inputs
+    if inputs["Rotation"].is_linked or inputs["Scale"].is_linked:
+        return None
+    scale = tuple(inputs["Scale"].default_value)
+    if not (scale[0] > 0 and abs(scale[1] - scale[0]) < 1e-9 * scale[0] and abs(scale[2] - scale[0]) < 1e-9 * scale[0]):
+        return None  # a non-uniform scale does not map cones to cones
+    location = inputs.get("Location")
+    if node.vector_type == "POINT" and location is not None and (location.is_linked or any(location.default_value)):
+        return None
+    feed = _linked_from(inputs["Vector"])
+    if feed is None or not (feed[0].bl_idname == "ShaderNodeTexCoord" and feed[1].name == "Generated"):
+        return None
+    return Euler(inputs["Rotation"].default_value).to_matrix()
+
+
+def wire_all(env_node, blurred_image) -> dict:
+    """Scope ALL: the Environment Texture shows the blurred image. Returns the record of the change."""
+    record = {"scope": "ALL", "node": env_node.name, "original": env_node.image.name}
+    env_node.image = blurred_image
+    return record
+
+
+def wire_background(tree, env_node, blurred_image) -> dict:
+    """Scope BACKGROUND: camera rays see the blurred image, all other rays the original.
+
+    Adds a copy of the Environment Texture with the blurred image, a Light
+    Path node and a Mix (Color) with Factor = Is Camera Ray, A = original,
+    B = blurred, and moves the original Color's links onto the mix.
+    Returns the record of the change.
+    """
+    color = env_node.outputs["Color"]
+    targets = [(link.to_node.name, link.to_socket.identifier) for link in color.links]
+    nodes, links = tree.nodes, tree.links
+    blurred = nodes.new("ShaderNodeTexEnvironment")
+    blurred.name = blurred.label = BLURRED_NODE
+    blurred.image = blurred_image
+    for attr in ("projection", "interpolation"):
+        setattr(blurred, attr, getattr(env_node, attr))
+    blurred.location = (env_node.location.x, env_node.location.y - 320)
+    vector = _linked_from(env_node.inputs["Vector"])
+    if vector is not None:
+        links.new(vector[1], blurred.inputs["Vector"])
+    light_path = nodes.new("ShaderNodeLightPath")
+    light_path.name = light_path.label = LIGHT_PATH_NODE
+    light_path.location = (env_node.location.x, env_node.location.y + 420)
+    mix = nodes.new("ShaderNodeMix")
+    mix.name = mix.label = MIX_NODE
+    mix.data_type = "RGBA"
+    mix.blend_type = "MIX"
+    mix.clamp_factor = True
+    mix.location = (env_node.location.x + 320, env_node.location.y)
+    by_id = {s.identifier: s for s in mix.inputs}
+    links.new(light_path.outputs["Is Camera Ray"], by_id["Factor_Float"])
+    links.new(color, by_id["A_Color"])
+    links.new(blurred.outputs["Color"], by_id["B_Color"])
+    result = next(s for s in mix.outputs if s.identifier == "Result_Color")
+    for node_name, socket_id in targets:
+        target = next(s for s in tree.nodes[node_name].inputs if s.identifier == socket_id)
+        links.new(result, target)
+    return {
+        "scope": "BACKGROUND",
+        "node": env_node.name,
+        "original": env_node.image.name,
+        "added": [blurred.name, light_path.name, mix.name],
+        "targets": targets,
+    }
+
+
+def revert(tree, record: dict) -> None:
+    """Undo `wire_all` or `wire_background` from its record; the tree is as before."""
+    env_node = tree.nodes.get(record["node"])
+    if env_node is None:
+        raise WorldSetupError(f"the Environment Texture {record['node']!r} that cubefilt changed is gone.")
+    if record["scope"] == "ALL":
+        original = bpy.data.images.get(record["original"])
+        if original is None:
+            raise WorldSetupError(f"the original image {record['original']!r} is gone from the file.")
+        env_node.image = original
+        return
+    for name in record["added"]:
+        node = tree.nodes.get(name)
+        if node is not None:
+            tree.nodes.remove(node)
+    color = env_node.outputs["Color"]
+    for node_name, socket_id in record["targets"]:
+        node = tree.nodes.get(node_name)
+        if node is None:
+            continue
+        target = next((s for s in node.inputs if s.identifier == socket_id), None)
+        if target is not None:
+            tree.links.new(color, target)
+
+
+def blurred_image_of(tree, record: dict):
+    """The blurred image a record's wiring shows, or None."""
+    if record["scope"] == "ALL":
+        node = tree.nodes.get(record["node"])
+        return None if node is None else node.image
+    node = tree.nodes.get(record["added"][0])
+    return None if node is None else node.image

@@ -1,0 +1,226 @@
+"""Regions of the sphere as unions of cones: the sky a camera can see.
+
+A region is a tuple of cones ``(axis, half_angle_deg)``: `axis` a unit
+3-vector in world coordinates (Blender's: +Z up), `half_angle_deg` in degrees
+in [0, 180]. `blur_cube` and `blur_equirect` take one as ``where=``: only the
+texels inside are computed, the rest are copied.
+
+With the world visible to camera rays only (the add-on's scope
+"BACKGROUND"), the blurred image is only ever looked up in the directions the
+camera's pixels see. Each computed texel integrates the whole sharp input, so
+those directions need no widening by alpha / 2; the margin covers the pixel
+filter, texture interpolation and the renderer's own depth of field if it is
+left on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import InvalidCubeError
+from .geometry import equirect_uv_to_directions, face_directions, texel_solid_angles
+
+__all__ = [
+    "Cone",
+    "check_region",
+    "frustum_cone",
+    "camera_region",
+    "camera_margin_deg",
+    "region_contains",
+    "region_covers",
+    "region_fraction",
+    "rotate_region",
+    "region_to_list",
+    "region_from_list",
+    "cube_region_mask",
+    "equirect_region_mask",
+]
+
+#: A cone: (unit axis (3,), half-angle in degrees).
+Cone = tuple[np.ndarray, float]
+
+
+def _check_cone(cone: object) -> Cone:
+    if not (isinstance(cone, (tuple, list)) and len(cone) == 2):
+        raise InvalidCubeError(f"a region cone must be a pair (axis, half_angle_deg); got {cone!r}.")
+    try:
+        axis = np.asarray(cone[0], dtype=np.float64)
+        half = float(cone[1])
+    except (TypeError, ValueError):
+        raise InvalidCubeError(f"a region cone must be (3-vector, degrees); got {cone!r}.") from None
+    if axis.shape != (3,) or not np.isfinite(axis).all() or not np.linalg.norm(axis) > 0:
+        raise InvalidCubeError(f"a region cone's axis must be a non-zero finite 3-vector; got {cone[0]!r}.")
+    if not 0.0 <= half <= 180.0:
+        raise InvalidCubeError(f"a region cone's half-angle must be in [0, 180] degrees; got {cone[1]!r}.")
+    return axis / np.linalg.norm(axis), half
+
+
+def check_region(region: object) -> tuple[Cone, ...]:
+    """Validate a region: one cone ``(axis, half_deg)`` or a non-empty sequence of cones.
+
+    Returns
+    -------
+    tuple of cones with unit axes.
+    """
+    if isinstance(region, tuple) and len(region) == 2 and np.ndim(region[1]) == 0 and np.ndim(region[0]) == 1:
+        return (_check_cone(region),)
+    if isinstance(region, Sequence) and not isinstance(region, str) and len(region) > 0:
+        return tuple(_check_cone(c) for c in region)
+    raise InvalidCubeError(
+        f"a region must be a cone (axis, half_angle_deg) or a non-empty list of cones; got {region!r}."
+    )
+
+
+def region_contains(region: object, directions: np.ndarray) -> np.ndarray:
+    """Which directions lie in the region (closed cones).
+
+    Parameters
+    ----------
+    region : cone or sequence of cones
+    directions : (..., 3) ndarray of unit vectors
+
+    Returns
+    -------
+    (...) ndarray of bool
+    """
+    cones = check_region(region)
+    d = np.asarray(directions, dtype=np.float64)
+    inside = np.zeros(d.shape[:-1], dtype=bool)
+    for axis, half in cones:
+        inside |= d @ axis >= math.cos(math.radians(half)) - 1e-12
+    return inside
+
+
+def cube_region_mask(region: object, n: int) -> np.ndarray:
+    """(6, n, n) bool mask of the cube texels whose centre lies in the region."""
+    return region_contains(region, face_directions(n))
+
+
+def equirect_region_mask(region: object, width: int, height: int, rows_per_chunk: int = 256) -> np.ndarray:
+    """(height, width) bool mask of the equirect pixels whose centre lies in the region.
+
+    Computed in chunks of rows, so an 8K equirect needs no (H, W, 3) float64 array.
+    """
+    mask = np.empty((height, width), dtype=bool)
+    u = (np.arange(width) + 0.5) / width
+    for r0 in range(0, height, rows_per_chunk):
+        r1 = min(height, r0 + rows_per_chunk)
+        v = 1.0 - (np.arange(r0, r1) + 0.5) / height
+        dirs = equirect_uv_to_directions(u[None, :], v[:, None])
+        mask[r0:r1] = region_contains(region, dirs)
+    return mask
+
+
+def region_fraction(region: object, n: int = 64) -> float:
+    """Share of the sphere's solid angle inside the region, in [0, 1].
+
+    Measured on a face-size-`n` cube (exact texel solid angles, texel-centre
+    inclusion): accurate to about a texel's width along the region's edge.
+    """
+    omega = np.broadcast_to(texel_solid_angles(n), (6, n, n))
+    return float(omega[cube_region_mask(region, n)].sum() / (4.0 * math.pi))
+
+
+def frustum_cone(corner_directions: np.ndarray) -> Cone:
+    """A cone holding a camera's whole view pyramid.
+
+    Parameters
+    ----------
+    corner_directions : (4, 3) ndarray
+        Directions (world space, any length) through the four corners of the
+        camera's frame.
+
+    Returns
+    -------
+    (axis, half_angle_deg): axis the normalised mean of the unit corners; the
+    half-angle is the largest angle to a corner, which bounds the whole view:
+    the pyramid is a convex spherical quadrilateral, and the angle from a point
+    inside it to its boundary is largest at a vertex.
+    """
+    c = np.asarray(corner_directions, dtype=np.float64)
+    if c.shape != (4, 3) or not np.isfinite(c).all():
+        raise InvalidCubeError(f"corner_directions must be a finite (4, 3) array; got shape {c.shape}.")
+    norms = np.linalg.norm(c, axis=1, keepdims=True)
+    if not (norms > 0).all():
+        raise InvalidCubeError("corner_directions must be non-zero vectors.")
+    c = c / norms
+    axis = c.mean(axis=0)
+    length = np.linalg.norm(axis)
+    if length < 1e-9:
+        raise InvalidCubeError("the camera's frame corners do not bound a view of under 180 degrees.")
+    axis /= length
+    half = math.degrees(max(math.acos(min(1.0, float(axis @ corner))) for corner in c))
+    return axis, half
+
+
+def camera_region(frames_corner_directions: Sequence[np.ndarray], margin_deg: float) -> tuple[Cone, ...]:
+    """The region a camera sees over several frames, widened by `margin_deg`.
+
+    Parameters
+    ----------
+    frames_corner_directions : sequence of (4, 3) arrays
+        The frame-corner directions of each distinct camera pose (and lens).
+    margin_deg : float
+        Degrees added to every cone's half-angle (>= 0).
+
+    Returns
+    -------
+    tuple of cones, one per distinct pose, half-angles capped at 180.
+    """
+    if not margin_deg >= 0.0:
+        raise InvalidCubeError(f"margin_deg must be >= 0; got {margin_deg!r}.")
+    cones: list[Cone] = []
+    for corners in frames_corner_directions:
+        axis, half = frustum_cone(corners)
+        cone = (axis, min(180.0, half + margin_deg))
+        # drop a pose inside one already kept (a static camera: one cone)
+        if not any(region_covers((kept,), cone) for kept in cones):
+            cones = [k for k in cones if not region_covers((cone,), k)] + [cone]
+    if not cones:
+        raise InvalidCubeError("camera_region needs at least one camera pose.")
+    return tuple(cones)
+
+
+def region_covers(region: object, cone: object) -> bool:
+    """Whether a cone lies inside some single cone of the region.
+
+    Cone B lies in cone A when angle(a, b) + half_b <= half_A. A cone spread over
+    several of the region's cones is reported as not covered (conservative:
+    the add-on then warns that the camera may see sky outside the region).
+    """
+    b_axis, b_half = _check_cone(cone)
+    for axis, half in check_region(region):
+        between = math.degrees(math.acos(max(-1.0, min(1.0, float(axis @ b_axis)))))
+        if between + b_half <= half + 1e-9:
+            return True
+    return False
+
+
+def camera_margin_deg(equirect_width: int, renderer_coc_deg: float = 0.0) -> float:
+    """Degrees to widen the camera's view by before computing only that region.
+
+    Four equirect pixels (at least 1 degree) cover the pixel filter, the
+    texture's bilinear lookup and the working cube's interpolation; half the
+    renderer's own depth-of-field diameter covers camera rays that a lens left
+    on spreads beyond the frame.
+    """
+    return max(1.0, 4.0 * 360.0 / equirect_width) + 0.5 * max(0.0, float(renderer_coc_deg))
+
+
+def rotate_region(region: object, matrix: np.ndarray) -> tuple[Cone, ...]:
+    """The region with every axis multiplied by a (3, 3) rotation (world -> texture directions)."""
+    m = np.asarray(matrix, dtype=np.float64)
+    return tuple((m @ axis / np.linalg.norm(m @ axis), half) for axis, half in check_region(region))
+
+
+def region_to_list(region: object) -> list[list[float]]:
+    """A region as JSON-able [[x, y, z, half_deg], ...] (for storing and for request keys)."""
+    return [[float(a) for a in axis] + [float(half)] for axis, half in check_region(region)]
+
+
+def region_from_list(values: Sequence[Sequence[float]]) -> tuple[Cone, ...]:
+    """Inverse of `region_to_list`."""
+    return check_region([(np.asarray(v[:3], dtype=np.float64), float(v[3])) for v in values])

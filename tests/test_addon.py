@@ -1,0 +1,337 @@
+"""The Blender add-on under the `bpy` module: wiring, pixels, revert, cache, errors, a Cycles render.
+
+Each test starts from Blender's empty factory file with a world showing a
+256 x 128 reduction of the bundled HDRI, a camera, and the add-on registered.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+import bpy
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+import addon  # noqa: E402
+import cubefilt_core as cf  # noqa: E402
+from addon import image_pixels, operators, panels  # noqa: E402
+from cubefilt_core.bench import EXAMPLE_HDRI  # noqa: E402
+from cubefilt_core.imageio import ImageMeta, read_image, srgb_to_linear, write_image  # noqa: E402
+from cubefilt_core.resample import downsample_equirect  # noqa: E402
+
+ALPHA = 20.0
+
+
+@pytest.fixture(scope="module")
+def small_hdri(tmp_path_factory) -> str:
+    """The bundled HDRI reduced to 256 x 128 (energy-exact 2 x 2 means), as EXR."""
+    img, _ = read_image(EXAMPLE_HDRI)
+    img = downsample_equirect(downsample_equirect(img))
+    path = str(tmp_path_factory.mktemp("hdri") / "forest_small.exr")
+    write_image(path, img, ImageMeta())
+    return path
+
+
+@pytest.fixture(scope="module", autouse=True)
+def registered():
+    addon.register()
+    yield
+    addon.unregister()
+
+
+def make_world(hdri: str, *, projection: str = "EQUIRECTANGULAR", in_group: bool = False):
+    """A fresh file: world = Environment Texture -> Background -> output; a camera looking at the horizon."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    world = bpy.data.worlds.new("World")
+    scene.world = world
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
+    tree = world.node_tree
+    background = tree.nodes["Background"]
+    env = None
+    if in_group:
+        group = bpy.data.node_groups.new("Sky", "ShaderNodeTree")
+        if hasattr(group, "interface"):
+            group.interface.new_socket("Color", in_out="OUTPUT", socket_type="NodeSocketColor")
+        else:
+            group.outputs.new("NodeSocketColor", "Color")
+        out = group.nodes.new("NodeGroupOutput")
+        env = group.nodes.new("ShaderNodeTexEnvironment")
+        group.links.new(env.outputs["Color"], out.inputs[0])
+        node = tree.nodes.new("ShaderNodeGroup")
+        node.node_tree = group
+        tree.links.new(node.outputs[0], background.inputs["Color"])
+    else:
+        env = tree.nodes.new("ShaderNodeTexEnvironment")
+        tree.links.new(env.outputs["Color"], background.inputs["Color"])
+    env.image = bpy.data.images.load(hdri)
+    env.projection = projection
+    camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    scene.collection.objects.link(camera)
+    scene.camera = camera
+    camera.rotation_euler = (math.radians(90), 0.0, 0.0)  # looking along +Y, at the horizon
+    return world, env
+
+
+def tree_snapshot(tree) -> dict:
+    """Everything about a node tree that revert must restore."""
+    return {
+        "nodes": sorted(
+            (n.name, n.bl_idname, tuple(round(v, 3) for v in n.location),
+             getattr(getattr(n, "image", None), "name", None))
+            for n in tree.nodes
+        ),
+        "links": sorted(
+            (l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier) for l in tree.links
+        ),
+    }
+
+
+def result_pixels(image) -> np.ndarray:
+    return image_pixels.read_equirect(image)
+
+
+def record_of(world) -> dict:
+    return json.loads(world["cubefilt"])
+
+
+def test_register_unregister_cleanly():
+    assert hasattr(bpy.ops.world, "cubefilt_blur")
+    addon.unregister()
+    assert not hasattr(bpy.types, "WORLD_OT_cubefilt_blur")
+    assert not hasattr(bpy.types.World, "cubefilt")
+    addon.register()
+    assert hasattr(bpy.types, "WORLD_OT_cubefilt_blur") and hasattr(bpy.types.World, "cubefilt")
+
+
+def test_all_scope_equals_core_and_keeps_the_original(small_hdri):
+    world, env = make_world(small_hdri)
+    original = env.image
+    before = result_pixels(original).copy()
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    blurred = env.image
+    assert blurred is not original
+    expected = cf.blur_equirect(before, ALPHA)
+    got = result_pixels(blurred)
+    assert got.shape == expected.shape
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-7 * float(expected.max()))
+    # the blur really blurred: far from the sharp source
+    assert np.abs(got - before).mean() > 0.05 * before.mean()
+    np.testing.assert_array_equal(result_pixels(original), before)
+    assert original.use_fake_user
+    assert blurred.colorspace_settings.name in image_pixels.LINEAR_COLORSPACES
+    assert blurred.packed_file is not None, "an unsaved .blend must carry the result packed"
+
+
+def test_background_scope_wiring_and_region(small_hdri):
+    world, env = make_world(small_hdri)
+    tree = world.node_tree
+    source = result_pixels(env.image)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+    assert env.image.name == os.path.basename(small_hdri), "lighting keeps the sharp original"
+    mix = tree.nodes["cubefilt camera mix"]
+    inputs = {s.identifier: s for s in mix.inputs}
+    (factor,) = inputs["Factor_Float"].links
+    assert factor.from_socket.name == "Is Camera Ray"
+    assert inputs["A_Color"].links[0].from_node == env
+    blurred_node = inputs["B_Color"].links[0].from_node
+    assert blurred_node.bl_idname == "ShaderNodeTexEnvironment" and blurred_node.image != env.image
+    assert tree.nodes["Background"].inputs["Color"].links[0].from_node == mix
+    record = record_of(world)
+    assert 0.0 < record["computed_fraction"] < 0.5, "a 39.6 degree camera sees well under half the sky"
+    # inside the camera's view the result is the full blur; outside it, the source
+    blurred = result_pixels(blurred_node.image)
+    full = cf.blur_equirect(source, ALPHA)
+    region = cf.region.region_from_list(record["region"])
+    inside = cf.region.equirect_region_mask(region, 256, 128)
+    assert inside.any() and not inside.all()
+    np.testing.assert_allclose(blurred[inside], full[inside], rtol=1e-5, atol=1e-6 * float(full.max()))
+    np.testing.assert_array_equal(blurred[~inside], source[~inside])
+    # the camera's forward direction (+Y) is inside
+    assert cf.region.region_contains(region, np.array([0.0, 1.0, 0.0]))
+    assert not panels.camera_outside_region(bpy.context.scene, record)
+    bpy.context.scene.camera.rotation_euler = (math.radians(90), 0.0, math.radians(180))
+    bpy.context.view_layer.update()
+    assert panels.camera_outside_region(bpy.context.scene, record)
+
+
+@pytest.mark.parametrize("scope", ["ALL", "BACKGROUND"])
+@pytest.mark.parametrize("in_group", [False, True])
+def test_revert_restores_the_tree_exactly(small_hdri, scope, in_group):
+    world, env = make_world(small_hdri, in_group=in_group)
+    trees = [world.node_tree] + list(bpy.data.node_groups)
+    before = [tree_snapshot(t) for t in trees]
+    fake_before = env.image.use_fake_user
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope=scope) == {"FINISHED"}
+    assert [tree_snapshot(t) for t in trees] != before
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    assert [tree_snapshot(t) for t in trees] == before
+    assert env.image.use_fake_user == fake_before
+    assert "cubefilt" not in world
+
+
+def test_rerun_with_other_parameters_starts_from_the_original(small_hdri):
+    world, env = make_world(small_hdri)
+    before = tree_snapshot(world.node_tree)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
+    bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL")
+    record = record_of(world)
+    assert record["original"] == os.path.basename(small_hdri) and record["alpha"] == 30.0
+    assert "cubefilt camera mix" not in world.node_tree.nodes
+    bpy.ops.world.cubefilt_revert()
+    assert tree_snapshot(world.node_tree) == before
+
+
+def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
+    world, env = make_world(small_hdri)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+    first = env.image
+    count = len(bpy.data.images)
+
+    def fail(*args, **kwargs):
+        raise AssertionError("recomputed an unchanged request")
+
+    monkeypatch.setattr(operators, "compute", fail)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert env.image == first and len(bpy.data.images) == count
+    # after a revert, the same request is still answered from the kept image
+    bpy.ops.world.cubefilt_revert()
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert env.image == first
+    # a different request does compute
+    with pytest.raises(RuntimeError, match="recomputed"):
+        bpy.ops.world.cubefilt_blur(alpha=ALPHA + 1.0, scope="ALL")
+
+
+def test_saved_blend_gets_an_exr_beside_it(small_hdri, tmp_path):
+    world, env = make_world(small_hdri)
+    blend = str(tmp_path / "scene.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    source = result_pixels(env.image)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    image = env.image
+    path = bpy.path.abspath(image.filepath)
+    assert image.filepath.startswith("//") and os.path.dirname(path) == str(tmp_path / "cubefilt")
+    assert os.path.isfile(path) and image.packed_file is None
+    on_disk, meta = read_image(path)
+    assert meta.file_format == "openexr" and meta.pixel_type == "float"
+    np.testing.assert_allclose(on_disk, cf.blur_equirect(source, ALPHA), rtol=1e-6, atol=1e-6)
+    assert [f for f in os.listdir(tmp_path / "cubefilt")] == [os.path.basename(path)], "no temporary files left"
+
+
+def test_srgb_png_is_linearised(tmp_path, small_hdri):
+    img, _ = read_image(small_hdri)
+    png = str(tmp_path / "sky.png")
+    write_image(png, np.clip(img / img.max() * 4.0, 0.0, 1.0), ImageMeta(colorspace="srgb", file_format="png",
+                                                                           pixel_type="uint8"))
+    world, env = make_world(png)
+    assert not env.image.is_float and env.image.colorspace_settings.name == "sRGB"
+    encoded = np.empty(256 * 128 * env.image.channels, np.float32)
+    env.image.pixels.foreach_get(encoded)
+    linear = srgb_to_linear(encoded.reshape(128, 256, -1)[::-1, :, :3]).astype(np.float32)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+    np.testing.assert_allclose(result_pixels(env.image), cf.blur_equirect(linear, ALPHA), rtol=1e-5, atol=1e-6)
+
+
+def run_op(**kwargs):
+    with pytest.raises(RuntimeError) as caught:
+        bpy.ops.world.cubefilt_blur(**kwargs)
+    return str(caught.value)
+
+
+def test_errors_say_what_is_wrong(small_hdri, tmp_path):
+    make_world(small_hdri)
+    bpy.context.scene.world = None
+    assert not bpy.ops.world.cubefilt_blur.poll()
+
+    world, env = make_world(small_hdri)
+    world.node_tree.links.remove(env.outputs["Color"].links[0])
+    assert "no Environment Texture connected" in run_op(alpha=ALPHA)
+
+    world, env = make_world(small_hdri, projection="MIRROR_BALL")
+    assert "mirror ball projection" in run_op(alpha=ALPHA)
+
+    world, env = make_world(small_hdri)
+    env.image = None
+    assert "has no image" in run_op(alpha=ALPHA)
+
+    gone = tmp_path / "gone.exr"
+    gone.write_bytes(open(small_hdri, "rb").read())
+    world, env = make_world(str(gone))
+    gone.unlink()
+    env.image.reload()
+    message = run_op(alpha=ALPHA)
+    assert "has no pixels" in message and "gone.exr" in message
+
+    world, env = make_world(small_hdri)
+    assert "resolution must be 0" in run_op(alpha=ALPHA, resolution=100)
+
+    world, env = make_world(small_hdri)
+    bpy.context.scene.render.film_transparent = True
+    before = tree_snapshot(world.node_tree)
+    assert "Film > Transparent" in run_op(alpha=ALPHA, scope="BACKGROUND")
+    assert tree_snapshot(world.node_tree) == before and "cubefilt" not in world
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert any("Only the lighting changes" in n for n in record_of(world)["notes"])
+
+
+def test_resolution_halves_the_output(small_hdri):
+    world, env = make_world(small_hdri)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", resolution=128)
+    assert tuple(env.image.size) == (128, 64)
+
+
+def _render(path: str) -> np.ndarray:
+    scene = bpy.context.scene
+    scene.render.filepath = path
+    bpy.ops.render.render(write_still=True)
+    pixels, _ = read_image(path)
+    return pixels
+
+
+def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_path):
+    """A diffuse sphere in front of the sky: scope BACKGROUND blurs what the camera sees, not the sphere's light."""
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 16
+    scene.cycles.use_denoising = False
+    scene.cycles.seed = 1
+    scene.render.resolution_x = scene.render.resolution_y = 32
+    scene.render.resolution_percentage = 100
+    settings = scene.render.image_settings
+    settings.file_format = "OPEN_EXR"
+    settings.color_depth = "32"
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0, location=(0.0, 6.0, 0.0))
+    camera = scene.camera
+    camera.location = (0.0, 0.0, 0.0)
+    sharp = _render(str(tmp_path / "sharp.exr"))
+    bpy.ops.world.cubefilt_blur(alpha=30.0, scope="BACKGROUND")
+    background = _render(str(tmp_path / "background.exr"))
+    bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL")
+    everything = _render(str(tmp_path / "all.exr"))
+    # the sphere covers the centre, the sky the corners
+    yy, xx = np.mgrid[0:32, 0:32]
+    radius_px = 16 / math.tan(math.radians(39.6 / 2)) * math.tan(math.asin(1 / 6))
+    r = np.hypot(xx + 0.5 - 16, yy + 0.5 - 16)
+    sphere, sky = r < radius_px - 2, r > radius_px + 2
+    assert sphere.sum() > 30 and sky.sum() > 300
+
+    def rel(a, b, mask):
+        return float(np.abs(a[mask] - b[mask]).sum() / np.abs(b[mask]).sum())
+
+    # the sky is blurred with BACKGROUND, and the same as a full blur of everything
+    assert rel(background, sharp, sky) > 0.05
+    assert rel(background, everything, sky) < 1e-3
+    # the sphere's shading: unchanged with BACKGROUND, changed with ALL
+    assert rel(background, sharp, sphere) < 1e-4
+    assert rel(everything, sharp, sphere) > 10 * max(rel(background, sharp, sphere), 1e-5)
