@@ -19,6 +19,7 @@ import bpy
 import numpy as np
 
 import cubefilt_core as cf
+from cubefilt_core import planner as cf_planner
 from cubefilt_core import region as cf_region
 from cubefilt_core import request as cf_request
 from cubefilt_core.errors import CubefiltError
@@ -42,6 +43,10 @@ def load_record(world) -> dict | None:
 
 def _record_tree(world, record: dict):
     return world.node_tree if not record.get("group") else bpy.data.node_groups.get(record["group"])
+
+
+class NothingToDo(CubefiltError):
+    """The request needs no work (alpha within one texel); the world stays as it is."""
 
 
 @dataclasses.dataclass
@@ -85,6 +90,9 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
     pixels = image_pixels.read_equirect(source)
     width, _ = cf_request.output_shape(pixels.shape[1], pixels.shape[0], resolution)
     pixels = cf_request.reduce_to_width(pixels, width)
+    plan = cf_planner.plan_blur(cf.default_face_size(width), alpha, tolerance)
+    if plan.method == "copy":
+        raise NothingToDo(f"nothing to blur: {plan.reason}")
     notes = []
     region = None
     visible, why = camera_view.world_visible_to_camera(scene) if scene.camera else (False, "the scene has no camera.")
@@ -246,10 +254,8 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
     scope: properties.scope_property()
     resolution: properties.resolution_property()
 
-    _job = None
+    _blur = None
     _timer = None
-    _request = None
-    _preview = None
 
     @classmethod
     def poll(cls, context):
@@ -258,6 +264,9 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
     def _gather(self, context) -> Request | None:
         try:
             return gather(context, self.alpha, self.method, self.tolerance, self.scope, self.resolution)
+        except NothingToDo as exc:
+            self.report({"WARNING"}, f"cubefilt: {exc}")
+            return None
         except (CubefiltError, ValueError, TypeError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
@@ -284,72 +293,33 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
             return {"CANCELLED"}
         if find_cached(req.key) is not None:
             return self.execute(context)
-        self._request = req
-        stages = []
-        if req.pixels.shape[1] > PREVIEW_WIDTH:
-            stages.append(("preview", lambda progress: compute(req, progress, PREVIEW_WIDTH)))
-        stages.append(("final", lambda progress: compute(req, progress)))
-        self._job = BlurJob(stages).start()
+        self._blur = InteractiveBlur(req).start()
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         wm.progress_begin(0, 100)
-        self._previous_record = load_record(req.world)
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
-        job = self._job
+        blur = self._blur
         if event.type == "ESC":
-            job.cancel()
-            job.wait()
-            self._restore()
+            blur.cancel()
             self._finish(context)
             self.report({"INFO"}, "cubefilt: cancelled; the world is unchanged.")
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        context.window_manager.progress_update(int(job.fraction * 100))
-        context.workspace.status_text_set(f"cubefilt: {job.stage} {job.fraction:.0%} (Esc to cancel)")
-        for stage, (pixels, info) in job.take_results():
-            if stage == "preview":
-                self._show_preview(pixels)
-            else:
-                self._drop_preview()
-                image = store(self._request, pixels)
-                _stamp(image, info)
-                record = apply(self._request, image, info)
-                self._finish(context)
-                self.report({"INFO"}, _summary(record, False))
-                return {"FINISHED"}
-        if job.finished:
-            self._restore()
-            self._finish(context)
-            if job.error is not None:
-                self.report({"ERROR"}, f"cubefilt: {job.error}")
-            return {"CANCELLED"}
-        return {"RUNNING_MODAL"}
-
-    def _show_preview(self, pixels) -> None:
-        """Wire a temporary, unsaved low-resolution image into the world."""
-        image = image_pixels.new_float_image("cubefilt preview", pixels)
-        apply(self._request, image)
-        self._preview = image
-
-    def _drop_preview(self) -> None:
-        if self._preview is not None:
-            unapply(self._request.world)
-            bpy.data.images.remove(self._preview)
-            self._preview = None
-
-    def _restore(self) -> None:
-        """Cancelled or failed: the world as it was before the operator."""
-        self._drop_preview()
-        previous = self._previous_record
-        if previous is not None and load_record(self._request.world) is None:
-            image = bpy.data.images.get(previous["result"])
-            if image is not None:
-                req = dataclasses.replace(self._request, scope=previous["scope"], key=previous["key"])
-                apply(req, image)
+        state = blur.poll()
+        context.window_manager.progress_update(int(blur.job.fraction * 100))
+        context.workspace.status_text_set(f"cubefilt: {blur.job.stage} {blur.job.fraction:.0%} (Esc to cancel)")
+        if state == "running":
+            return {"RUNNING_MODAL"}
+        self._finish(context)
+        if state == "done":
+            self.report({"INFO"}, _summary(blur.record, False))
+            return {"FINISHED"}
+        self.report({"ERROR"}, f"cubefilt: {blur.job.error}")
+        return {"CANCELLED"}
 
     def _finish(self, context) -> None:
         wm = context.window_manager
@@ -358,6 +328,75 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
             self._timer = None
         wm.progress_end()
         context.workspace.status_text_set(None)
+
+
+class InteractiveBlur:
+    """A blur for the UI: worker thread, a quick preview wired in first, then the final result.
+
+    `poll()` (from the main thread, e.g. a modal operator's timer) wires in
+    whatever the worker finished and returns "running", "done" or "failed";
+    `cancel()` stops the worker and leaves the world as it was.
+    """
+
+    def __init__(self, req: Request) -> None:
+        self.req = req
+        stages = []
+        if req.pixels.shape[1] > PREVIEW_WIDTH:
+            stages.append(("preview", lambda progress: compute(req, progress, PREVIEW_WIDTH)))
+        stages.append(("final", lambda progress: compute(req, progress)))
+        self.job = BlurJob(stages)
+        self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
+        self.preview = None
+        self.record: dict | None = None
+
+    def start(self) -> "InteractiveBlur":
+        self.job.start()
+        return self
+
+    def poll(self) -> str:
+        for stage, (pixels, info) in self.job.take_results():
+            if stage == "preview":
+                self._drop_preview()
+                self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
+                apply(self.req, self.preview)
+            else:
+                self._drop_preview()
+                image = store(self.req, pixels)
+                _stamp(image, info)
+                self.record = apply(self.req, image, info)
+                return "done"
+        if self.job.finished:
+            self._restore()
+            return "failed"
+        return "running"
+
+    def cancel(self) -> None:
+        self.job.cancel()
+        self.job.wait()
+        self._restore()
+
+    def _drop_preview(self) -> None:
+        if self.preview is not None:
+            unapply(self.req.world)
+            bpy.data.images.remove(self.preview)
+            self.preview = None
+
+    def _restore(self) -> None:
+        """Cancelled or failed: the world as it was before (the preview had replaced its earlier blur)."""
+        had_preview = self.preview is not None
+        self._drop_preview()
+        if self.previous is None or not had_preview:
+            return
+        previous, req = json.loads(self.previous), self.req
+        image = bpy.data.images.get(previous["result"])
+        if image is None:
+            return
+        if previous["scope"] == "ALL":
+            wired = world_nodes.wire_all(req.env_node, image)
+        else:
+            wired = world_nodes.wire_background(req.tree, req.env_node, image)
+        req.source.use_fake_user = True
+        req.world[RECORD_KEY] = json.dumps(dict(previous, **wired))
 
 
 class WORLD_OT_cubefilt_revert(bpy.types.Operator):

@@ -72,7 +72,7 @@ def make_world(hdri: str, *, projection: str = "EQUIRECTANGULAR", in_group: bool
     else:
         env = tree.nodes.new("ShaderNodeTexEnvironment")
         tree.links.new(env.outputs["Color"], background.inputs["Color"])
-    env.image = bpy.data.images.load(hdri)
+    env.image = bpy.data.images.load(str(hdri))
     env.projection = projection
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(camera)
@@ -283,6 +283,14 @@ def test_errors_say_what_is_wrong(small_hdri, tmp_path):
     assert any("Only the lighting changes" in n for n in record_of(world)["notes"])
 
 
+def test_alpha_within_a_texel_changes_nothing(small_hdri):
+    world, env = make_world(small_hdri)
+    before = tree_snapshot(world.node_tree)
+    images = len(bpy.data.images)
+    assert bpy.ops.world.cubefilt_blur(alpha=0.05) == {"CANCELLED"}
+    assert tree_snapshot(world.node_tree) == before and len(bpy.data.images) == images and "cubefilt" not in world
+
+
 def test_resolution_halves_the_output(small_hdri):
     world, env = make_world(small_hdri)
     bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", resolution=128)
@@ -335,3 +343,50 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
     # the sphere's shading: unchanged with BACKGROUND, changed with ALL
     assert rel(background, sharp, sphere) < 1e-4
     assert rel(everything, sharp, sphere) > 10 * max(rel(background, sharp, sphere), 1e-5)
+
+
+def _interactive(alpha: float, scope: str):
+    req = operators.gather(bpy.context, alpha, "AUTO", 0.005, scope, 0)
+    return operators.InteractiveBlur(req).start()
+
+
+def test_interactive_blur_shows_a_preview_then_the_final_result():
+    import time
+
+    world, env = make_world(EXAMPLE_HDRI)  # 1024 wide: there is a preview stage
+    source = result_pixels(env.image)
+    blur = _interactive(40.0, "ALL")
+    previews = []
+    deadline = time.monotonic() + 120
+    state = "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        if blur.preview is not None:
+            previews.append(env.image.name)
+            assert tuple(env.image.size) == (operators.PREVIEW_WIDTH, operators.PREVIEW_WIDTH // 2)
+        time.sleep(0.01)
+    assert state == "done"
+    assert previews and set(previews) == {"cubefilt preview"}
+    assert "cubefilt preview" not in bpy.data.images
+    np.testing.assert_allclose(result_pixels(env.image), cf.blur_equirect(source, 40.0), rtol=1e-6, atol=1e-5)
+    assert record_of(world)["result"] == env.image.name
+
+
+def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
+    import time
+
+    world, env = make_world(EXAMPLE_HDRI)
+    bpy.ops.world.cubefilt_blur(alpha=40.0, scope="BACKGROUND")
+    before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt"]
+    images = sorted(i.name for i in bpy.data.images)
+    blur = _interactive(5.0, "ALL")  # slow enough to cancel after its preview
+    deadline = time.monotonic() + 60
+    while blur.preview is None and time.monotonic() < deadline:
+        assert blur.poll() == "running"
+        time.sleep(0.01)
+    assert env.image.name == "cubefilt preview"
+    blur.cancel()
+    assert blur.job.finished and blur.job.error is None
+    assert tree_snapshot(world.node_tree) == before_tree
+    assert json.loads(world["cubefilt"]) == json.loads(before_record)
+    assert sorted(i.name for i in bpy.data.images) == images
