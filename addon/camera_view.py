@@ -5,9 +5,9 @@ Feeds `cubefilt_core.region.camera_region`; all geometry decisions are there.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from cubefilt_core.lens import camera_coc_angle_deg
 
 #: At most this many frames are sampled for an animated camera (evenly over the range).
 MAX_SAMPLED_FRAMES = 120
@@ -83,20 +83,47 @@ def camera_corner_directions(scene) -> list[np.ndarray] | None:
     return result
 
 
-def camera_dof_coc_deg(scene) -> float:
-    """Angular diameter (degrees) of the renderer's own depth-of-field blur of the background, 0 if DOF is off.
+def focus_distance(scene) -> float:
+    """The camera's focus distance in scene units, as Cycles takes it.
 
-    Used only to widen the computed region when the camera's DOF is left on.
+    With a focus object: its distance along the camera's view axis (local -Z),
+    not the straight-line distance; otherwise `dof.focus_distance`.
     """
-    data = scene.camera.data
-    dof = data.dof
-    if not dof.use_dof or data.type != "PERSP" or dof.aperture_fstop <= 0:
+    camera = scene.camera
+    dof = camera.data.dof
+    if dof.focus_object is None:
+        return dof.focus_distance
+    offset = dof.focus_object.matrix_world.translation - camera.matrix_world.translation
+    forward = camera.matrix_world.to_3x3().normalized() @ _vector((0.0, 0.0, -1.0))
+    return offset.dot(forward)
+
+
+def camera_alpha_deg(scene) -> tuple[float | None, str]:
+    """The blur angle (degrees) the scene camera's lens gives the background, or None and why not.
+
+    Reads focal length, f-stop and focus (distance or object) whether or not
+    the camera's own depth of field is switched on; `cubefilt_core.lens`
+    turns them into alpha the way Cycles renders them.
+    """
+    camera = scene.camera
+    if camera is None:
+        return None, "the scene has no camera."
+    data = camera.data
+    if data.type != "PERSP":
+        return None, f"the camera is {data.type.lower()}; alpha from a lens needs a perspective camera."
+    distance = focus_distance(scene)
+    if not distance > 0.0:
+        return None, "the camera's focus is at or behind the camera: set Focus Distance or a Focus Object in front."
+    try:
+        return camera_coc_angle_deg(data.lens, data.dof.aperture_fstop, distance), ""
+    except (TypeError, ValueError) as exc:
+        return None, str(exc)
+
+
+def renderer_dof_deg(scene) -> float:
+    """Angular diameter (degrees) of the renderer's own blur of the background: 0 when camera DOF is off."""
+    camera = scene.camera
+    if camera is None or not camera.data.dof.use_dof:
         return 0.0
-    distance = dof.focus_distance
-    if dof.focus_object is not None:
-        distance = (dof.focus_object.matrix_world.translation - scene.camera.matrix_world.translation).length
-    if distance <= 0:
-        return 180.0
-    unit = scene.unit_settings.scale_length or 1.0
-    radius = data.lens * 1e-3 / unit / (2.0 * dof.aperture_fstop)  # Cycles: lens / (2 fstop), in scene units
-    return math.degrees(2.0 * math.atan(radius / distance))
+    alpha, _ = camera_alpha_deg(scene)
+    return 180.0 if alpha is None else alpha

@@ -123,7 +123,7 @@ def _camera_region(scene, env_node, width: int) -> tuple[tuple | None, str]:
     rotation = world_nodes.texture_rotation(env_node)
     if rotation is None:
         return None, "the Environment Texture's Vector input is not a plain rotation: all of the sky is blurred."
-    margin = cf_region.camera_margin_deg(width, camera_view.camera_dof_coc_deg(scene))
+    margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))
     region = cf_region.camera_region(corners, margin)
     region = cf_region.rotate_region(region, np.array(rotation))
     if any(half >= 180.0 for _, half in region):
@@ -131,11 +131,17 @@ def _camera_region(scene, env_node, width: int) -> tuple[tuple | None, str]:
     return region, ""
 
 
-def compute(req: Request, progress=None, width: int | None = None):
-    """Blur the request's pixels (optionally reduced to `width` for a preview); returns (pixels, BlurInfo)."""
-    pixels = req.pixels if width is None else cf_request.reduce_to_width(req.pixels, width)
+def compute(req: Request, progress=None, preview_width: int | None = None):
+    """Blur the request's pixels; returns (pixels, BlurInfo).
+
+    With `preview_width`: a quick look, the pixels reduced to that width and
+    blurred by "exact" at its face size, without auto's self-check.
+    """
+    if preview_width is not None:
+        pixels = cf_request.reduce_to_width(req.pixels, preview_width)
+        return cf.blur_equirect(pixels, req.alpha, "exact", where=req.region, progress=progress, return_info=True)
     return cf.blur_equirect(
-        pixels, req.alpha, req.method.lower(), tolerance=req.tolerance, where=req.region,
+        req.pixels, req.alpha, req.method.lower(), tolerance=req.tolerance, where=req.region,
         progress=progress, return_info=True,
     )
 
@@ -249,6 +255,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     alpha: properties.alpha_property()
+    alpha_from_camera: properties.alpha_from_camera_property()
     method: properties.method_property()
     tolerance: properties.tolerance_property()
     scope: properties.scope_property()
@@ -262,8 +269,14 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
         return context.scene is not None and context.scene.world is not None
 
     def _gather(self, context) -> Request | None:
+        alpha = self.alpha
+        if self.alpha_from_camera:
+            alpha, why = camera_view.camera_alpha_deg(context.scene)
+            if alpha is None:
+                self.report({"ERROR"}, f"cubefilt: no blur angle from the camera: {why}")
+                return None
         try:
-            return gather(context, self.alpha, self.method, self.tolerance, self.scope, self.resolution)
+            return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution)
         except NothingToDo as exc:
             self.report({"WARNING"}, f"cubefilt: {exc}")
             return None
@@ -421,7 +434,41 @@ class WORLD_OT_cubefilt_revert(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (WORLD_OT_cubefilt_blur, WORLD_OT_cubefilt_revert)
+class WORLD_OT_cubefilt_dof_setup(bpy.types.Operator):
+    """Blur the background once, not twice: prefiltered with camera DOF off, or the renderer's DOF alone"""
+
+    bl_idname = "world.cubefilt_dof_setup"
+    bl_label = "Depth of Field Setup"
+    bl_options = {"REGISTER", "UNDO"}
+
+    mode: bpy.props.EnumProperty(
+        name="Setup",
+        items=[
+            ("PREFILTERED", "Prefiltered, Camera DOF Off",
+             "Keep the prefiltered background and switch the camera's depth of field off: noise-free and fast; "
+             "objects away from the focus distance stay sharp"),
+            ("RENDERER", "Renderer DOF Only",
+             "Restore the sharp background and switch the camera's depth of field on: the renderer blurs "
+             "everything by depth (noisier, slower)"),
+        ],
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and context.scene.camera is not None
+
+    def execute(self, context):
+        dof = context.scene.camera.data.dof
+        if self.mode == "PREFILTERED":
+            dof.use_dof = False
+        else:
+            if context.scene.world is not None and RECORD_KEY in context.scene.world:
+                unapply(context.scene.world)
+            dof.use_dof = True
+        return {"FINISHED"}
+
+
+CLASSES = (WORLD_OT_cubefilt_blur, WORLD_OT_cubefilt_revert, WORLD_OT_cubefilt_dof_setup)
 
 
 def register() -> None:

@@ -48,7 +48,19 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         world = context.world
         settings = world.cubefilt
         column = layout.column()
-        column.prop(settings, "alpha")
+        scene = context.scene
+        camera_alpha, why = camera_view.camera_alpha_deg(scene)
+        row = column.row()
+        row.active = not settings.alpha_from_camera
+        row.prop(settings, "alpha")
+        column.prop(settings, "alpha_from_camera")
+        if settings.alpha_from_camera:
+            if camera_alpha is None:
+                column.label(text=f"No angle: {why}", icon="ERROR")
+            else:
+                data = scene.camera.data
+                column.label(text=f"{data.lens:g} mm f/{data.dof.aperture_fstop:g} focused at "
+                                  f"{camera_view.focus_distance(scene):.3g}: {camera_alpha:.2f}°", icon="CAMERA_DATA")
         column.prop(settings, "method")
         row = column.row()
         row.active = settings.method == "AUTO"
@@ -57,7 +69,8 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         column.prop(settings, "resolution")
         row = layout.row(align=True)
         op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, icon="SHADING_RENDERED")
-        op.alpha, op.method, op.tolerance = settings.alpha, settings.method, settings.tolerance
+        op.alpha, op.alpha_from_camera = settings.alpha, settings.alpha_from_camera
+        op.method, op.tolerance = settings.method, settings.tolerance
         op.scope, op.resolution = settings.scope, settings.resolution
         row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, icon="LOOP_BACK")
         record = operators.load_record(world)
@@ -74,8 +87,15 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
             box.label(text=f"Computed {record['computed_fraction']:.0%} of the sky (what the camera sees)")
         for note in record.get("notes", []):
             box.label(text=note, icon="INFO")
-        if camera_outside_region(context.scene, record):
+        if camera_outside_region(scene, record):
             box.label(text="The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
+        if settings.alpha_from_camera and camera_alpha is not None and abs(camera_alpha - record["alpha"]) > 0.005:
+            box.label(text=f"The camera's lens now gives {camera_alpha:.2f}°: Blur again", icon="ERROR")
+        if scene.camera is not None and scene.camera.data.dof.use_dof:
+            box.label(text="Camera DOF is on: the renderer blurs this blurred sky again.", icon="ERROR")
+            row = box.row(align=True)
+            row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Prefiltered, DOF Off").mode = "PREFILTERED"
+            row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Renderer DOF Only").mode = "RENDERER"
 
 
 CLASSES = (WORLD_PT_cubefilt,)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
 METHOD_ITEMS = [
     ("AUTO", "Auto", "The cheapest plan that meets the quality, checked against the exact filter"),
@@ -51,10 +51,20 @@ def resolution_property(**extra):
     )
 
 
+def alpha_from_camera_property(**extra):
+    return BoolProperty(
+        name="Angle from Camera",
+        description="Use the blur angle the scene camera's lens gives the background: "
+        "focal length, f-stop and focus distance (or focus object)",
+        default=False, **extra,
+    )
+
+
 class CubefiltWorldSettings(bpy.types.PropertyGroup):
     """What the World panel's Blur button asks for."""
 
     alpha: alpha_property()
+    alpha_from_camera: alpha_from_camera_property()
     method: method_property()
     tolerance: tolerance_property()
     scope: scope_property()

@@ -390,3 +390,92 @@ def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
     assert tree_snapshot(world.node_tree) == before_tree
     assert json.loads(world["cubefilt"]) == json.loads(before_record)
     assert sorted(i.name for i in bpy.data.images) == images
+
+
+def test_alpha_from_the_camera_lens(small_hdri):
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    data = scene.camera.data
+    data.lens, data.dof.aperture_fstop, data.dof.focus_distance = 50.0, 1.4, 0.5
+    bpy.context.view_layer.update()
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, alpha=99.0, scope="ALL") == {"FINISHED"}
+    expected = 2 * math.degrees(math.atan(50e-3 / 1.4 / 2 / 0.5))  # D = f / N, alpha = 2 atan(D / 2s)
+    assert record_of(world)["alpha"] == pytest.approx(expected, abs=1e-4)
+    # a focus object counts by its depth along the view axis (+Y here), not its straight distance
+    target = bpy.data.objects.new("Target", None)
+    scene.collection.objects.link(target)
+    target.location = (0.0, 2.0, 1.5)
+    data.dof.focus_object = target
+    bpy.context.view_layer.update()
+    from addon import camera_view
+
+    alpha, _ = camera_view.camera_alpha_deg(scene)
+    assert alpha == pytest.approx(2 * math.degrees(math.atan(50e-3 / 1.4 / 2 / 2.0)))
+    target.location = (0.0, -2.0, 0.0)
+    bpy.context.view_layer.update()
+    assert "behind the camera" in run_op(alpha_from_camera=True)
+
+
+def test_dof_setups(small_hdri):
+    world, env = make_world(small_hdri)
+    dof = bpy.context.scene.camera.data.dof
+    dof.use_dof = True
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
+    bpy.ops.world.cubefilt_dof_setup(mode="PREFILTERED")
+    assert not dof.use_dof and "cubefilt" in world
+    bpy.ops.world.cubefilt_dof_setup(mode="RENDERER")
+    assert dof.use_dof and "cubefilt" not in world and "cubefilt camera mix" not in world.node_tree.nodes
+
+
+class _Layout:
+    """Records what a panel draws (labels, props, operators)."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = self.active = False
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.log)
+
+    row = column = box = _child
+
+    def label(self, text="", icon="NONE"):
+        self.log.append(text)
+
+    def prop(self, data, name, **kwargs):
+        assert hasattr(data, name), name
+        self.log.append(f"prop {name}")
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.log.append(f"op {idname}")
+        return type("Props", (), {})()
+
+
+def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
+    from types import SimpleNamespace
+
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+
+    def draw():
+        log = []
+        panel = SimpleNamespace(layout=_Layout(log))
+        panels.WORLD_PT_cubefilt.draw(panel, SimpleNamespace(world=world, scene=scene))
+        return log
+
+    before = draw()
+    assert "op world.cubefilt_blur" in before and "prop alpha_from_camera" in before
+    world.cubefilt.alpha_from_camera = True
+    scene.camera.data.dof.use_dof = True
+    scene.camera.data.dof.aperture_fstop, scene.camera.data.dof.focus_distance = 1.4, 0.2  # alpha 10.2 degrees
+    bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND")
+    after = " | ".join(draw())
+    assert "Measured error" in after and "Computed" in after and "renderer blurs this blurred sky again" in after
+    assert "now gives" not in after and "did not compute" not in after
+    scene.camera.data.dof.aperture_fstop *= 2
+    scene.camera.rotation_euler = (math.radians(90), 0.0, math.radians(120))
+    bpy.context.view_layer.update()
+    after = " | ".join(draw())
+    assert "now gives" in after and "did not compute" in after
