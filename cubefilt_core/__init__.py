@@ -21,20 +21,27 @@ from .geometry import (
     face_directions,
     texel_solid_angles,
 )
+from .lens import camera_coc_angle_deg, coc_angle_deg, f_number_for_coc, focus_distance_for_coc
+from .profiles import PROFILES, Profile, check_profile
 from .resample import cube_to_equirect, downsample_cube, equirect_to_cube, sample_cube, sample_equirect
 
 __version__ = "0.1.0"
 
 __all__ = [
     "METHODS",
+    "PROFILES",
     "BlurInfo",
     "Cancelled",
     "CubefiltError",
     "Face",
     "ImageIOError",
     "InvalidCubeError",
+    "Profile",
     "blur_cube",
     "blur_equirect",
+    "camera_coc_angle_deg",
+    "check_profile",
+    "coc_angle_deg",
     "cube_to_equirect",
     "default_face_size",
     "directions_to_equirect_uv",
@@ -43,7 +50,9 @@ __all__ = [
     "equirect_directions",
     "equirect_solid_angles",
     "equirect_to_cube",
+    "f_number_for_coc",
     "face_directions",
+    "focus_distance_for_coc",
     "sample_cube",
     "sample_equirect",
     "texel_solid_angles",

@@ -15,6 +15,7 @@ import numpy as np
 from . import _validate
 from .errors import InvalidCubeError
 from .filters import FILTERS
+from .filters._profile import profile_filter
 from .geometry import (
     FACE_FRAMES,
     directions_to_face_st,
@@ -27,7 +28,9 @@ from .geometry import (
 from .metrics import relative_l1, sample_texels
 from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, refine
 from .progress import ProgressCallback, report, scaled
-from .reference import equirect_cap_mean
+from .profiles import UNIFORM, Profile, ProfileLike, check_profile
+from .reference import equirect_profile_mean
+from .region import check_region, cube_region_mask, equirect_region_mask
 from .resample import (
     cube_to_equirect,
     downsample_equirect,
@@ -87,6 +90,11 @@ class BlurInfo:
         exact filter, measured on `check_texels` random texels.
     check_texels : int
         How many texels the self-check measured.
+    computed_fraction : float
+        Share of the sphere's solid angle that was computed (1.0 without
+        ``where``; the rest was copied from the input).
+    profile : Profile
+        The lens profile of the kernel (`cubefilt_core.profiles`).
     """
 
     method: str
@@ -99,24 +107,20 @@ class BlurInfo:
     plan: Plan | None = None
     measured_error: float | None = None
     check_texels: int = 0
+    computed_fraction: float = 1.0
+    profile: Profile = UNIFORM
 
 
 def _check_where(where: object, n: int) -> np.ndarray | None:
-    """Validate `where`: a (6, n, n) bool mask, or a cone (axis (3,), half-angle in degrees)."""
+    """Validate `where`: a (6, n, n) bool mask, or a region (a cone (axis, half-angle in degrees) or a list of cones)."""
     if where is None:
         return None
-    if isinstance(where, tuple) and len(where) == 2:
-        axis = np.asarray(where[0], dtype=np.float64)
-        half = float(where[1])
-        if axis.shape != (3,) or not np.isfinite(axis).all() or not np.linalg.norm(axis) > 0:
-            raise InvalidCubeError(f"where's cone axis must be a non-zero 3-vector; got {where[0]!r}.")
-        if not 0.0 <= half <= 180.0:
-            raise InvalidCubeError(f"where's cone half-angle must be in [0, 180] degrees; got {where[1]!r}.")
-        axis /= np.linalg.norm(axis)
-        return face_directions(n) @ axis >= np.cos(np.radians(half))
+    if isinstance(where, (tuple, list)):
+        return cube_region_mask(where, n)
     if not isinstance(where, np.ndarray) or where.dtype != np.bool_:
         raise TypeError(
-            f"where must be a bool ndarray of shape (6, {n}, {n}), a cone (axis, half_angle_deg) or None; got "
+            f"where must be a bool ndarray of shape (6, {n}, {n}), a cone (axis, half_angle_deg), a list of cones "
+            "or None; got "
             + (f"an ndarray of dtype {where.dtype}" if isinstance(where, np.ndarray) else type(where).__name__)
             + "."
         )
@@ -159,11 +163,15 @@ def _blur_auto(
     where: np.ndarray | None,
     progress: ProgressCallback | None,
     threads: int | None,
+    profile: Profile = UNIFORM,
 ) -> tuple[np.ndarray, Plan, float, int, list[str]]:
-    """Plan, compute, check against full-resolution exact on a sample, refine if needed."""
-    exact = FILTERS["exact"]
+    """Plan, compute, check against full-resolution exact (with the profile) on a sample, refine if needed."""
+
+    def exact(cube: np.ndarray, alpha: float, **kw: object) -> np.ndarray:
+        return profile_filter(cube, alpha, profile, **kw)
+
     n = faces.shape[1]
-    plan = plan_blur(n, alpha, tolerance)
+    plan = plan_blur(n, alpha, tolerance, profile)
     notes: list[str] = []
     check = sample_texels(n, CHECK_TEXELS, where=where)
     reference = exact(faces, alpha, where=check, threads=threads)[check]
@@ -205,11 +213,12 @@ def blur_cube(
     *,
     tolerance: float = DEFAULT_TOLERANCE,
     where: np.ndarray | tuple | None = None,
+    profile: ProfileLike = "uniform",
     progress: ProgressCallback | None = None,
     return_info: bool = False,
     **options: object,
 ) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
-    """Blur a cube map with a uniform disk (cone) of full opening angle alpha.
+    """Blur a cube map with a disk (cone) of full opening angle alpha, uniform or lens-profiled.
 
     Parameters
     ----------
@@ -229,6 +238,12 @@ def blur_cube(
     where : (6, N, N) ndarray of bool, or (axis, half_angle_deg), optional
         Only these output texels (or those within the cone around `axis`) are
         computed; the rest are copied from `faces`.
+    profile : str or sequence of float
+        The disk's radial brightness (`cubefilt_core.profiles`): "uniform"
+        (default), "bright_rim", "bright_center", or K ring weights w_1 .. w_K
+        (innermost first; kernel value per unit solid angle in ring k of K
+        equal-angle rings between 0 and alpha / 2). Other than uniform it needs
+        method "exact" or "auto".
     progress : callable, optional
         ``progress(fraction) -> bool | None``; returning False cancels
         (`cubefilt_core.Cancelled` is raised, nothing is modified).
@@ -261,6 +276,7 @@ def blur_cube(
     faces = _validate.check_cube(faces)
     alpha = _validate.check_alpha(alpha_deg)
     method = _validate.check_choice("method", method, METHODS)
+    prof = _check_profile_method(profile, method)
     n = faces.shape[1]
     where = _check_where(where, n)
     allowed = _OPTIONS[method]
@@ -277,14 +293,14 @@ def blur_cube(
     start = time.perf_counter()
     report(progress, 0.0)
     if method == "auto":
-        plan = plan_blur(n, alpha, tolerance)
+        plan = plan_blur(n, alpha, tolerance, prof)
     if plan is not None and plan.method == "copy":
         notes.append(plan.reason + " The input is returned unchanged.")
         out = faces.copy()
         ran = "copy"
     elif method == "auto":
         result, plan, measured, checked, notes = _blur_auto(
-            faces.astype(np.float64), alpha, plan.tolerance, where, progress, options.get("threads")
+            faces.astype(np.float64), alpha, plan.tolerance, where, progress, options.get("threads"), prof
         )
         out = result.astype(faces.dtype)
         ran = "exact"
@@ -292,12 +308,33 @@ def blur_cube(
         ran = method
         if ran == "block":
             options = dict(options, stats=stats)
-        result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
+        if prof.is_uniform:
+            result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
+        else:
+            result = profile_filter(faces.astype(np.float64), alpha, prof, where=where, progress=progress, **options)
         out = result.astype(faces.dtype)
     report(progress, 1.0)
     work = plan.work_size if plan is not None else n
-    info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked)
+    fraction = 1.0 if where is None else _mask_fraction(where)
+    info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked,
+                    fraction, prof)
     return (out, info) if return_info else out
+
+
+def _check_profile_method(profile: object, method: str) -> Profile:
+    """Validate `profile`; a non-uniform one needs method "exact" or "auto"."""
+    prof = check_profile(profile)
+    if not prof.is_uniform and method not in ("exact", "auto"):
+        raise InvalidCubeError(
+            f"method must be 'exact' or 'auto' with a lens profile (profile {str(prof)!r}); got {method!r}."
+        )
+    return prof
+
+
+def _mask_fraction(where: np.ndarray) -> float:
+    """Share of the sphere's solid angle in a (6, n, n) texel mask."""
+    omega = np.broadcast_to(texel_solid_angles(where.shape[1]), where.shape)
+    return float(omega[where].sum() / (4.0 * math.pi))
 
 
 def default_face_size(width: int) -> int:
@@ -315,6 +352,8 @@ def blur_equirect(
     *,
     face_size: int | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
+    where: object = None,
+    profile: ProfileLike = "uniform",
     progress: ProgressCallback | None = None,
     return_info: bool = False,
     **options: object,
@@ -336,6 +375,12 @@ def blur_equirect(
         With "auto": the relative L1 error to meet. The check compares the
         result, at `EQUIRECT_CHECK_PIXELS` random pixels, with the continuous cap
         mean of the source equirect itself (`cubefilt_core.reference`).
+    where : cone (axis, half_angle_deg) or list of cones, optional
+        A region (`cubefilt_core.region`): only output pixels whose centre lies
+        in it are blurred, the others are the input's, bit for bit.
+    profile : str or sequence of float
+        Lens profile, see `blur_cube`. With "auto" the self-check's reference
+        is the continuous profile-weighted mean of the source.
     progress, return_info, **options
         See `blur_cube`.
 
@@ -348,16 +393,40 @@ def blur_equirect(
     img = _validate.check_equirect(img)
     alpha = _validate.check_alpha(alpha_deg)
     _validate.check_choice("method", method, METHODS)
+    prof = _check_profile_method(profile, method)
     height, width = img.shape[:2]
     n = default_face_size(width) if face_size is None else _validate.check_size("face_size", face_size)
+    region = None if where is None else check_region(where)
     if method == "auto":
-        return _blur_equirect_auto(img, alpha, n, face_size is None, tolerance, progress, return_info, **options)
+        return _blur_equirect_auto(img, alpha, n, face_size is None, tolerance, region, progress, return_info,
+                                   profile=prof, **options)
     faces = equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
+    cube_where = None if region is None else _region_work_mask(region, n)
     blurred, info = blur_cube(
-        faces, alpha, method, progress=scaled(progress, 0.1, 0.9), return_info=True, **options
+        faces, alpha, method, where=cube_where, profile=prof, progress=scaled(progress, 0.1, 0.9), return_info=True,
+        **options
     )
     out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
+    if region is not None:
+        out = _keep_outside(img, out, region)
     return (out, info) if return_info else out
+
+
+def _region_work_mask(region: tuple, size: int) -> np.ndarray:
+    """Texels of a face-size-`size` cube to compute so that sampling it anywhere in `region` reads only computed texels.
+
+    The texels whose centre is in the region, widened by two texels
+    (`_coarse_mask`): a pixel near the region's edge samples its neighbours.
+    """
+    return _coarse_mask(cube_region_mask(region, size), size)
+
+
+def _keep_outside(img: np.ndarray, blurred: np.ndarray, region: tuple) -> np.ndarray:
+    """`blurred` inside the region, `img` (bit for bit) outside it."""
+    inside = equirect_region_mask(region, img.shape[1], img.shape[0])
+    out = img.copy()
+    out[inside] = blurred[inside]
+    return out
 
 
 def _equirect_to_work_cube(img: np.ndarray, size: int) -> np.ndarray:
@@ -394,33 +463,42 @@ def _blur_equirect_auto(
     n: int,
     beyond: bool,
     tolerance: float,
+    region: tuple | None,
     progress: ProgressCallback | None,
     return_info: bool,
     threads: int | None = None,
+    profile: Profile = UNIFORM,
 ) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
     """`blur_equirect` with method "auto": plan, blur at the working size, check against the source."""
     start = time.perf_counter()
     height, width = img.shape[:2]
-    plan = plan_blur(n, alpha, tolerance)
+    plan = plan_blur(n, alpha, tolerance, profile)
     if plan.method == "copy":
-        info = BlurInfo("copy", alpha, n, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan)
+        info = BlurInfo("copy", alpha, n, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan,
+                        profile=profile)
         return (img.copy(), info) if return_info else img.copy()
     # self-check: the continuous cap mean of the source itself at random pixels
     rng = np.random.default_rng(0)
-    count = min(EQUIRECT_CHECK_PIXELS, height * width)
-    pick = rng.choice(height * width, size=count, replace=False)
+    inside = None if region is None else equirect_region_mask(region, width, height)
+    candidates = np.arange(height * width) if inside is None else np.flatnonzero(inside)
+    count = min(EQUIRECT_CHECK_PIXELS, candidates.size)
+    pick = rng.choice(candidates, size=count, replace=False)
     rows, cols = np.divmod(pick, width)
     check_dirs = equirect_uv_to_directions((cols + 0.5) / width, 1.0 - (rows + 0.5) / height)
-    reference = equirect_cap_mean(img, alpha, check_dirs)
+    reference = equirect_profile_mean(img, alpha, profile, check_dirs)
     omega = equirect_solid_angles(width, height)[rows]
     notes: list[str] = []
     report(progress, 0.05)
     while True:
         work = _equirect_to_work_cube(img, plan.work_size)
-        coarse = FILTERS["exact"](work, alpha, threads=threads, progress=scaled(progress, 0.1, 0.85))
+        work_where = None if region is None else _region_work_mask(region, plan.work_size)
+        coarse = profile_filter(work, alpha, profile, where=work_where, threads=threads,
+                                progress=scaled(progress, 0.1, 0.85))
         out = _cube_to_large_equirect(coarse.astype(np.float32 if img.dtype != np.float64 else np.float64), width, height)
         out = out.astype(img.dtype, copy=False)
-        measured = relative_l1(out[rows, cols], reference, omega)
+        if inside is not None:
+            out[~inside] = img[~inside]
+        measured = relative_l1(out[rows, cols], reference, omega) if count else 0.0
         finer = refine(plan)
         if finer is None and beyond and plan.work_size < 2 * n:
             # small alpha: the cube at W / 4 texels resamples the source too coarsely
@@ -433,5 +511,7 @@ def _blur_equirect_auto(
     if not measured <= tolerance:
         notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at N = {plan.work_size}.")
     report(progress, 1.0)
-    info = BlurInfo("exact", alpha, n, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured, count)
+    fraction = 1.0 if work_where is None else _mask_fraction(work_where)
+    info = BlurInfo("exact", alpha, n, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured,
+                    count, fraction, profile)
     return (out, info) if return_info else out

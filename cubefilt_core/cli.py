@@ -49,14 +49,41 @@ def _input_paths(path: str, layout: str) -> list[str]:
     return [path]
 
 
+def _lens_alpha(args: argparse.Namespace) -> float:
+    """alpha of `blur`: --alpha, or the thin-lens angle of --lens/--fstop/--focus (usage error otherwise)."""
+    from .lens import coc_angle_deg
+
+    lens_flags = {"--lens": args.lens, "--fstop": args.fstop, "--focus": args.focus}
+    given = [flag for flag, value in lens_flags.items() if value is not None]
+    if args.alpha is not None:
+        if given:
+            args.usage_error(f"give either --alpha or --lens/--fstop/--focus, not both; got --alpha and {', '.join(given)}")
+        return args.alpha
+    if not given:
+        args.usage_error("the following arguments are required: --alpha (or --lens, --fstop and --focus together)")
+    if len(given) < 3:
+        missing = [flag for flag in lens_flags if flag not in given]
+        args.usage_error(f"--lens, --fstop and --focus go together; missing {', '.join(missing)}")
+    if not args.focus > args.lens * 1e-3:
+        args.usage_error(f"--focus must exceed the focal length ({args.lens * 1e-3:g} m): a lens cannot focus "
+                         f"closer than its focal length; got {args.focus:g}")
+    alpha = coc_angle_deg(args.lens, args.fstop, args.focus)
+    if not args.quiet:
+        print(f"alpha {alpha:.4g} deg: a {args.lens:g} mm lens at f/{args.fstop:g} focused at {args.focus:g} m "
+              f"(thin lens, alpha = 2 atan(f / (2 N s)))")
+    return alpha
+
+
 def _cmd_blur(args: argparse.Namespace) -> int:
     from .imageio import read_environment, write_environment
 
+    args.alpha = _lens_alpha(args)
     pixels, meta = read_environment(args.input, layout=args.layout)
     bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
     options = {"tolerance": args.tolerance} if args.method == "auto" else {}
     if args.threads is not None and args.method in ("auto", "exact"):
         options["threads"] = args.threads
+    options["profile"] = args.profile
     if meta.layout == "equirect":
         out, info = blur_equirect(
             pixels, args.alpha, args.method, face_size=args.size, progress=bar, return_info=True, **options
@@ -78,6 +105,8 @@ def _cmd_blur(args: argparse.Namespace) -> int:
         )
         if info.plan is not None and info.method != "copy":
             print(f"plan: {info.plan.reason}")
+        if not info.profile.is_uniform:
+            print(f"profile: {info.profile} (ring weights {', '.join(f'{w:.3g}' for w in info.profile.weights)})")
         if info.measured_error is not None:
             print(f"measured error: {info.measured_error:.3g} relative L1 on {info.check_texels} random samples "
                   f"(tolerance {info.plan.tolerance:g})")
@@ -216,6 +245,21 @@ def _alpha(text: str) -> float:
     return value
 
 
+def _positive(unit: str):
+    """An argparse type: a positive finite number of `unit`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}; got {text!r}") from None
+        if not math.isfinite(value) or not value > 0.0:
+            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}; got {text}")
+        return value
+
+    return parse
+
+
 def _tolerance(text: str) -> float:
     try:
         value = float(text)
@@ -236,6 +280,24 @@ def _size(text: str) -> int:
     return value
 
 
+def _profile(text: str):
+    """--profile: a name of `PROFILES`, or comma-separated ring weights (innermost first)."""
+    from .profiles import PROFILES, check_profile
+
+    if text in PROFILES:
+        return check_profile(text)
+    try:
+        weights = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be {', '.join(PROFILES)} or comma-separated ring weights (w1,w2,...); got {text!r}"
+        ) from None
+    try:
+        return check_profile(weights)
+    except (ValueError, TypeError) as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of `cubefilt` (subcommands blur, info, demo, bench)."""
     layouts = ("auto", "equirect", "hcross", "vcross", "faces")
@@ -246,17 +308,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    blur = sub.add_parser("blur", help="blur an environment map", description="Blur IN by a cone of full angle --alpha and write OUT in the same layout.")
+    blur = sub.add_parser("blur", help="blur an environment map", description="Blur IN by a cone of full angle --alpha (or the blur of a lens: --lens, --fstop, --focus) and write OUT in the same layout.")
     blur.add_argument("input", metavar="IN", help="equirect (2:1), cross (4:3 or 3:4) or six faces (name_{face}.exr)")
     blur.add_argument("output", metavar="OUT", help="output file (never the input); the format follows the extension")
-    blur.add_argument("--alpha", type=_alpha, required=True, help="full cone opening angle in degrees, in (0, 180]")
+    blur.add_argument("--alpha", type=_alpha, default=None, help="full cone opening angle in degrees, in (0, 180]")
+    blur.add_argument("--lens", type=_positive("millimetres"), default=None, metavar="MM", help="instead of --alpha: focal length in mm (with --fstop and --focus)")
+    blur.add_argument("--fstop", type=_positive("f-stops"), default=None, metavar="N", help="instead of --alpha: f-number N, aperture = focal length / N")
+    blur.add_argument("--focus", type=_positive("metres"), default=None, metavar="M", help="instead of --alpha: focus distance in metres, beyond the focal length; alpha = 2 atan(f / (2 N s))")
     blur.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
     blur.add_argument("--size", type=_size, default=None, help="cube face size in texels to filter an equirect at (default: width / 4)")
     blur.add_argument("--tolerance", type=_tolerance, default=0.005, help="with --method auto: the relative L1 error to meet (default: 0.005)")
     blur.add_argument("--threads", type=_size, default=None, help="threads for the exact filter (default: all cores); the result does not depend on it")
+    blur.add_argument("--profile", type=_profile, default="uniform", metavar="uniform|bright_rim|bright_center|w1,w2,...",
+                      help="radial brightness of the disk (lens profile): a name, or weights of equal-angle rings from the centre out "
+                           "(per unit solid angle; any scale); other than uniform needs --method exact or auto (default: uniform)")
     blur.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
     blur.add_argument("--quiet", action="store_true", help="print nothing on success")
-    blur.set_defaults(run=_cmd_blur)
+    blur.set_defaults(run=_cmd_blur, usage_error=blur.error)
 
     info = sub.add_parser("info", help="describe an environment map", description="Print layout, size, range, dynamic range and the count of NaN/Inf values.")
     info.add_argument("input", metavar="IN")

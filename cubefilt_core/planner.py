@@ -19,8 +19,9 @@ import math
 
 from . import _validate
 from .geometry import smallest_texel_angle
+from .profiles import ProfileLike, check_profile
 
-__all__ = ["DEFAULT_TOLERANCE", "Plan", "plan_blur", "refine", "texels_per_radius"]
+__all__ = ["DEFAULT_TOLERANCE", "Plan", "effective_tan", "plan_blur", "refine", "texels_per_radius"]
 
 #: Default accuracy target of ``method="auto"``: relative L1 error 0.5 %.
 DEFAULT_TOLERANCE = 0.005
@@ -76,7 +77,50 @@ def texels_per_radius(tolerance: float) -> float:
     texels meet 0.5 % for half the measured skies; the self-check refines for
     the rest.
     """
-    return 12.0 * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / 1.3)
+    return 12.0 * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / ERROR_EXPONENT)
+
+
+#: The measured error law of `texels_per_radius`: error ~ r ** -ERROR_EXPONENT.
+ERROR_EXPONENT = 1.3
+
+
+def effective_tan(alpha_deg: float, profile: ProfileLike = "uniform") -> float:
+    """tan of the half-angle of the uniform disk as hard to resolve as `profile` at `alpha_deg`.
+
+    A profile is ``sum_j c_j S_j / sum_j c_j Omega_j`` over its nested disks
+    (`cubefilt_core.profiles`; c_j = u_j - u_{j+1} from `Profile.disks`,
+    Omega_j = 2 pi (1 - cos theta_j)). If disk j's mean has the relative error
+    e(r_j) ~ r_j ** -ERROR_EXPONENT of `texels_per_radius` (r_j = (M / 2)
+    tan theta_j texels), the triangle inequality bounds the profile's by
+    ``sum_j a_j e(r_j)`` with ``a_j = |c_j| Omega_j / sum_i c_i Omega_i``; that
+    equals e at ``tan_eff = (sum_j a_j tan(theta_j) ** -p) ** (-1 / p)``, p =
+    ERROR_EXPONENT. The innermost disks count by their weight: a profile
+    lit only in its inner ring is planned as the small disk it is.
+
+    Parameters
+    ----------
+    alpha_deg : float
+        Full cone angle in degrees, in (0, 180] (179 is used for 180, as in `plan_blur`).
+    profile : str, Profile or sequence of float
+        See `cubefilt_core.profiles.check_profile`.
+
+    Returns
+    -------
+    float
+        tan(theta_eff); tan(alpha / 2) for the uniform profile.
+    """
+    prof = check_profile(profile)
+    alpha = min(float(alpha_deg), 179.0)
+    if prof.is_uniform:
+        return math.tan(math.radians(alpha) / 2.0)
+    alphas, band = prof.disks(alpha)
+    theta = [math.radians(a) / 2.0 for a in alphas]
+    coef = [band[j] - (band[j + 1] if j + 1 < len(band) else 0.0) for j in range(len(band))]
+    omega = [2.0 * math.pi * (1.0 - math.cos(t)) for t in theta]
+    total = sum(c * o for c, o in zip(coef, omega))
+    p = ERROR_EXPONENT
+    mix = sum(abs(c) * o / total * math.tan(t) ** -p for c, o, t in zip(coef, omega, theta))
+    return mix ** (-1.0 / p)
 
 
 def _check_tolerance(tolerance: object) -> float:
@@ -88,7 +132,8 @@ def _check_tolerance(tolerance: object) -> float:
     return value
 
 
-def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLERANCE) -> Plan:
+def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLERANCE,
+              profile: ProfileLike = "uniform") -> Plan:
     """The cheapest plan expected to blur a face-size-N cube by alpha within tolerance.
 
     Parameters
@@ -99,6 +144,9 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
         Full cone angle in degrees, in (0, 180].
     tolerance : float
         Target relative L1 error (solid-angle weighted), in (0, 1).
+    profile : str, Profile or sequence of float
+        Lens profile (`cubefilt_core.profiles`); the working size keeps
+        `texels_per_radius` texels across its effective radius (`effective_tan`).
 
     Returns
     -------
@@ -107,17 +155,19 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     n = _validate.check_size("face_size", face_size)
     alpha = _validate.check_alpha(alpha_deg)
     tol = _check_tolerance(tolerance)
+    prof = check_profile(profile)
     texel_deg = math.degrees(smallest_texel_angle(n))
     if alpha <= texel_deg:
         return Plan("copy", n, n, tol, f"alpha = {alpha:g} deg is within the smallest texel ({texel_deg:.3g} deg at N = {n}): "
                     "every cap lies inside its own texel, so the blur is the input.")
-    theta = math.radians(min(alpha, 179.0)) / 2.0
+    tan_r = effective_tan(alpha, prof)
     need = texels_per_radius(tol)
     work = n
-    while work % 2 == 0 and work // 2 >= MIN_WORK_SIZE and (work // 2) / 2.0 * math.tan(theta) >= need:
+    while work % 2 == 0 and work // 2 >= MIN_WORK_SIZE and (work // 2) / 2.0 * tan_r >= need:
         work //= 2
     if work < n:
-        reason = (f"the cap radius spans {work / 2 * math.tan(theta):.1f} texels at N = {work}, "
+        radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
+        reason = (f"{radius} spans {work / 2 * tan_r:.1f} texels at N = {work}, "
                   f"enough for a relative L1 of {tol:g}; computed there and upsampled to {n}.")
     else:
         reason = f"computed at the full face size {n}."

@@ -21,7 +21,7 @@ from .filters._block import block_max_cosine
 from .filters._cap import cap_texel_ranges
 from .geometry import _area_integral, directions_to_face_st, face_st_to_directions, texel_edges, texel_solid_angles
 
-__all__ = ["continuous_cap_mean"]
+__all__ = ["continuous_cap_mean", "equirect_cap_mean", "equirect_profile_mean"]
 
 
 def continuous_cap_mean(
@@ -166,3 +166,37 @@ def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsa
             u0, v0 = directions_to_equirect_uv(t)
             out[m] = img[min(int((1.0 - v0) * height), height - 1), min(int(u0 * width), width - 1)]
     return out
+
+
+def equirect_profile_mean(img: np.ndarray, alpha_deg: float, profile, dirs: np.ndarray) -> np.ndarray:
+    """The continuous kernel-weighted mean of an equirect image for a lens profile.
+
+    `equirect_cap_mean` of each of the profile's nested disks
+    (`cubefilt_core.profiles.Profile.disks`), combined by `ring_mean` with the
+    disks' exact solid angles 2 pi (1 - cos theta_j).
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float, Blender equirect (`cubefilt_core.geometry`)
+    alpha_deg : float
+        Full cone angle of the kernel's outer edge in degrees, in (0, 180].
+    profile : Profile
+        A validated profile (`cubefilt_core.profiles.check_profile`).
+    dirs : (M, 3) ndarray of float
+        Unit output directions.
+
+    Returns
+    -------
+    (M, C) ndarray of float64
+    """
+    from .profiles import ring_mean
+
+    if profile.is_uniform:
+        return equirect_cap_mean(img, alpha_deg, dirs)
+    alphas, band_weights = profile.disks(alpha_deg)
+    sums = np.empty((alphas.size, img.shape[2] + 1, dirs.shape[0]))
+    for j, a in enumerate(alphas):
+        omega = 2.0 * math.pi * (1.0 - math.cos(math.radians(a) / 2.0))
+        sums[j, :-1] = equirect_cap_mean(img, a, dirs).T * omega
+        sums[j, -1] = omega
+    return ring_mean(sums, band_weights, bool(np.all(img >= 0.0)))

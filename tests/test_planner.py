@@ -120,7 +120,7 @@ def test_auto_where_cone_computes_only_the_cone(studio_hdri_dir):
 
 def test_where_cone_invalid():
     faces = np.ones((6, 8, 8, 3))
-    with pytest.raises(ValueError, match="cone axis must be a non-zero 3-vector"):
+    with pytest.raises(ValueError, match="cone.s axis must be a non-zero finite 3-vector"):
         cf.blur_cube(faces, 20.0, "exact", where=((0, 0, 0), 10.0))
     with pytest.raises(ValueError, match=r"half-angle must be in \[0, 180\]"):
         cf.blur_cube(faces, 20.0, "exact", where=((0, 0, 1), 200.0))

@@ -123,13 +123,24 @@ prefix tables 8.2 us, the refinement's bookkeeping (sweeps, curvature,
 candidates) 3.8 us, solving the quadratics 2.4 us, generating the lines 1.4
 us, per-group geometry 1.4 us, error bounds 1.0 us, chord and fine rules 0.3
 us, the rest 0.8 us.
+
+Several cap angles in one call (`exact_multi_filter`, for the lens profiles of
+`cubefilt_core.profiles`) share the prefix tables, the quadrature rules and the
+texel directions, and evaluate every angle on each tile in turn. The tables are
+cheap next to the per-line work, so this saves little: 8 nested disks of the
+forest HDRI, one thread, 1-3 % at N = 64 (alpha up to 20; 3.4 s shared against
+3.4-4.1 s as 8 calls) and 6-13 % at N = 128 (alpha up to 30; 22-23 s against
+24-27 s); a small disk costs a good part of a large one (N = 64: alpha 2.5 took
+0.23 s, alpha 20 0.60 s). Command: ``docs/profile_timing.py``.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -137,7 +148,7 @@ from ..errors import InvalidCubeError
 from ..geometry import FACE_FRAMES, face_directions, texel_solid_angles
 from ..progress import ProgressCallback, report
 
-__all__ = ["exact_filter", "DEFAULT_SUBROWS"]
+__all__ = ["exact_filter", "exact_multi_filter", "DEFAULT_SUBROWS"]
 
 #: Least number of samples in a partial line at an end of a cap's footprint on
 #: a face (the lines wholly inside take one, at the centre).
@@ -354,16 +365,7 @@ class _Filter:
         self.n = n
         self.nch = nch
         self.c1 = c1 = nch + 1
-        theta = math.radians(alpha_deg) / 2.0
-        self.hemisphere = alpha_deg >= 180.0
-        if self.hemisphere:
-            self.c2 = 0.0
-            self.s2 = 1.0
-            self.sin_t = 1.0
-        else:
-            self.c2 = math.cos(theta) ** 2
-            self.s2 = math.sin(theta) ** 2
-            self.sin_t = math.sin(theta)
+        self._set_angle(alpha_deg)
         self.se = int(end_subrows)
         self.si = int(interior_subrows)
         self.tau = None if sweep is None else float(sweep)
@@ -389,9 +391,37 @@ class _Filter:
         self.tables = (_Tables(x, nch), _Tables(np.swapaxes(x, 2, 3), nch))
         self.dirs = face_directions(n).reshape(-1, 3)
 
+    def _set_angle(self, alpha_deg: float) -> None:
+        """Set the cap's full opening angle (degrees); the only angle-dependent state."""
+        theta = math.radians(alpha_deg) / 2.0
+        self.alpha_deg = float(alpha_deg)
+        self.hemisphere = alpha_deg >= 180.0
+        if self.hemisphere:
+            self.c2 = 0.0
+            self.s2 = 1.0
+            self.sin_t = 1.0
+        else:
+            self.c2 = math.cos(theta) ** 2
+            self.s2 = math.sin(theta) ** 2
+            self.sin_t = math.sin(theta)
+
+    def with_angle(self, alpha_deg: float) -> "_Filter":
+        """The same filter for another cap angle, sharing the prefix-sum tables,
+        the quadrature rules and the texel directions (a shallow copy)."""
+        other = copy.copy(self)
+        other._set_angle(alpha_deg)
+        return other
+
     # ----------------------------------------------------------------
     def run_chunk(self, texels: np.ndarray) -> np.ndarray:
         """Filtered values (K, C) of the output texels with flat indices `texels`."""
+        sums = self.chunk_sums(texels)
+        return (sums[: self.nch] / sums[self.nch]).T
+
+    def chunk_sums(self, texels: np.ndarray) -> np.ndarray:
+        """Cap integrals (C + 1, K) of the output texels with flat indices `texels`:
+        rows 0 .. C - 1 the integral of L over the cap, row C the cap's solid
+        angle as summed (clamped to >= 0 for non-negative input)."""
         kt = texels.shape[0]
         d = self.dirs[texels]
         proj = (d @ _FRAMES_T).reshape(kt * 6, 3)
@@ -444,7 +474,7 @@ class _Filter:
                     sums[c] += np.bincount(t_r, weights=rows[c], minlength=kt)
             if self.nonneg:
                 np.maximum(sums, 0.0, out=sums)
-        return (sums[: self.nch] / sums[self.nch]).T
+        return sums
 
     # ----------------------------------------------------------------
     def _scan(self, tb, g, dn, da, db, vlo, vhi, sums, cands):
@@ -1102,36 +1132,126 @@ def exact_filter(
     """
     if not (0.0 < alpha_deg <= 180.0):
         raise InvalidCubeError(f"alpha_deg must be in (0, 180]; got {alpha_deg}.")
-    if isinstance(subrows, bool) or not isinstance(subrows, (int, np.integer)) or subrows < 1:
-        raise InvalidCubeError(f"subrows must be an integer >= 1; got {subrows!r}.")
-    if threads is None:
-        threads = os.cpu_count() or 1
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    threads = _check_threads(subrows, threads)
     n = faces.shape[1]
     out = np.array(faces, dtype=np.float64, copy=True)
-    if where is None:
-        texels = np.arange(6 * n * n, dtype=np.int64)
-    else:
-        where = np.asarray(where, dtype=bool)
-        if where.shape != (6, n, n):
-            raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
-        texels = np.flatnonzero(where)
+    texels = _selected(where, n)
     report(progress, 0.0)
     if texels.size == 0:
         report(progress, 1.0)
         return out
     filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule, _sweep, _steep, _tol)
     chunks = _chunks(texels, n, float(alpha_deg), subrows)
-    flat = out.reshape(6 * n * n, faces.shape[3])  # written per chunk, disjoint
+    _run_tiles(filt.run_chunk, chunks, out.reshape(6 * n * n, faces.shape[3]), threads, progress)
+    return out
+
+
+def exact_multi_filter(
+    faces: np.ndarray,
+    alphas_deg: Sequence[float],
+    combine: Callable[[np.ndarray], np.ndarray],
+    *,
+    subrows: int = DEFAULT_SUBROWS,
+    threads: int | None = None,
+    where: np.ndarray | None = None,
+    progress: ProgressCallback | None = None,
+) -> np.ndarray:
+    """Several caps around every output texel in one pass, combined per texel.
+
+    The prefix-sum tables, quadrature rules and texel directions are built
+    once and shared by all the angles (`_Filter.with_angle`); each tile of
+    output texels is evaluated for every angle in turn, and `combine` turns
+    the caps' integrals into the output values. For the lens profiles
+    (`cubefilt_core.profiles`), several nested disks.
+
+    Parameters
+    ----------
+    faces : (6, N, N, C) ndarray of float64
+        Validated input cube; not modified.
+    alphas_deg : sequence of float
+        Full cone opening angles in degrees, each in (0, 180].
+    combine : callable
+        ``combine(sums) -> values``: sums is a (K, C + 1, M) float64 array
+        for K = len(alphas_deg) caps and M output texels, rows 0 .. C - 1 the
+        integral of L over the cap (radiance x steradian) and row C the cap's
+        solid angle as summed (steradian), both exactly as `exact_filter`
+        forms them (its result is ``sums[k, :C] / sums[k, C]``); values is
+        (M, C). It is called from worker threads, once per tile.
+    subrows, threads, where, progress
+        As in `exact_filter`; the tiles are sized for the largest angle, and
+        the result does not depend on the thread count.
+
+    Returns
+    -------
+    (6, N, N, C) ndarray of float64
+        ``combine`` of every (selected) texel; the others keep the input's value.
+
+    Raises
+    ------
+    InvalidCubeError
+        If an angle, subrows, threads or where is out of range.
+    Cancelled
+        If `progress` asks to stop.
+    """
+    alphas = [float(a) for a in alphas_deg]
+    if not alphas or not all(0.0 < a <= 180.0 for a in alphas):
+        raise InvalidCubeError(f"alphas_deg must be one or more angles in (0, 180]; got {list(alphas_deg)!r}.")
+    threads = _check_threads(subrows, threads)
+    n = faces.shape[1]
+    out = np.array(faces, dtype=np.float64, copy=True)
+    texels = _selected(where, n)
+    report(progress, 0.0)
+    if texels.size == 0:
+        report(progress, 1.0)
+        return out
+    first = _Filter(out, alphas[0], subrows, 1, "gauss", _END_SWEEP, _STEEP, _CHORD_TOL)
+    filters = [first] + [first.with_angle(a) for a in alphas[1:]]
+
+    def run(texels_chunk: np.ndarray) -> np.ndarray:
+        return combine(np.stack([f.chunk_sums(texels_chunk) for f in filters]))
+
+    chunks = _chunks(texels, n, max(alphas), subrows)
+    _run_tiles(run, chunks, out.reshape(6 * n * n, faces.shape[3]), threads, progress)
+    return out
+
+
+def _check_threads(subrows: object, threads: object) -> int:
+    """Validate `subrows` and `threads`; returns the thread count (None: all cores)."""
+    if isinstance(subrows, bool) or not isinstance(subrows, (int, np.integer)) or subrows < 1:
+        raise InvalidCubeError(f"subrows must be an integer >= 1; got {subrows!r}.")
+    if threads is None:
+        threads = os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    return int(threads)
+
+
+def _selected(where: np.ndarray | None, n: int) -> np.ndarray:
+    """Sorted flat indices of the output texels to compute (all, or those of `where`)."""
+    if where is None:
+        return np.arange(6 * n * n, dtype=np.int64)
+    where = np.asarray(where, dtype=bool)
+    if where.shape != (6, n, n):
+        raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
+    return np.flatnonzero(where)
+
+
+def _run_tiles(
+    work: Callable[[np.ndarray], np.ndarray],
+    chunks: list[np.ndarray],
+    flat: np.ndarray,
+    threads: int,
+    progress: ProgressCallback | None,
+) -> None:
+    """Write ``work(chunk)`` into the rows `chunk` of `flat` for every tile, on `threads` threads."""
     total = len(chunks)
     if threads == 1 or total == 1:
         for i, ch in enumerate(chunks):
-            flat[ch] = filt.run_chunk(ch)
+            flat[ch] = work(ch)
             report(progress, (i + 1) / total)
-        return out
-    with ThreadPoolExecutor(max_workers=int(threads)) as pool:
-        futures = [pool.submit(filt.run_chunk, ch) for ch in chunks]
+        return
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        futures = [pool.submit(work, ch) for ch in chunks]
         try:
             for i, (ch, fut) in enumerate(zip(chunks, futures)):
                 flat[ch] = fut.result()
@@ -1140,4 +1260,3 @@ def exact_filter(
             for fut in futures:
                 fut.cancel()
             raise
-    return out
