@@ -5,8 +5,19 @@
 PYTHON ?= python3.11
 VENV   := .venv
 STAMP  := $(VENV)/.installed
+# Blender 3.4+ binary for tests/test_batch.py (Debian's package; .ci/run installs it).
+BLENDER ?= /usr/bin/blender
 
-.PHONY: demo test bench clean
+# The Blender extension. The version lives in pyproject.toml; the add-on's
+# manifest (version, wheel name) and bl_info must agree, which `extension` checks.
+VERSION     := $(shell sed -n 's/^version = "\([^"]*\)"$$/\1/p' pyproject.toml | head -n 1)
+WHEEL       := cubefilt_core-$(VERSION)-py3-none-any.whl
+EXT_ZIP     := dist/cubefilt-$(VERSION).zip
+COMMA       := ,
+# Blender's extension builder, as the bpy wheel carries it (lazy: the venv may not exist yet)
+BLENDER_EXT  = $(firstword $(wildcard $(VENV)/lib/python3*/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
+
+.PHONY: demo test bench clean extension
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -18,10 +29,30 @@ demo: $(STAMP)
 	$(VENV)/bin/cubefilt demo --out out
 
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest
+	@test -x $(BLENDER) || { echo "make test: $(BLENDER) not found: the batch tests run Blender 3.4+;" \
+	  "install it with: apt-get install --no-install-recommends blender python3-numpy (.ci/run does this itself)," \
+	  "or give another binary: make test BLENDER=/path/to/blender" >&2; exit 1; }
+	CUBEFILT_BLENDER=$(BLENDER) $(VENV)/bin/python -m pytest
 
 bench: $(STAMP)
 	$(VENV)/bin/cubefilt bench --out out/bench
 
+# addon/wheels/<WHEEL> (the core as a pure-Python wheel) and $(EXT_ZIP), validated.
+# (tests/test_extension.py runs this in a copy of the tree with STAMP= VENV=<this venv>.)
+extension: $(STAMP)
+	@grep -qx 'version = "$(VERSION)"' addon/blender_manifest.toml || { echo "make extension:" \
+	  "addon/blender_manifest.toml must say version = \"$(VERSION)\" (pyproject.toml's version)" >&2; exit 1; }
+	@grep -qF '"./wheels/$(WHEEL)"' addon/blender_manifest.toml || { echo "make extension:" \
+	  "addon/blender_manifest.toml's wheels must be [\"./wheels/$(WHEEL)\"]" >&2; exit 1; }
+	@grep -qF '"version": ($(subst .,$(COMMA) ,$(VERSION)))' addon/__init__.py || { echo "make extension:" \
+	  "bl_info in addon/__init__.py must say \"version\": ($(subst .,$(COMMA) ,$(VERSION)))" >&2; exit 1; }
+	@test -n "$(BLENDER_EXT)" || { echo "make extension: blender_ext.py not found in the bpy wheel of $(VENV)" >&2; exit 1; }
+	rm -rf build addon/wheels $(EXT_ZIP)
+	mkdir -p addon/wheels dist
+	$(VENV)/bin/python -m pip wheel --quiet --disable-pip-version-check --no-deps -w addon/wheels .
+	test -f addon/wheels/$(WHEEL)
+	$(VENV)/bin/python $(BLENDER_EXT) build --source-dir addon --output-dir dist
+	$(VENV)/bin/python $(BLENDER_EXT) validate $(EXT_ZIP)
+
 clean:
-	rm -rf $(VENV) out build dist *.egg-info
+	rm -rf $(VENV) out build dist addon/wheels *.egg-info

@@ -97,6 +97,9 @@ def save_exr(image, path: str) -> None:
         os.close(fd)
         try:
             image.save_render(temp, scene=scene)
+            umask = os.umask(0)  # mkstemp made the file 0600: give it the permissions of a normal new file
+            os.umask(umask)
+            os.chmod(temp, 0o666 & ~umask)
             os.replace(temp, path)
         except BaseException:
             if os.path.exists(temp):

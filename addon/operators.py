@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 
 import bpy
 import numpy as np
@@ -60,6 +61,7 @@ class Request:
     pixels: np.ndarray  # (H, W, 3) float32 linear, the output's width
     alpha: float
     method: str
+    profile: str  # a name of cubefilt_core.profiles.PROFILES
     tolerance: float
     scope: str
     resolution: int
@@ -68,7 +70,8 @@ class Request:
     notes: list
 
 
-def gather(context, alpha: float, method: str, tolerance: float, scope: str, resolution: int) -> Request:
+def gather(context, alpha: float, method: str, tolerance: float, scope: str, resolution: int,
+           profile: str = "UNIFORM") -> Request:
     """Find the source and everything the result depends on; raises CubefiltError with a user message."""
     scene = context.scene
     world = scene.world
@@ -93,6 +96,11 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
     plan = cf_planner.plan_blur(cf.default_face_size(width), alpha, tolerance)
     if plan.method == "copy":
         raise NothingToDo(f"nothing to blur: {plan.reason}")
+    profile = profile.lower()
+    if profile != "uniform" and method not in ("AUTO", "EXACT"):
+        raise world_nodes.WorldSetupError(
+            f"the {profile.replace('_', ' ')} bokeh needs the Auto or Exact method; got {method.title()}."
+        )
     notes = []
     region = None
     visible, why = camera_view.world_visible_to_camera(scene) if scene.camera else (False, "the scene has no camera.")
@@ -108,11 +116,11 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
         notes.append(f"{why} Only the lighting changes.")
     key = cf_request.request_key(
         cf_request.pixels_digest(pixels),
-        alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None, scope=scope,
+        alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None, scope=scope, profile=profile,
         region=None if region is None else np.round(cf_region.region_to_list(region), 6),
     )
-    return Request(world, tree, env_node, source, pixels, alpha, method, tolerance, scope, resolution, region, key,
-                   notes)
+    return Request(world, tree, env_node, source, pixels, alpha, method, profile, tolerance, scope, resolution,
+                   region, key, notes)
 
 
 def _camera_region(scene, env_node, width: int) -> tuple[tuple | None, str]:
@@ -138,25 +146,35 @@ def compute(req: Request, progress=None, preview_width: int | None = None):
     blurred by "exact" at its face size, without auto's self-check.
     """
     if preview_width is not None:
+        if req.profile != "uniform":
+            preview_width //= 2  # a profile costs several disks
         pixels = cf_request.reduce_to_width(req.pixels, preview_width)
-        return cf.blur_equirect(pixels, req.alpha, "exact", where=req.region, progress=progress, return_info=True)
+        return cf.blur_equirect(pixels, req.alpha, "exact", profile=req.profile, where=req.region,
+                                progress=progress, return_info=True)
     return cf.blur_equirect(
-        req.pixels, req.alpha, req.method.lower(), tolerance=req.tolerance, where=req.region,
+        req.pixels, req.alpha, req.method.lower(), profile=req.profile, tolerance=req.tolerance, where=req.region,
         progress=progress, return_info=True,
     )
+
+
+def _has_pixels(image) -> bool:
+    """Packed, loaded, or its file still exists (a .blend copied without its cubefilt/ folder has lost it)."""
+    if image.packed_file is not None or image.has_data:
+        return True
+    return bool(image.filepath) and os.path.isfile(bpy.path.abspath(image.filepath))
 
 
 def find_cached(key: str):
     """A blurred image already answering this request key (with pixels), or None."""
     for image in bpy.data.images:
-        if image.get(IMAGE_KEY) == key and (image.packed_file is not None or image.has_data or image.filepath):
+        if image.get(IMAGE_KEY) == key and _has_pixels(image):
             return image
     return None
 
 
 def store(req: Request, pixels: np.ndarray):
     """The blurred pixels as a file-backed image tagged with the request key."""
-    name = cf_request.result_image_name(req.source.name, req.alpha)
+    name = cf_request.result_image_name(req.source.name, req.alpha, req.profile)
     blend = bpy.data.filepath
     path = cf_request.result_file_path(blend, name, req.key) if blend else None
     image = image_pixels.store_result(name, pixels, blend, path)
@@ -195,6 +213,7 @@ def apply(req: Request, image, info=None) -> dict:
         key=req.key,
         result=image.name,
         alpha=req.alpha,
+        profile=req.profile,
         requested_method=req.method,
         tolerance=req.tolerance,
         width=int(req.pixels.shape[1]),
@@ -256,6 +275,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
 
     alpha: properties.alpha_property()
     alpha_from_camera: properties.alpha_from_camera_property()
+    profile: properties.profile_property()
     method: properties.method_property()
     tolerance: properties.tolerance_property()
     scope: properties.scope_property()
@@ -276,7 +296,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
                 self.report({"ERROR"}, f"cubefilt: no blur angle from the camera: {why}")
                 return None
         try:
-            return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution)
+            return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution, self.profile)
         except NothingToDo as exc:
             self.report({"WARNING"}, f"cubefilt: {exc}")
             return None

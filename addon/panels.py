@@ -61,6 +61,7 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
                 data = scene.camera.data
                 column.label(text=f"{data.lens:g} mm f/{data.dof.aperture_fstop:g} focused at "
                                   f"{camera_view.focus_distance(scene):.3g}: {camera_alpha:.2f}°", icon="CAMERA_DATA")
+        column.prop(settings, "profile")
         column.prop(settings, "method")
         row = column.row()
         row.active = settings.method == "AUTO"
@@ -70,14 +71,15 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         row = layout.row(align=True)
         op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, icon="SHADING_RENDERED")
         op.alpha, op.alpha_from_camera = settings.alpha, settings.alpha_from_camera
-        op.method, op.tolerance = settings.method, settings.tolerance
+        op.method, op.tolerance, op.profile = settings.method, settings.tolerance, settings.profile
         op.scope, op.resolution = settings.scope, settings.resolution
         row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, icon="LOOP_BACK")
         record = operators.load_record(world)
         if record is None:
             return
         box = layout.box()
-        box.label(text=f"Last: {record['original']} blurred {record['alpha']:g}° ({record['scope'].title()})")
+        bokeh = record.get("profile", "uniform").replace("_", " ")
+        box.label(text=f"Last: {record['original']} blurred {record['alpha']:g}°, {bokeh} ({record['scope'].title()})")
         if "seconds" in record:
             box.label(text=f"{record.get('method', '')} at face size {record.get('work_size', '?')}, "
                            f"{record['seconds']:.1f} s, width {record.get('width', '?')}")

@@ -39,6 +39,19 @@ def tolerance_property(**extra):
     )
 
 
+PROFILE_ITEMS = [
+    ("UNIFORM", "Uniform", "An even disk: the ideal thin lens"),
+    ("BRIGHT_RIM", "Bright Rim", "Brighter towards the edge of the disk (over-corrected lenses, soap-bubble bokeh)"),
+    ("BRIGHT_CENTER", "Bright Center", "Brighter in the middle of the disk (under-corrected lenses): reads softer"),
+]
+
+
+def profile_property(**extra):
+    return EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion "
+                        "(Bright Rim and Bright Center need the Auto or Exact method)",
+                        items=PROFILE_ITEMS, default="UNIFORM", **extra)
+
+
 def scope_property(**extra):
     return EnumProperty(name="Scope", items=SCOPE_ITEMS, default="BACKGROUND", **extra)
 
@@ -65,6 +78,7 @@ class CubefiltWorldSettings(bpy.types.PropertyGroup):
 
     alpha: alpha_property()
     alpha_from_camera: alpha_from_camera_property()
+    profile: profile_property()
     method: method_property()
     tolerance: tolerance_property()
     scope: scope_property()

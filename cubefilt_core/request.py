@@ -74,14 +74,15 @@ def format_alpha(alpha_deg: float) -> str:
     return text or "0"
 
 
-def result_image_name(source_name: str, alpha_deg: float) -> str:
-    """Name of the blurred image data-block: "<source stem> blur <alpha>deg".
+def result_image_name(source_name: str, alpha_deg: float, profile: str = "uniform") -> str:
+    """Name of the blurred image data-block: "<source stem> blur <alpha>deg[ <profile>]".
 
-    The source's file extension is dropped ("forest.exr" -> "forest blur 15deg");
-    a long stem is shortened so the name fits Blender's 63-byte limit.
+    The source's file extension is dropped ("forest.exr" -> "forest blur 15deg",
+    "forest blur 15deg bright rim" with a profile); a long stem is shortened
+    so the name fits Blender's 63-byte limit.
     """
     stem = re.sub(r"\.(exr|hdr|png|jpe?g|tiff?|tga|bmp|webp)$", "", source_name, flags=re.IGNORECASE) or "world"
-    suffix = f" blur {format_alpha(alpha_deg)}deg"
+    suffix = f" blur {format_alpha(alpha_deg)}deg" + ("" if profile == "uniform" else " " + profile.replace("_", " "))
     encoded = stem.encode("utf-8")
     room = BLENDER_NAME_BYTES - len(suffix.encode("utf-8"))
     if len(encoded) > room:

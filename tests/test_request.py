@@ -35,6 +35,7 @@ def test_key_changes_with_every_parameter():
 def test_names():
     assert rq.result_image_name("forest.exr", 15.0) == "forest blur 15deg"
     assert rq.result_image_name("sky.HDR", 2.5) == "sky blur 2.5deg"
+    assert rq.result_image_name("sky.hdr", 2.5, "bright_rim") == "sky blur 2.5deg bright rim"
     long = rq.result_image_name("é" * 60 + ".exr", 0.25)
     assert len(long.encode()) <= 63 and long.endswith(" blur 0.25deg")
     long.encode().decode()  # a valid UTF-8 cut
