@@ -30,8 +30,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	@test -x $(BLENDER) || { echo "make test: $(BLENDER) not found: the batch tests run Blender 3.4+;" \
-	  "install it with: apt-get install --no-install-recommends blender python3-numpy (.ci/run does this itself)," \
+	  "install it with: apt-get install --no-install-recommends blender python3-numpy xvfb xauth (.ci/run does this itself)," \
 	  "or give another binary: make test BLENDER=/path/to/blender" >&2; exit 1; }
+	@command -v xvfb-run >/dev/null || { echo "make test: xvfb-run not found: the UI test runs Blender in a virtual" \
+	  "display; install it with: apt-get install --no-install-recommends xvfb xauth (.ci/run does this itself)" >&2; exit 1; }
 	CUBEFILT_BLENDER=$(BLENDER) $(VENV)/bin/python -m pytest
 
 bench: $(STAMP)

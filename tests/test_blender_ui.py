@@ -1,0 +1,52 @@
+"""The add-on in Blender's real UI (Debian's Blender 3.4.1 in a virtual X display).
+
+Runs `tests/blender_ui_session.py` under `xvfb-run blender --enable-event-simulate`
+and checks what it saw: the modal operator shows a preview and then the final
+image, Blender's undo and redo take the whole blur back and forth, and Esc
+cancels a running blur leaving the world as it was. `.ci/run` installs
+`xvfb` with `blender`; without them this test fails and says so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+
+BLENDER = os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")
+SESSION = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender_ui_session.py")
+
+
+def test_modal_blur_preview_undo_redo_and_escape(tmp_path):
+    xvfb = shutil.which("xvfb-run")
+    assert xvfb, "xvfb-run not found: apt-get install --no-install-recommends xvfb xauth (.ci/run does)"
+    assert os.access(BLENDER, os.X_OK), f"{BLENDER} not found: apt-get install blender (.ci/run does)"
+    out = tmp_path / "ui.json"
+    proc = subprocess.run(
+        [xvfb, "-a", "-s", "-screen 0 1280x800x24", BLENDER, "--factory-startup", "--enable-event-simulate",
+         "--python", SESSION, "--", str(out)],
+        capture_output=True, text=True, timeout=400, env=dict(os.environ, HOME=str(tmp_path)),
+    )
+    assert out.exists(), f"the UI session wrote nothing; rc {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    log = json.loads(out.read_text())
+    assert log["error"] is None, log
+    events = [e[1] for e in log["events"]]
+    # first blur: modal, a preview wired in before the final image
+    assert events[0] == "invoke" and log["events"][0][2] == ["RUNNING_MODAL"]
+    assert "preview" in events[: events.index("final")]
+    sharp, blurred = log["sharp"], log["blurred"]
+    assert blurred["record"]["scope"] == "BACKGROUND" and "cubefilt camera mix" in blurred["nodes"]
+    assert "cubefilt preview" not in blurred["images"]
+    # undo: exactly the sharp world; redo: the blur again, with its pixels
+    assert log["undone"] == sharp
+    assert log["redone"]["nodes"] == blurred["nodes"] and log["redone"]["links"] == blurred["links"]
+    assert log["redone"]["record"] == blurred["record"]
+    assert log["redone_pixels"][0] == [1024, 512] and log["redone_pixels"][1] > 0
+    # second blur cancelled with Esc after its preview: the world as before it
+    assert events.count("invoke") == 2 and events[-1] == "preview"
+    cancelled = log["cancelled"]
+    assert cancelled["nodes"] == blurred["nodes"] and cancelled["links"] == blurred["links"]
+    assert cancelled["record"] == blurred["record"] and cancelled["env_image"] == blurred["env_image"]
+    assert "cubefilt preview" not in cancelled["images"]
+    assert log["later"] == cancelled, "the cancelled blur went on"
