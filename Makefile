@@ -13,6 +13,7 @@ BLENDER ?= /usr/bin/blender
 VERSION     := $(shell sed -n 's/^version = "\([^"]*\)"$$/\1/p' pyproject.toml | head -n 1)
 WHEEL       := cubefilt_core-$(VERSION)-py3-none-any.whl
 EXT_ZIP     := dist/cubefilt-$(VERSION).zip
+LEGACY_ZIP  := dist/cubefilt-$(VERSION)-legacy.zip
 COMMA       := ,
 # Blender's extension builder, as the bpy wheel carries it (lazy: the venv may not exist yet)
 BLENDER_EXT  = $(firstword $(wildcard $(VENV)/lib/python3*/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
@@ -39,7 +40,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/cubefilt bench --out out/bench
 
-# addon/wheels/<WHEEL> (the core as a pure-Python wheel) and $(EXT_ZIP), validated.
+# addon/wheels/<WHEEL> (the core as a pure-Python wheel), $(EXT_ZIP) (validated) and $(LEGACY_ZIP).
 # (tests/test_extension.py runs this in a copy of the tree with STAMP= VENV=<this venv>.)
 extension: $(STAMP)
 	@grep -qx 'version = "$(VERSION)"' addon/blender_manifest.toml || { echo "make extension:" \
@@ -55,6 +56,10 @@ extension: $(STAMP)
 	test -f addon/wheels/$(WHEEL)
 	$(VENV)/bin/python $(BLENDER_EXT) build --source-dir addon --output-dir dist
 	$(VENV)/bin/python $(BLENDER_EXT) validate $(EXT_ZIP)
+	# the same files under a top-level cubefilt/ folder: the zip layout Blender 3.4-4.1 installs as a legacy add-on
+	rm -rf build/legacy $(LEGACY_ZIP) && mkdir -p build/legacy/cubefilt
+	$(VENV)/bin/python -m zipfile -e $(EXT_ZIP) build/legacy/cubefilt
+	cd build/legacy && $(abspath $(VENV))/bin/python -m zipfile -c $(abspath $(LEGACY_ZIP)) cubefilt
 
 clean:
 	rm -rf $(VENV) out build dist addon/wheels *.egg-info

@@ -182,3 +182,57 @@ def test_batch_blur_uses_installed_extension(installed):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "with the installed cubefilt add-on (bl_ext.user_default.cubefilt)" in proc.stdout, proc.stdout
     assert output.is_file() and len(list((output.parent / "cubefilt").glob("*.exr"))) == 1
+
+
+LEGACY_RUN = r'''
+import json, sys
+import addon_utils, bpy
+zip_path, sky = sys.argv[sys.argv.index("--") + 1:]
+result = {"install": sorted(bpy.ops.preferences.addon_install(filepath=zip_path))}
+module = addon_utils.enable("cubefilt", default_set=True, handle_error=None)
+import cubefilt_core
+scene = bpy.context.scene
+world = bpy.data.worlds.new("World")
+scene.world = world
+world.use_nodes = True
+env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+env.image = bpy.data.images.load(sky)
+world.node_tree.links.new(env.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+result.update(
+    enabled=module is not None and module.__file__,
+    core=cubefilt_core.__file__,
+    blur=sorted(bpy.ops.world.cubefilt_blur(alpha=20.0, scope="ALL")),
+    record=json.loads(world["cubefilt"]),
+    version=list(bpy.app.version),
+)
+print("RESULT " + json.dumps(result))
+'''
+
+
+def test_legacy_zip_installs_and_blurs_in_blender_34(extension_zip, tmp_path):
+    """Blender 3.4 (Debian's): the -legacy zip installs as an add-on; the core comes from its bundled wheel."""
+    blender = os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")
+    assert os.access(blender, os.X_OK), f"{blender} not found: apt-get install blender (.ci/run does)"
+    legacy = extension_zip.with_name(extension_zip.stem + "-legacy.zip")
+    assert legacy.is_file()
+    from cubefilt_core.imageio import read_image, write_image
+
+    img, _ = read_image(str(REPO / "cubefilt_core" / "data" / "forest.exr"))
+    sky = tmp_path / "sky.exr"
+    write_image(str(sky), img[..., :3].reshape(128, 4, 256, 4, 3).mean(axis=(1, 3)).astype(np.float32))
+    script = tmp_path / "legacy_run.py"
+    script.write_text(LEGACY_RUN)
+    user = tmp_path / "user"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("BLENDER_", "PYTHON"))}
+    env.update(BLENDER_USER_CONFIG=str(user / "config"), BLENDER_USER_SCRIPTS=str(user / "scripts"))
+    proc = subprocess.run([blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(script),
+                           "--", str(legacy), str(sky)], capture_output=True, text=True, timeout=300, env=env,
+                          cwd=tmp_path)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
+    assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = json.loads(lines[-1][len("RESULT "):])
+    assert out["version"][:2] == [3, 4]
+    assert out["install"] == ["FINISHED"] and out["blur"] == ["FINISHED"]
+    assert Path(out["enabled"]).resolve().is_relative_to((user / "scripts" / "addons" / "cubefilt").resolve())
+    assert ".whl" in out["core"] and Path(out["core"].split(".whl")[0]).is_relative_to(user), out["core"]
+    assert out["record"]["scope"] == "ALL" and out["record"]["method"] == "exact"
