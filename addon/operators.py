@@ -297,10 +297,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
                 return None
         try:
             return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution, self.profile)
-        except NothingToDo as exc:
-            self.report({"WARNING"}, f"cubefilt: {exc}")
-            return None
-        except (CubefiltError, ValueError, TypeError) as exc:
+        except (CubefiltError, ValueError, TypeError) as exc:  # NothingToDo too: the user asked for a no-op
             self.report({"ERROR"}, str(exc))
             return None
 

@@ -43,6 +43,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PROG = "batch_blur"
 METHODS = ("auto", "exact", "angular", "block", "imitation")
 SCOPES = ("BACKGROUND", "ALL")
+PROFILES = ("uniform", "bright_rim", "bright_center")
 
 
 class BatchError(Exception):
@@ -89,8 +90,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = _Parser(prog=PROG, description="Blur the world HDRI of a .blend with cubefilt; save as a new .blend.")
     parser.add_argument("--blend", help="input .blend (default under the blender binary: the file it opened)")
     parser.add_argument("--output", required=True, help="output .blend (never the input)")
-    parser.add_argument("--alpha", type=_float, required=True,
+    parser.add_argument("--alpha", type=_float,
                         help="full angle of the circle of confusion on the sky, degrees (0 < alpha <= 180)")
+    parser.add_argument("--alpha-from-camera", action="store_true",
+                        help="instead of --alpha: the angle the scene camera's lens gives (focal length, f-stop, focus)")
+    parser.add_argument("--profile", type=str.lower, choices=PROFILES, default="uniform",
+                        help="bokeh: uniform (default), bright_rim or bright_center (these need auto or exact)")
     parser.add_argument("--method", type=str.lower, choices=METHODS, default="auto", help="filter (default auto)")
     parser.add_argument("--tolerance", type=_float, default=0.005,
                         help="largest relative L1 error auto accepts, 0.0001 to 0.2 (default 0.005)")
@@ -100,8 +105,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help="output width: 0 keeps the HDRI's, else its width divided by a power of two")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     args = parser.parse_args(argv)
+    if (args.alpha is None) == (not args.alpha_from_camera):
+        parser.error("give exactly one of --alpha DEG and --alpha-from-camera")
     # the operator's properties clamp out-of-range values silently: refuse them here instead
-    if not 0.0 < args.alpha <= 180.0:
+    if args.alpha is not None and not 0.0 < args.alpha <= 180.0:
         parser.error(f"--alpha must be in (0, 180] degrees; got {args.alpha:g}")
     if not 1e-4 <= args.tolerance <= 0.2:
         parser.error(f"--tolerance must be in [0.0001, 0.2]; got {args.tolerance:g}")
@@ -215,8 +222,9 @@ def blur(args, source: str, output: str) -> dict:
         bpy.ops.wm.save_as_mainfile(filepath=working, check_existing=False)
         print(f"{PROG}: blurring {source} with {where}", flush=True)
         try:
+            angle = {"alpha_from_camera": True} if args.alpha_from_camera else {"alpha": args.alpha}
             result = bpy.ops.world.cubefilt_blur(
-                alpha=args.alpha, method=args.method.upper(), tolerance=args.tolerance,
+                **angle, profile=args.profile.upper(), method=args.method.upper(), tolerance=args.tolerance,
                 scope=args.scope, resolution=args.resolution,
             )
         except RuntimeError as exc:  # an ERROR report ("Error: ..."), or poll() failed

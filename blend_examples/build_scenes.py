@@ -124,6 +124,7 @@ def build_suzanne_forest(hdri: str = HDRI):
     camera_data = bpy.data.cameras.new("camera")
     camera_data.lens = 35.0
     camera_data.dof.use_dof = False  # the background blur comes from cubefilt
+    camera_data.dof.focus_object = suzanne  # in focus (if the renderer's DOF is switched on)
     camera = bpy.data.objects.new("camera", camera_data)
     scene.collection.objects.link(camera)
     camera.location = (-6.0, 1.0, 0.95)  # looks towards +X: the trees, the sun just off the right edge

@@ -287,7 +287,7 @@ def test_alpha_within_a_texel_changes_nothing(small_hdri):
     world, env = make_world(small_hdri)
     before = tree_snapshot(world.node_tree)
     images = len(bpy.data.images)
-    assert bpy.ops.world.cubefilt_blur(alpha=0.05) == {"CANCELLED"}
+    assert "nothing to blur" in run_op(alpha=0.05)
     assert tree_snapshot(world.node_tree) == before and len(bpy.data.images) == images and "cubefilt" not in world
 
 

@@ -178,6 +178,10 @@ FAILURES = {
     "zero_alpha": (["--alpha", "0", "--output", "{out}"], True, 2, "--alpha must be in (0, 180]"),
     "alpha_not_a_number": (["--alpha", "wide", "--output", "{out}"], True, 2, "not a number"),
     "output_is_input": (["--alpha", ALPHA, "--output", "{scene}"], True, 2, "--output is the input .blend"),
+    "alpha_twice": (["--alpha", ALPHA, "--alpha-from-camera", "--output", "{out}"], True, 2, "exactly one of"),
+    "no_alpha": (["--output", "{out}"], True, 2, "exactly one of"),
+    # the scene's 35 mm camera at f/2.8 focused on Suzanne, 6 m away, blurs the sky by 0.06 degrees: under a texel
+    "camera_alpha_below_a_texel": (["--alpha-from-camera", "--output", "{out}"], True, 1, "nothing to blur"),
     "operator_cancelled": (["--alpha", ALPHA, "--resolution", "300", "--output", "{out}"], True, 1,
                            "resolution must be 0"),
 }
