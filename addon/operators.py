@@ -487,15 +487,7 @@ class WORLD_OT_cubefilt_dof_setup(bpy.types.Operator):
 
 CLASSES = (WORLD_OT_cubefilt_blur, WORLD_OT_cubefilt_revert, WORLD_OT_cubefilt_dof_setup)
 
-
-def register() -> None:
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister() -> None:
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
 
 
 __all__ = ["WORLD_OT_cubefilt_blur", "WORLD_OT_cubefilt_revert", "gather", "run_blocking"]

@@ -102,12 +102,4 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
 
 CLASSES = (WORLD_PT_cubefilt,)
 
-
-def register() -> None:
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister() -> None:
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

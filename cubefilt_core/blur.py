@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from . import _validate
+from . import _validate, memory
 from .errors import InvalidCubeError
 from .filters import FILTERS
 from .filters._profile import profile_filter
@@ -195,6 +195,10 @@ def _blur_auto(
         finer = refine(plan)
         if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
             break
+        fits, note = memory.refinement_fits(faces.shape, faces.dtype, finer.work_size, alpha, threads)
+        if not fits:
+            notes.append(note)
+            break
         notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer
         done += 0.9 * share
@@ -216,6 +220,7 @@ def blur_cube(
     profile: ProfileLike = "uniform",
     progress: ProgressCallback | None = None,
     return_info: bool = False,
+    nonfinite: str = "error",
     **options: object,
 ) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
     """Blur a cube map with a disk (cone) of full opening angle alpha, uniform or lens-profiled.
@@ -249,6 +254,11 @@ def blur_cube(
         (`cubefilt_core.Cancelled` is raised, nothing is modified).
     return_info : bool
         Also return a `BlurInfo`.
+    nonfinite : {'error', 'zero'}
+        What to do with NaN and +-Inf values: 'error' (default) raises an
+        `InvalidCubeError` giving their count and the first one's face, row,
+        col and channel; 'zero' filters a copy with them set to 0 (and says
+        how many in ``info.notes``).
     **options
         Method-specific options: "block" takes ``lower`` and ``upper`` levels,
         "exact" ``subrows`` and ``threads``, "auto" ``threads``.
@@ -263,7 +273,17 @@ def blur_cube(
     Raises
     ------
     TypeError, InvalidCubeError (a ValueError)
-        For a bad argument; the message names it and what is allowed.
+        For a bad argument or a non-finite value; the message names it and
+        what is allowed. Nothing is computed and `faces` is never written to.
+    InsufficientMemoryError (a MemoryError)
+        If the estimated peak memory (`cubefilt_core.memory`) exceeds the
+        memory available; raised before anything is allocated.
+
+    Notes
+    -----
+    Negative values are allowed and filtered linearly like any other (every
+    method is a weighted mean); the result is never negative where the input
+    is non-negative everywhere.
 
     Examples
     --------
@@ -286,7 +306,11 @@ def blur_cube(
             f"method {method!r} takes no option(s) {', '.join(unknown)}; "
             f"allowed: {', '.join(allowed) if allowed else 'none'}."
         )
-    notes: list[str] = []
+    _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
+    memory.check_blur_memory(faces.shape, faces.dtype, method, alpha, threads=options.get("threads"),
+                             tolerance=tolerance)
+    faces, replaced = _validate.check_finite("faces", faces, nonfinite)
+    notes: list[str] = [_replaced_note(replaced)] if replaced else []
     stats: dict = {}
     plan = measured = None
     checked = 0
@@ -505,6 +529,10 @@ def _blur_equirect_auto(
             finer = dataclasses.replace(plan, work_size=2 * plan.work_size, output_size=2 * plan.work_size,
                                         reason=f"refined to N = {2 * plan.work_size}, beyond width / 4, for the tolerance.")
         if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
+            break
+        fits, note = memory.refinement_fits(img.shape, img.dtype, finer.work_size, alpha, threads)
+        if not fits:
+            notes.append(note)
             break
         notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer

@@ -6,7 +6,7 @@ CLI, the Blender add-on) can catch one type and report it once.
 
 from __future__ import annotations
 
-__all__ = ["CubefiltError", "InvalidCubeError", "ImageIOError", "Cancelled"]
+__all__ = ["CubefiltError", "InvalidCubeError", "ImageIOError", "InsufficientMemoryError", "Cancelled"]
 
 
 class CubefiltError(Exception):
@@ -19,6 +19,14 @@ class InvalidCubeError(CubefiltError, ValueError):
 
 class ImageIOError(CubefiltError, OSError):
     """An image file could not be read or written."""
+
+
+class InsufficientMemoryError(CubefiltError, MemoryError):
+    """A job would need more memory than is available; refused before it starts.
+
+    Raised by `cubefilt_core.memory.check_memory` with the estimate, the
+    memory available and what to do instead.
+    """
 
 
 class Cancelled(CubefiltError):
