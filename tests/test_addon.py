@@ -484,10 +484,12 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
 def test_bokeh_profile_reaches_the_core(small_hdri):
     world, env = make_world(small_hdri)
     source = result_pixels(env.image)
-    assert bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL", profile="BRIGHT_RIM") == {"FINISHED"}
+    assert bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL", profile="BRIGHT_RIM", method="EXACT",
+                                       resolution=128) == {"FINISHED"}
     assert env.image.name == "forest_small blur 30deg bright rim"
-    expected = cf.blur_equirect(source, 30.0, profile="bright_rim")
+    small = downsample_equirect(source)
+    expected = cf.blur_equirect(small, 30.0, "exact", profile="bright_rim")
     np.testing.assert_allclose(result_pixels(env.image), expected, rtol=1e-6, atol=1e-6 * float(expected.max()))
-    assert not np.allclose(expected, cf.blur_equirect(source, 30.0), rtol=1e-3)
+    assert not np.allclose(expected, cf.blur_equirect(small, 30.0, "exact"), rtol=1e-3)
     assert record_of(world)["profile"] == "bright_rim"
     assert "needs the Auto or Exact method" in run_op(alpha=30.0, profile="BRIGHT_CENTER", method="ANGULAR")
