@@ -54,16 +54,18 @@ def _vector(values):
     return Vector(values)
 
 
-def camera_corner_directions(scene) -> list[np.ndarray] | None:
+def camera_corner_directions(scene, all_frames: bool = True) -> list[np.ndarray] | None:
     """Frame-corner directions of the scene camera, one (4, 3) array per sampled frame.
 
     A static camera gives one entry; an animated camera (or parent,
     constraint, or lens animation) is sampled over the scene's frame range
     (at most `MAX_SAMPLED_FRAMES` frames) and the current frame is restored.
-    Returns None when any sampled pose sees all directions (panoramic camera).
+    With ``all_frames=False`` only the current frame (no frame changes: safe
+    in a panel's draw). Returns None when a sampled pose sees all directions
+    (panoramic camera).
     """
     camera = scene.camera
-    if not _is_animated(camera):
+    if not all_frames or not _is_animated(camera):
         corners = _corners(scene, camera)
         return None if corners is None else [corners]
     start, end = scene.frame_start, scene.frame_end

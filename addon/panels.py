@@ -11,10 +11,10 @@ from . import camera_view, operators, world_nodes
 
 
 def camera_outside_region(scene, record: dict) -> bool:
-    """True when the camera (current frame) now sees sky outside the region the last blur computed."""
+    """True when the camera, at the current frame, sees sky outside the region the last blur computed."""
     if record.get("scope") != "BACKGROUND" or not record.get("region") or scene.camera is None:
         return False
-    corners = camera_view.camera_corner_directions(scene)
+    corners = camera_view.camera_corner_directions(scene, all_frames=False)
     if corners is None:
         return True
     world = scene.world

@@ -493,3 +493,25 @@ def test_bokeh_profile_reaches_the_core(small_hdri):
     assert not np.allclose(expected, cf.blur_equirect(small, 30.0, "exact"), rtol=1e-3)
     assert record_of(world)["profile"] == "bright_rim"
     assert "needs the Auto or Exact method" in run_op(alpha=30.0, profile="BRIGHT_CENTER", method="ANGULAR")
+
+
+def test_animated_camera_region_is_the_union_over_the_frame_range(small_hdri):
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    camera = scene.camera
+    scene.frame_start, scene.frame_end = 1, 20
+    camera.rotation_euler = (math.radians(90), 0.0, 0.0)  # frame 1: looking along +Y
+    camera.keyframe_insert("rotation_euler", frame=1)
+    camera.rotation_euler = (math.radians(90), 0.0, math.radians(90))  # frame 20: looking along -X
+    camera.keyframe_insert("rotation_euler", frame=20)
+    scene.frame_set(7)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+    assert scene.frame_current == 7, "the current frame is restored"
+    region = cf.region.region_from_list(record_of(world)["region"])
+    assert len(region) > 1
+    for forward in ([0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [-0.7071, 0.7071, 0.0]):
+        assert cf.region.region_contains(region, np.array(forward)), forward
+    assert not cf.region.region_contains(region, np.array([1.0, -1.0, 0.0]) / math.sqrt(2))
+    for frame in (1, 10, 20):
+        scene.frame_set(frame)
+        assert not panels.camera_outside_region(scene, record_of(world)), frame
