@@ -323,9 +323,10 @@ def blur_cube(
         out = faces.copy()
         ran = "copy"
     elif method == "auto":
-        result, plan, measured, checked, notes = _blur_auto(
+        result, plan, measured, checked, auto_notes = _blur_auto(
             faces.astype(np.float64), alpha, plan.tolerance, where, progress, options.get("threads"), prof
         )
+        notes += auto_notes
         out = result.astype(faces.dtype)
         ran = "exact"
     else:
@@ -343,6 +344,11 @@ def blur_cube(
     info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked,
                     fraction, prof)
     return (out, info) if return_info else out
+
+
+def _replaced_note(count: int) -> str:
+    """The note of ``nonfinite='zero'`` having replaced `count` values."""
+    return f"{count} NaN/Inf value{'s' if count != 1 else ''} of the input {'were' if count != 1 else 'was'} replaced by 0 (nonfinite='zero')."
 
 
 def _check_profile_method(profile: object, method: str) -> Profile:
@@ -380,6 +386,7 @@ def blur_equirect(
     profile: ProfileLike = "uniform",
     progress: ProgressCallback | None = None,
     return_info: bool = False,
+    nonfinite: str = "error",
     **options: object,
 ) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
     """Blur an equirect image: equirect -> cube -> `blur_cube` -> equirect.
@@ -407,12 +414,22 @@ def blur_equirect(
         is the continuous profile-weighted mean of the source.
     progress, return_info, **options
         See `blur_cube`.
+    nonfinite : {'error', 'zero'}
+        NaN and +-Inf pixels: 'error' (default) raises, giving their count
+        and the first one's row, col and channel; 'zero' sets them to 0 in a
+        copy (see `blur_cube`).
 
     Returns
     -------
     out : (H, W, C) ndarray, dtype of `img`
     info : BlurInfo
         Only with ``return_info=True``.
+
+    Raises
+    ------
+    TypeError, InvalidCubeError, InsufficientMemoryError
+        As for `blur_cube` (the memory estimate is for the whole pipeline,
+        `cubefilt_core.memory.estimate_peak_bytes`).
     """
     img = _validate.check_equirect(img)
     alpha = _validate.check_alpha(alpha_deg)
@@ -421,6 +438,15 @@ def blur_equirect(
     height, width = img.shape[:2]
     n = default_face_size(width) if face_size is None else _validate.check_size("face_size", face_size)
     region = None if where is None else check_region(where)
+    _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
+    memory.check_blur_memory(img.shape, img.dtype, method, alpha, face_size=face_size,
+                             threads=options.get("threads"), tolerance=tolerance)
+    img, replaced = _validate.check_finite("img", img, nonfinite)
+    if replaced:
+        out, info = blur_equirect(img, alpha, method, face_size=face_size, tolerance=tolerance, where=where,
+                                  profile=prof, progress=progress, return_info=True, **options)
+        info = dataclasses.replace(info, notes=(_replaced_note(replaced),) + info.notes)
+        return (out, info) if return_info else out
     if method == "auto":
         return _blur_equirect_auto(img, alpha, n, face_size is None, tolerance, region, progress, return_info,
                                    profile=prof, **options)

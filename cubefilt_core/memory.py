@@ -75,6 +75,10 @@ _SAMPLE_BYTES_PER_CHANNEL = 40
 _EXACT_TILE_BYTES = 32 << 20
 _EXACT_TILE_BYTES_PER_TEXEL = 4000
 
+#: Bytes per source pixel the equirect self-check's cap mean reads at once
+#: (directions, weights, values): measured 260 - 380.
+_CHECK_PIXEL_BYTES = 400
+
 #: Margin on every estimate (allocator slack, small arrays not modelled).
 _MARGIN = 1.2
 
@@ -379,9 +383,13 @@ def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, 
     while hh % 2 == 0 and w // 2 >= 8 * work:
         w, hh = w // 2, hh // 2
     small = _cube_to_equirect_bytes(work, w, hh, channels, 4)
-    # the result at full size, the column-interpolated rows, and the self-check's pixels
+    # the result at full size, and the column-interpolated rows
     output = image + float(hh) * width * channels * itemsize * 2 + small
-    return max(halving, filt, cube + output)
+    # the self-check's continuous cap mean of the source (`reference.equirect_cap_mean`): a check
+    # pixel near a pole reads every column of the rows within alpha / 2 of it
+    rows = min(height, (math.radians(alpha) / 2.0 + 2.0 * math.pi / height) / math.pi * height + 2)
+    check = rows * width * _CHECK_PIXEL_BYTES
+    return max(halving, filt, cube + output, check)
 
 
 def check_memory(needed: int, what: str, suggestion: str) -> None:
