@@ -337,6 +337,8 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
     def rel(a, b, mask):
         return float(np.abs(a[mask] - b[mask]).sum() / np.abs(b[mask]).sum())
 
+    print(f"sky: background vs sharp {rel(background, sharp, sky):.3g}, vs all {rel(background, everything, sky):.3g}; "
+          f"sphere: background vs sharp {rel(background, sharp, sphere):.3g}, all vs sharp {rel(everything, sharp, sphere):.3g}")
     # the sky is blurred with BACKGROUND, and the same as a full blur of everything
     assert rel(background, sharp, sky) > 0.05
     assert rel(background, everything, sky) < 1e-3
