@@ -27,13 +27,45 @@ def world_visible_to_camera(scene) -> tuple[bool, str]:
     return True, ""
 
 
-def _is_animated(camera) -> bool:
-    chain = camera
+def _animated_ids(camera) -> list:
+    """The camera, its parents and its data: the IDs whose animation moves what it sees."""
+    chain, ids = camera, []
     while chain is not None:
-        if chain.animation_data is not None or chain.constraints:
-            return True
+        ids.append(chain)
         chain = chain.parent
-    return camera.data.animation_data is not None
+    return ids + [camera.data]
+
+
+def _is_animated(scene, camera) -> bool:
+    if any(marker.camera is not None for marker in scene.timeline_markers):
+        return True  # markers switch cameras
+    return any(i.animation_data is not None or getattr(i, "constraints", None) for i in _animated_ids(camera))
+
+
+def action_fcurves(action) -> list:
+    """An action's F-curves: `action.fcurves` before Blender 4.4, its layers' channel bags since (layered actions)."""
+    if action is None:
+        return []
+    if hasattr(action, "layers"):
+        return [fcurve for layer in action.layers for strip in layer.strips
+                for bag in getattr(strip, "channelbags", ()) for fcurve in bag.fcurves]
+    return list(action.fcurves)
+
+
+def _key_frames(scene, camera) -> set[int]:
+    """Frames where something changes abruptly: keyframes (and the frame before) of every camera the scene
+    uses (its own and the markers') with their parents and data, and the marker frames."""
+    frames = set()
+    for marker in scene.timeline_markers:
+        frames.update((marker.frame - 1, marker.frame))
+    cameras = {camera.name: camera} | {m.camera.name: m.camera for m in scene.timeline_markers if m.camera}
+    for datablock in (i for cam in cameras.values() for i in _animated_ids(cam)):
+        action = datablock.animation_data.action if datablock.animation_data else None
+        for fcurve in action_fcurves(action):
+            for point in fcurve.keyframe_points:
+                frame = int(round(point.co[0]))
+                frames.update((frame - 1, frame))
+    return {f for f in frames if scene.frame_start <= f <= scene.frame_end}
 
 
 def _corners(scene, camera) -> np.ndarray | None:
@@ -58,25 +90,28 @@ def camera_corner_directions(scene, all_frames: bool = True) -> list[np.ndarray]
     """Frame-corner directions of the scene camera, one (4, 3) array per sampled frame.
 
     A static camera gives one entry; an animated camera (or parent,
-    constraint, or lens animation) is sampled over the scene's frame range
-    (at most `MAX_SAMPLED_FRAMES` frames) and the current frame is restored.
+    constraint, or lens animation, or markers switching cameras) is sampled
+    over the scene's frame range (`MAX_SAMPLED_FRAMES` evenly, plus every
+    keyframe and marker frame and the frame before it) and the current frame
+    is restored.
     With ``all_frames=False`` only the current frame (no frame changes: safe
     in a panel's draw). Returns None when a sampled pose sees all directions
     (panoramic camera).
     """
     camera = scene.camera
-    if not all_frames or not _is_animated(camera):
+    if not all_frames or not _is_animated(scene, camera):
         corners = _corners(scene, camera)
         return None if corners is None else [corners]
     start, end = scene.frame_start, scene.frame_end
     count = min(MAX_SAMPLED_FRAMES, end - start + 1)
-    frames = sorted({int(round(f)) for f in np.linspace(start, end, max(count, 1))})
+    frames = {int(round(f)) for f in np.linspace(start, end, max(count, 1))}
+    frames = sorted(frames | _key_frames(scene, camera))
     current, subframe = scene.frame_current, scene.frame_subframe
     result = []
     try:
         for frame in frames:
             scene.frame_set(frame)
-            corners = _corners(scene, camera)
+            corners = _corners(scene, scene.camera)  # a marker may have switched the camera
             if corners is None:
                 return None
             result.append(corners)

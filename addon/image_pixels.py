@@ -45,6 +45,11 @@ def read_equirect(image) -> np.ndarray:
     pixels = buffer.reshape(height, width, channels)[::-1]
     rgb = pixels[..., :3] if channels >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     if not image.is_float and image.colorspace_settings.name == "sRGB":
+        if linear_colorspace() not in LINEAR_COLORSPACES:
+            raise WorldSetupError(
+                f"image {image.name!r} is 8-bit sRGB and this file's working colour space is {linear_colorspace()}: "
+                "cubefilt linearises sRGB to Rec.709 only. Convert the image to a float EXR first."
+            )
         rgb = srgb_to_linear(rgb).astype(np.float32)
     return np.ascontiguousarray(rgb)
 
@@ -59,7 +64,13 @@ def _load(image) -> bool:
 
 
 def linear_colorspace() -> str:
-    """This Blender's name for the linear Rec.709 colour space."""
+    """The colour space `Image.pixels` of float images are in: the file's working space (Blender 5.0+), else linear Rec.709.
+
+    Tagging the result with it means Blender converts nothing a second time.
+    """
+    working = getattr(getattr(bpy.data, "colorspace", None), "working_space", None)
+    if working:
+        return working
     items = bpy.types.ColorManagedInputColorspaceSettings.bl_rna.properties["name"].enum_items.keys()
     return next(name for name in LINEAR_COLORSPACES if name in items)
 
@@ -127,7 +138,13 @@ def store_result(name: str, pixels: np.ndarray, blend_path: str, file_path: str 
             save_exr(generated, path)
     finally:
         bpy.data.images.remove(generated)
-    image = bpy.data.images.load(path, check_existing=False)
+    try:
+        image = bpy.data.images.load(path, check_existing=False)
+    except RuntimeError:
+        if not file_path:
+            os.remove(path)
+            os.rmdir(os.path.dirname(path))
+        raise
     image.name = name
     image.colorspace_settings.name = linear_colorspace()
     if file_path and blend_path:

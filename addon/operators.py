@@ -3,7 +3,7 @@
 `bpy.ops.world.cubefilt_blur` reads the world's HDRI, blurs it with
 `cubefilt_core.blur_equirect`, stores the result as an EXR (beside the saved
 .blend, else packed) and wires it into the world; the original image keeps a
-fake user and the change is recorded as JSON in ``world["cubefilt"]`` so
+fake user and the change is recorded as JSON in ``world["cubefilt_record"]`` so
 `bpy.ops.world.cubefilt_revert` restores the node tree exactly. Run from a
 script or in background mode the blur is synchronous; from the UI it runs on
 a worker thread (a modal operator polls it), shows a quick preview first, and
@@ -29,7 +29,7 @@ from cubefilt_core.job import BlurJob
 from . import camera_view, image_pixels, properties, world_nodes
 
 #: ID property holding the JSON record of the last blur on a world.
-RECORD_KEY = "cubefilt"
+RECORD_KEY = "cubefilt_record"  # not "cubefilt": before 5.0 that ID property holds World.cubefilt (the settings)
 #: ID property on a blurred image: the request key it answers.
 IMAGE_KEY = "cubefilt_key"
 #: The interactive preview is computed on an equirect at most this wide.
@@ -39,7 +39,7 @@ PREVIEW_WIDTH = 256
 def load_record(world) -> dict | None:
     """The world's record of the last blur, or None."""
     text = world.get(RECORD_KEY) if world is not None else None
-    return json.loads(text) if text else None
+    return json.loads(text) if isinstance(text, str) and text else None
 
 
 def _record_tree(world, record: dict):
@@ -77,19 +77,26 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
     world = scene.world
     # the UI's floats are single precision: round so equal requests have equal keys
     alpha, tolerance = round(float(alpha), 4), round(float(tolerance), 6)
+    notes = []
     record = load_record(world)
     if record is not None:
         tree = _record_tree(world, record)
-        env_node = tree.nodes.get(record["node"]) if tree is not None else None
+        env_node = world_nodes.recorded_source_node(tree, record) if tree is not None else None
         source = bpy.data.images.get(record["original"])
-        if env_node is None or source is None:
-            raise world_nodes.WorldSetupError(
-                "the world was changed since the last blur (its Environment Texture or original image is gone): "
-                "click Revert, or delete the custom property 'cubefilt' of the world."
-            )
-    else:
+        if env_node is None or source is None or not world_nodes.record_is_current(tree, record):
+            # the user has changed the world since (another image on the node, nodes deleted): drop the old
+            # blur's wiring, keep what the world shows now, and blur that
+            forget(world, record)
+            notes.append("the world had changed since the last blur: blurred what it shows now.")
+            record = None
+    if record is None:
         env_node, tree = world_nodes.find_environment_texture(world)
         source = env_node.image
+        if IMAGE_KEY in source:
+            raise world_nodes.WorldSetupError(
+                f"the Environment Texture shows {source.name!r}, itself a cubefilt result, not an original HDRI: "
+                "Revert the world that made it (is its node group shared by two worlds?) or open the original."
+            )
     pixels = image_pixels.read_equirect(source)
     width, _ = cf_request.output_shape(pixels.shape[1], pixels.shape[0], resolution)
     pixels = cf_request.reduce_to_width(pixels, width)
@@ -101,7 +108,6 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
         raise world_nodes.WorldSetupError(
             f"the {profile.replace('_', ' ')} bokeh needs the Auto or Exact method; got {method.title()}."
         )
-    notes = []
     region = None
     visible, why = camera_view.world_visible_to_camera(scene) if scene.camera else (False, "the scene has no camera.")
     if scope == "BACKGROUND":
@@ -191,6 +197,18 @@ def unapply(world) -> None:
     if tree is None:
         raise world_nodes.WorldSetupError(f"the node group {record.get('group')!r} that cubefilt changed is gone.")
     world_nodes.revert(tree, record)
+    _drop_record(world, record)
+
+
+def forget(world, record: dict) -> None:
+    """Drop a stale record: undo the nodes and links it added, leave the image the node shows now."""
+    tree = _record_tree(world, record)
+    if tree is not None and world_nodes.recorded_source_node(tree, record) is not None:
+        world_nodes.revert(tree, record, restore_image=False)
+    _drop_record(world, record)
+
+
+def _drop_record(world, record: dict) -> None:
     original = bpy.data.images.get(record["original"])
     if original is not None:
         original.use_fake_user = record.get("fake_user_before", False)
@@ -203,9 +221,9 @@ def apply(req: Request, image, info=None) -> dict:
     fake_user_before = previous["fake_user_before"] if previous else req.source.use_fake_user
     unapply(req.world)
     if req.scope == "ALL":
-        record = world_nodes.wire_all(req.env_node, image)
+        record = world_nodes.wire_all(req.env_node, req.source, image)
     else:
-        record = world_nodes.wire_background(req.tree, req.env_node, image)
+        record = world_nodes.wire_background(req.tree, req.env_node, req.source, image)
     req.source.use_fake_user = True
     record.update(
         group="" if req.tree == req.world.node_tree else req.tree.name,
@@ -286,7 +304,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and context.scene.world is not None
+        return context.scene is not None and context.scene.world is not None and not blur_running()
 
     def _gather(self, context) -> Request | None:
         alpha = self.alpha
@@ -337,9 +355,19 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
             self._finish(context)
             self.report({"INFO"}, "cubefilt: cancelled; the world is unchanged.")
             return {"CANCELLED"}
+        if event.type == "Z" and (event.ctrl or event.oskey):
+            # undo would remove the world and images this blur holds: not while it runs
+            self.report({"WARNING"}, "cubefilt: undo waits until the blur ends (Esc cancels it).")
+            return {"RUNNING_MODAL"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        state = blur.poll()
+        try:
+            state = blur.poll()
+        except (ReferenceError, KeyError, RuntimeError) as exc:  # the scene changed under the blur (file loaded...)
+            blur.job.cancel()
+            self._finish(context)
+            self.report({"ERROR"}, f"cubefilt: the scene changed while blurring; cancelled ({exc}).")
+            return {"CANCELLED"}
         context.window_manager.progress_update(int(blur.job.fraction * 100))
         context.workspace.status_text_set(f"cubefilt: {blur.job.stage} {blur.job.fraction:.0%} (Esc to cancel)")
         if state == "running":
@@ -351,13 +379,31 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
         self.report({"ERROR"}, f"cubefilt: {blur.job.error}")
         return {"CANCELLED"}
 
+    def cancel(self, context):
+        """Blender ends the modal (a file is loaded, the window closes): stop the worker, touch no scene data."""
+        if self._blur is not None:
+            self._blur.job.cancel()
+        self._finish(context)
+
     def _finish(self, context) -> None:
+        if self._blur is not None:
+            self._blur.active = False
         wm = context.window_manager
         if self._timer is not None:
             wm.event_timer_remove(self._timer)
             self._timer = None
         wm.progress_end()
-        context.workspace.status_text_set(None)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+
+
+#: The InteractiveBlur running now (one at a time: a second would capture the first's preview as "previous").
+_RUNNING = None
+
+
+def blur_running() -> bool:
+    """Whether an interactive blur is running (Blur, Revert and the DOF setups wait for it)."""
+    return _RUNNING is not None and _RUNNING.active
 
 
 class InteractiveBlur:
@@ -378,31 +424,49 @@ class InteractiveBlur:
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview = None
         self.record: dict | None = None
+        self.active = False  # started and not yet done, failed or cancelled
 
     def start(self) -> "InteractiveBlur":
+        global _RUNNING
+        _RUNNING = self
+        self.active = True
         self.job.start()
         return self
 
     def poll(self) -> str:
+        """Wire in what the worker finished; "running", "done" or "failed"."""
+        state = self._poll()
+        self.active = state == "running"
+        return state
+
+    def _poll(self) -> str:
+        finished = self.job.finished  # before taking results: a result that lands in between is not lost
         for stage, (pixels, info) in self.job.take_results():
             if stage == "preview":
                 self._drop_preview()
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
                 apply(self.req, self.preview)
-            else:
-                self._drop_preview()
-                image = store(self.req, pixels)
-                _stamp(image, info)
-                self.record = apply(self.req, image, info)
-                return "done"
-        if self.job.finished:
+                continue
+            try:
+                image = store(self.req, pixels)  # first: if writing fails, the world is as it was
+            except (OSError, RuntimeError, MemoryError) as exc:
+                self.job.error = exc
+                self._restore()
+                return "failed"
+            self._drop_preview()
+            _stamp(image, info)
+            self.record = apply(self.req, image, info)
+            return "done"
+        if finished:
             self._restore()
             return "failed"
         return "running"
 
     def cancel(self) -> None:
+        """Stop the worker and restore the world at once (the worker touches only NumPy; it ends on its own)."""
+        self.active = False
         self.job.cancel()
-        self.job.wait()
+        self.job.wait(0.2)
         self._restore()
 
     def _drop_preview(self) -> None:
@@ -422,9 +486,9 @@ class InteractiveBlur:
         if image is None:
             return
         if previous["scope"] == "ALL":
-            wired = world_nodes.wire_all(req.env_node, image)
+            wired = world_nodes.wire_all(req.env_node, req.source, image)
         else:
-            wired = world_nodes.wire_background(req.tree, req.env_node, image)
+            wired = world_nodes.wire_background(req.tree, req.env_node, req.source, image)
         req.source.use_fake_user = True
         req.world[RECORD_KEY] = json.dumps(dict(previous, **wired))
 
@@ -439,7 +503,7 @@ class WORLD_OT_cubefilt_revert(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         world = context.scene.world if context.scene else None
-        return world is not None and RECORD_KEY in world
+        return world is not None and RECORD_KEY in world and not blur_running()
 
     def execute(self, context):
         try:
@@ -472,15 +536,18 @@ class WORLD_OT_cubefilt_dof_setup(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and context.scene.camera is not None
+        return context.scene is not None and context.scene.camera is not None and not blur_running()
 
     def execute(self, context):
         dof = context.scene.camera.data.dof
         if self.mode == "PREFILTERED":
             dof.use_dof = False
         else:
-            if context.scene.world is not None and RECORD_KEY in context.scene.world:
+            try:
                 unapply(context.scene.world)
+            except CubefiltError as exc:
+                self.report({"ERROR"}, f"cubefilt: {exc}")
+                return {"CANCELLED"}
             dof.use_dof = True
         return {"FINISHED"}
 

@@ -14,6 +14,8 @@ from cubefilt_core.errors import CubefiltError
 BLURRED_NODE = "cubefilt blurred background"
 LIGHT_PATH_NODE = "cubefilt light path"
 MIX_NODE = "cubefilt camera mix"
+#: Custom property on the nodes cubefilt changed ("source") or added ("added"), so renaming them loses nothing.
+ROLE = "cubefilt_role"
 
 
 class WorldSetupError(CubefiltError):
@@ -116,25 +118,46 @@ def find_environment_texture(world):
     return node, node_tree
 
 
+def _is_generated(source) -> bool:
+    """Whether (node, socket) is Texture Coordinate > Generated, the world's view direction."""
+    return source is not None and source[0].bl_idname == "ShaderNodeTexCoord" and source[1].name == "Generated"
+
+
+def _identity_texture_mapping(mapping) -> bool:
+    """Whether a node's own Texture Mapping panel (Cycles applies it) leaves directions alone."""
+    return (
+        not any(mapping.translation) and not any(mapping.rotation) and tuple(mapping.scale) == (1.0, 1.0, 1.0)
+        and (mapping.mapping_x, mapping.mapping_y, mapping.mapping_z) == ("X", "Y", "Z")
+        and not mapping.use_min and not mapping.use_max
+    )
+
+
 def texture_rotation(env_node):
     """The 3x3 matrix taking world directions to the texture's lookup directions, or None if unknown.
 
-    Identity when the Vector input is unlinked; for a Mapping node of type
-    Point or Vector (fed by Texture Coordinate Generated, the usual world
-    rotation setup, with unlinked Rotation and Scale, a uniform scale and zero
-    Location) its rotation (the lookup normalises the direction).
+    Identity when the Vector input is unlinked or is Texture Coordinate
+    Generated (or a muted Mapping node on it); for a Mapping node of type
+    Point or Vector on Generated, with unlinked Rotation and Scale, a uniform
+    scale and zero Location, its rotation (the lookup normalises the
+    direction). The node's own Texture Mapping must be the identity.
     Anything else: None, and the caller computes the whole sphere.
     """
     from mathutils import Euler, Matrix
 
+    if not _identity_texture_mapping(env_node.texture_mapping):
+        return None
     source = _linked_from(env_node.inputs["Vector"])
-    if source is None:
+    if source is None or _is_generated(source):
         return Matrix.Identity(3)
     node, _ = source
-    if node.bl_idname != "ShaderNodeMapping" or node.vector_type not in {"POINT", "VECTOR"}:
+    if node.bl_idname != "ShaderNodeMapping":
         return None
     inputs = node.inputs
-    if inputs["Rotation"].is_linked or inputs["Scale"].is_linked:
+    if not _is_generated(_linked_from(inputs["Vector"])):
+        return None
+    if node.mute:  # a muted node passes its vector through
+        return Matrix.Identity(3)
+    if node.vector_type not in {"POINT", "VECTOR"} or inputs["Rotation"].is_linked or inputs["Scale"].is_linked:
         return None
     scale = tuple(inputs["Scale"].default_value)
     if not (scale[0] > 0 and abs(scale[1] - scale[0]) < 1e-9 * scale[0] and abs(scale[2] - scale[0]) < 1e-9 * scale[0]):
@@ -142,35 +165,66 @@ def texture_rotation(env_node):
     location = inputs.get("Location")
     if node.vector_type == "POINT" and location is not None and (location.is_linked or any(location.default_value)):
         return None
-    feed = _linked_from(inputs["Vector"])
-    if feed is None or not (feed[0].bl_idname == "ShaderNodeTexCoord" and feed[1].name == "Generated"):
-        return None
     return Euler(inputs["Rotation"].default_value).to_matrix()
 
 
-def wire_all(env_node, blurred_image) -> dict:
+def _copy_rna(source, target) -> None:
+    """Copy every writable, non-pointer property of one RNA struct onto another of the same type."""
+    for prop in source.bl_rna.properties:
+        if prop.is_readonly or prop.identifier == "rna_type" or prop.type in {"POINTER", "COLLECTION"}:
+            continue
+        try:
+            setattr(target, prop.identifier, getattr(source, prop.identifier))
+        except (AttributeError, TypeError, ValueError):
+            pass
+
+
+def _tag(node, role: str) -> None:
+    node[ROLE] = role
+
+
+def recorded_source_node(tree, record: dict):
+    """The Environment Texture a record changed: by its recorded name, else by its tag (the user renamed it)."""
+    node = tree.nodes.get(record["node"])
+    if node is not None and node.get(ROLE) == "source":
+        return node
+    return next((n for n in tree.nodes if n.get(ROLE) == "source"), node)
+
+
+def _added_nodes(tree, record: dict) -> list:
+    named = [tree.nodes.get(name) for name in record.get("added", [])]
+    tagged = [n for n in tree.nodes if n.get(ROLE) == "added"]
+    return list({n.name: n for n in named + tagged if n is not None}.values())
+
+
+def wire_all(env_node, source_image, blurred_image) -> dict:
     """Scope ALL: the Environment Texture shows the blurred image. Returns the record of the change."""
-    record = {"scope": "ALL", "node": env_node.name, "original": env_node.image.name}
+    record = {"scope": "ALL", "node": env_node.name, "original": source_image.name}
     env_node.image = blurred_image
+    _tag(env_node, "source")
     return record
 
 
-def wire_background(tree, env_node, blurred_image) -> dict:
+def wire_background(tree, env_node, source_image, blurred_image) -> dict:
     """Scope BACKGROUND: camera rays see the blurred image, all other rays the original.
 
-    Adds a copy of the Environment Texture with the blurred image, a Light
+    Adds a copy of the Environment Texture (same projection, interpolation,
+    texture and colour mapping, vector input) with the blurred image, a Light
     Path node and a Mix (Color) with Factor = Is Camera Ray, A = original,
-    B = blurred, and moves the original Color's links onto the mix.
-    Returns the record of the change.
+    B = blurred, and moves the original Color's links (muted or not) onto the
+    mix. Returns the record of the change.
     """
     color = env_node.outputs["Color"]
-    targets = [(link.to_node.name, link.to_socket.identifier) for link in color.links]
+    targets = [(link.to_node.name, link.to_socket.identifier, bool(getattr(link, "is_muted", False)))
+               for link in color.links]
     nodes, links = tree.nodes, tree.links
     blurred = nodes.new("ShaderNodeTexEnvironment")
     blurred.name = blurred.label = BLURRED_NODE
     blurred.image = blurred_image
     for attr in ("projection", "interpolation"):
         setattr(blurred, attr, getattr(env_node, attr))
+    for attr in ("texture_mapping", "color_mapping"):
+        _copy_rna(getattr(env_node, attr), getattr(blurred, attr))
     blurred.location = (env_node.location.x, env_node.location.y - 320)
     vector = _linked_from(env_node.inputs["Vector"])
     if vector is not None:
@@ -189,47 +243,63 @@ def wire_background(tree, env_node, blurred_image) -> dict:
     links.new(color, by_id["A_Color"])
     links.new(blurred.outputs["Color"], by_id["B_Color"])
     result = next(s for s in mix.outputs if s.identifier == "Result_Color")
-    for node_name, socket_id in targets:
+    for node_name, socket_id, muted in targets:
         target = next(s for s in tree.nodes[node_name].inputs if s.identifier == socket_id)
-        links.new(result, target)
+        link = links.new(result, target)
+        if muted:
+            link.is_muted = True
+    for node in (blurred, light_path, mix):
+        _tag(node, "added")
+    _tag(env_node, "source")
     return {
         "scope": "BACKGROUND",
         "node": env_node.name,
-        "original": env_node.image.name,
+        "original": source_image.name,
         "added": [blurred.name, light_path.name, mix.name],
         "targets": targets,
     }
 
 
-def revert(tree, record: dict) -> None:
-    """Undo `wire_all` or `wire_background` from its record; the tree is as before."""
-    env_node = tree.nodes.get(record["node"])
+def record_is_current(tree, record: dict) -> bool:
+    """Whether the tree still shows what the record says (the user did not swap the image or delete nodes)."""
+    node = recorded_source_node(tree, record)
+    if node is None or node.image is None:
+        return False
+    if record["scope"] == "ALL":
+        return node.image.name == record.get("result")
+    blurred = tree.nodes.get(record["added"][0]) if record.get("added") else None
+    return node.image.name == record["original"] and blurred is not None
+
+
+def revert(tree, record: dict, *, restore_image: bool = True) -> None:
+    """Undo `wire_all` or `wire_background` from its record; the tree is as before.
+
+    With ``restore_image=False`` (a stale record: the user has since put
+    another image on the node) the added nodes and links are undone but the
+    node keeps the image it shows now.
+    """
+    env_node = recorded_source_node(tree, record)
     if env_node is None:
         raise WorldSetupError(f"the Environment Texture {record['node']!r} that cubefilt changed is gone.")
+    if ROLE in env_node:
+        del env_node[ROLE]
     if record["scope"] == "ALL":
+        if not restore_image:
+            return
         original = bpy.data.images.get(record["original"])
         if original is None:
             raise WorldSetupError(f"the original image {record['original']!r} is gone from the file.")
         env_node.image = original
         return
-    for name in record["added"]:
-        node = tree.nodes.get(name)
-        if node is not None:
-            tree.nodes.remove(node)
+    for node in _added_nodes(tree, record):
+        tree.nodes.remove(node)
     color = env_node.outputs["Color"]
-    for node_name, socket_id in record["targets"]:
+    for node_name, socket_id, *muted in record["targets"]:
         node = tree.nodes.get(node_name)
         if node is None:
             continue
         target = next((s for s in node.inputs if s.identifier == socket_id), None)
         if target is not None:
-            tree.links.new(color, target)
-
-
-def blurred_image_of(tree, record: dict):
-    """The blurred image a record's wiring shows, or None."""
-    if record["scope"] == "ALL":
-        node = tree.nodes.get(record["node"])
-        return None if node is None else node.image
-    node = tree.nodes.get(record["added"][0])
-    return None if node is None else node.image
+            link = tree.links.new(color, target)
+            if muted and muted[0]:
+                link.is_muted = True

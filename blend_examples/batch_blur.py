@@ -240,7 +240,7 @@ def blur(args, source: str, output: str) -> dict:
         _remove(final)
         if not done and created and os.path.isdir(folder) and not os.listdir(folder):
             os.rmdir(folder)
-    text = scene.world.get("cubefilt")
+    text = scene.world.get("cubefilt_record")
     return json.loads(text) if text else {}
 
 

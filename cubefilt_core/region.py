@@ -58,6 +58,11 @@ def _check_cone(cone: object) -> Cone:
     return axis / np.linalg.norm(axis), half
 
 
+def _is_angle(value: object) -> bool:
+    """A plain real number (a cone's half-angle), not a cone or a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def check_region(region: object) -> tuple[Cone, ...]:
     """Validate a region: one cone ``(axis, half_deg)`` or a non-empty sequence of cones.
 
@@ -65,7 +70,7 @@ def check_region(region: object) -> tuple[Cone, ...]:
     -------
     tuple of cones with unit axes.
     """
-    if isinstance(region, tuple) and len(region) == 2 and np.ndim(region[1]) == 0 and np.ndim(region[0]) == 1:
+    if isinstance(region, tuple) and len(region) == 2 and _is_angle(region[1]):
         return (_check_cone(region),)
     if isinstance(region, Sequence) and not isinstance(region, str) and len(region) > 0:
         return tuple(_check_cone(c) for c in region)

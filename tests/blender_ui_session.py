@@ -38,7 +38,7 @@ def world_state():
         "links": sorted(f"{l.from_node.name}.{l.from_socket.identifier}>{l.to_node.name}.{l.to_socket.identifier}"
                         for l in tree.links),
         "env_image": env.image.name if env and env.image else None,
-        "record": json.loads(world["cubefilt"]) if "cubefilt" in world else None,
+        "record": json.loads(world["cubefilt_record"]) if "cubefilt_record" in world else None,
         "images": sorted(i.name for i in bpy.data.images),
     }
 
@@ -60,6 +60,7 @@ def setup():
     env.image = bpy.data.images.load(HDRI)
     tree.links.new(env.outputs["Color"], tree.nodes["Background"].inputs["Color"])
     scene.camera.data.dof.use_dof = False
+    world.cubefilt.alpha = 20.0  # the panel's settings: before Blender 5.0 an ID property named "cubefilt"
     window, ctx = override()
     with ctx:
         bpy.ops.ed.undo_push(message="cubefilt test scene")
@@ -77,7 +78,9 @@ def watch_first():
         note("preview", record["result"])
     if record and record["result"] != "cubefilt preview":
         note("final", record["result"])
-        log["blurred"] = state
+        bpy.context.scene.world.cubefilt.scope = "ALL"  # touching the settings must not touch the record
+        log["blurred"] = world_state()
+        bpy.context.scene.world.cubefilt.scope = "BACKGROUND"
         bpy.app.timers.register(undo_redo, first_interval=0.2)
         return None
     if time.monotonic() - t0 > 120:

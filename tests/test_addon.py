@@ -100,7 +100,7 @@ def result_pixels(image) -> np.ndarray:
 
 
 def record_of(world) -> dict:
-    return json.loads(world["cubefilt"])
+    return json.loads(world["cubefilt_record"])
 
 
 def test_register_unregister_cleanly():
@@ -379,7 +379,7 @@ def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
 
     world, env = make_world(EXAMPLE_HDRI)
     bpy.ops.world.cubefilt_blur(alpha=40.0, scope="BACKGROUND")
-    before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt"]
+    before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt_record"]
     images = sorted(i.name for i in bpy.data.images)
     blur = _interactive(5.0, "ALL")  # slow enough to cancel after its preview
     deadline = time.monotonic() + 60
@@ -388,9 +388,12 @@ def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
         time.sleep(0.01)
     assert env.image.name == "cubefilt preview"
     blur.cancel()
-    assert blur.job.finished and blur.job.error is None
+    assert not operators.blur_running()
+    # restored at once, before the worker has even stopped
     assert tree_snapshot(world.node_tree) == before_tree
-    assert json.loads(world["cubefilt"]) == json.loads(before_record)
+    assert blur.job.wait(30) and blur.job.error is None and blur.job.take_results() == []
+    assert tree_snapshot(world.node_tree) == before_tree
+    assert json.loads(world["cubefilt_record"]) == json.loads(before_record)
     assert sorted(i.name for i in bpy.data.images) == images
 
 
@@ -424,7 +427,7 @@ def test_dof_setups(small_hdri):
     dof.use_dof = True
     bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
     bpy.ops.world.cubefilt_dof_setup(mode="PREFILTERED")
-    assert not dof.use_dof and "cubefilt" in world
+    assert not dof.use_dof and "cubefilt_record" in world
     bpy.ops.world.cubefilt_dof_setup(mode="RENDERER")
     assert dof.use_dof and "cubefilt" not in world and "cubefilt camera mix" not in world.node_tree.nodes
 
@@ -517,3 +520,126 @@ def test_animated_camera_region_is_the_union_over_the_frame_range(small_hdri):
     for frame in (1, 10, 20):
         scene.frame_set(frame)
         assert not panels.camera_outside_region(scene, record_of(world)), frame
+
+
+def test_a_new_image_on_the_node_replaces_a_stale_blur(small_hdri, tmp_path):
+    other_path = str(tmp_path / "other.exr")
+    img, _ = read_image(small_hdri)
+    write_image(other_path, img[:, ::-1].copy(), ImageMeta())  # mirrored: another sky
+    for scope in ("ALL", "BACKGROUND"):
+        world, env = make_world(small_hdri)
+        bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope=scope)
+        other = bpy.data.images.load(other_path)
+        env.image = other  # the artist picks another HDRI after blurring
+        assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope=scope) == {"FINISHED"}
+        record = record_of(world)
+        assert record["original"] == other.name, scope
+        assert any("had changed" in n for n in record["notes"])
+        assert world.node_tree.nodes.get("cubefilt camera mix.001") is None
+        bpy.ops.world.cubefilt_revert()
+        assert env.image == other, scope
+
+
+def test_refuses_a_cubefilt_result_as_source(small_hdri):
+    world, env = make_world(small_hdri)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+    result = env.image
+    del world["cubefilt_record"]  # as if another world had made it (a shared node group)
+    assert "itself a cubefilt result" in run_op(alpha=ALPHA)
+    assert env.image == result
+
+
+def test_renamed_node_and_muted_links_revert_exactly(small_hdri):
+    world, env = make_world(small_hdri)
+    tree = world.node_tree
+    spare = tree.nodes.new("ShaderNodeBackground")
+    spare.name = "Spare"
+    muted = tree.links.new(env.outputs["Color"], spare.inputs["Color"])
+    muted.is_muted = True
+    before = tree_snapshot(tree)
+    mutes = sorted((l.to_node.name, l.is_muted) for l in tree.links)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
+    to_spare = spare.inputs["Color"].links[0]
+    assert to_spare.from_node.name == "cubefilt camera mix" and to_spare.is_muted
+    env.name = "Sky Texture Renamed"
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    env.name = "Environment Texture"
+    assert tree_snapshot(tree) == before
+    assert sorted((l.to_node.name, l.is_muted) for l in tree.links) == mutes
+    assert "cubefilt_role" not in env
+
+
+def test_texture_mapping_and_muted_mapping(small_hdri):
+    from addon import world_nodes
+
+    world, env = make_world(small_hdri)
+    tree = world.node_tree
+    assert world_nodes.texture_rotation(env) is not None
+    env.texture_mapping.rotation[2] = math.radians(90)
+    assert world_nodes.texture_rotation(env) is None, "Cycles applies the node's own texture mapping"
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
+    assert record_of(world)["region"] is None
+    blurred = tree.nodes["cubefilt blurred background"]
+    assert tuple(blurred.texture_mapping.rotation) == tuple(env.texture_mapping.rotation)
+    bpy.ops.world.cubefilt_revert()
+    env.texture_mapping.rotation[2] = 0.0
+    coords = tree.nodes.new("ShaderNodeTexCoord")
+    mapping = tree.nodes.new("ShaderNodeMapping")
+    tree.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    tree.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(90))
+    rotation = np.array(world_nodes.texture_rotation(env))
+    np.testing.assert_allclose(rotation @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-6)
+    mapping.mute = True
+    np.testing.assert_allclose(np.array(world_nodes.texture_rotation(env)), np.eye(3))
+
+
+def test_interactive_failure_to_store_leaves_the_world_as_it_was(monkeypatch):
+    import time
+
+    world, env = make_world(EXAMPLE_HDRI)
+    bpy.ops.world.cubefilt_blur(alpha=40.0, scope="BACKGROUND")
+    before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt_record"]
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(operators, "store", full_disk)
+    blur = _interactive(30.0, "ALL")
+    assert not bpy.ops.world.cubefilt_blur.poll(), "one interactive blur at a time"
+    deadline = time.monotonic() + 120
+    state = "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "failed" and isinstance(blur.job.error, OSError)
+    assert tree_snapshot(world.node_tree) == before_tree and world["cubefilt_record"] == before_record
+    assert "cubefilt preview" not in bpy.data.images and bpy.ops.world.cubefilt_blur.poll()
+
+
+def test_region_covers_marker_cameras_and_short_held_shots(small_hdri):
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 1200
+    first = scene.camera
+    second = bpy.data.objects.new("Camera 2", bpy.data.cameras.new("Camera 2"))
+    scene.collection.objects.link(second)
+    second.rotation_euler = (math.radians(90), 0.0, math.radians(180))  # looking along -Y
+    scene.timeline_markers.new("cut", frame=15).camera = second
+    # the first camera holds a look along +X for frames 612-615 only (constant interpolation)
+    first.rotation_euler = (math.radians(90), 0.0, 0.0)
+    first.keyframe_insert("rotation_euler", frame=1)
+    first.rotation_euler = (math.radians(90), 0.0, math.radians(-90))
+    first.keyframe_insert("rotation_euler", frame=612)
+    first.rotation_euler = (math.radians(90), 0.0, 0.0)
+    first.keyframe_insert("rotation_euler", frame=616)
+    from addon.camera_view import action_fcurves
+
+    for fcurve in action_fcurves(first.animation_data.action):
+        for point in fcurve.keyframe_points:
+            point.interpolation = "CONSTANT"
+    scene.timeline_markers.new("back", frame=600).camera = first
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+    region = cf.region.region_from_list(record_of(world)["region"])
+    for forward in ([0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]):
+        assert cf.region.region_contains(region, np.array(forward)), forward

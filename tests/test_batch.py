@@ -51,7 +51,7 @@ print("INSPECT " + json.dumps({
     "nodes": {n.name: [n.bl_idname, n.image.name if getattr(n, "image", None) else None] for n in tree.nodes},
     "links": sorted([l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier]
                     for l in tree.links),
-    "record": json.loads(world["cubefilt"]) if "cubefilt" in world else None,
+    "record": json.loads(world["cubefilt_record"]) if "cubefilt_record" in world else None,
 }))
 '''
 

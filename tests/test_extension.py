@@ -98,7 +98,7 @@ scene.camera = camera
 camera.rotation_euler = (1.4, 0.0, 0.3)
 bpy.ops.wm.save_as_mainfile(filepath=blend_path)
 blurred = bpy.ops.world.cubefilt_blur(alpha=20.0, scope="ALL")
-record = json.loads(world["cubefilt"])
+record = json.loads(world["cubefilt_record"])
 image = bpy.data.images[record["result"]]
 def rgb(im):
     buf = np.empty(im.size[0] * im.size[1] * im.channels, dtype=np.float32)
@@ -202,7 +202,7 @@ result.update(
     enabled=module is not None and module.__file__,
     core=cubefilt_core.__file__,
     blur=sorted(bpy.ops.world.cubefilt_blur(alpha=20.0, scope="ALL")),
-    record=json.loads(world["cubefilt"]),
+    record=json.loads(world["cubefilt_record"]),
     version=list(bpy.app.version),
 )
 print("RESULT " + json.dumps(result))

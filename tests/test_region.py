@@ -122,3 +122,18 @@ def test_blur_equirect_where_equals_full_inside_and_source_outside(method):
     np.testing.assert_allclose(part[inside], full[inside], rtol=2e-6, atol=1e-6)
     np.testing.assert_array_equal(part[~inside], img[~inside])
     assert 0.0 < info.computed_fraction < 0.7
+
+
+def test_a_region_of_exactly_two_cones():
+    # a pair of cones must not be mistaken for one cone (axis, half)
+    two = (((1.0, 0.0, 0.0), 10.0), ((0.0, 1.0, 0.0), 20.0))
+    assert len(rg.check_region(two)) == 2
+    pan = [perspective_corners((1, 0, 0), (0, 0, 1), 30, 1.5), perspective_corners((0, 1, 0), (0, 0, 1), 30, 1.5)]
+    region = rg.camera_region(pan, 1.0)
+    assert len(region) == 2
+    again = rg.region_from_list(rg.region_to_list(region))
+    assert len(again) == 2 and len(rg.rotate_region(region, np.eye(3))) == 2
+    img = np.ones((16, 32, 3), np.float32)
+    out = cf.blur_equirect(img, 20.0, "exact", where=region)
+    np.testing.assert_allclose(out, 1.0, rtol=1e-6)
+    assert rg.region_covers(region, rg.frustum_cone(pan[1]))
