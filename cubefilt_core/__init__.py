@@ -11,7 +11,7 @@ Conventions: `cubefilt_core.geometry`. Error types: `cubefilt_core.errors`.
 from __future__ import annotations
 
 from .blur import METHODS, BlurInfo, blur_cube, blur_equirect, default_face_size
-from .errors import Cancelled, CubefiltError, ImageIOError, InvalidCubeError
+from .errors import Cancelled, CubefiltError, ImageIOError, InsufficientMemoryError, InvalidCubeError
 from .geometry import (
     Face,
     directions_to_equirect_uv,
@@ -35,6 +35,7 @@ __all__ = [
     "CubefiltError",
     "Face",
     "ImageIOError",
+    "InsufficientMemoryError",
     "InvalidCubeError",
     "Profile",
     "blur_cube",

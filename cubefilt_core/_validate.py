@@ -186,7 +186,9 @@ def check_finite(name: str, values: np.ndarray, nonfinite: object = "error") -> 
     offenders, a chunk at a time.
     """
     policy = check_choice("nonfinite", nonfinite, NONFINITE_POLICIES)
-    if values.size == 0 or math.isfinite(float(np.sum(values, dtype=np.float64))):
+    with np.errstate(invalid="ignore", over="ignore"):
+        total = float(np.sum(values, dtype=np.float64)) if values.size else 0.0
+    if math.isfinite(total):
         return values, 0
     count, first, value = _first_nonfinite(values)
     if count == 0:  # a float64 sum overflowed; every value is finite
@@ -202,5 +204,6 @@ def check_finite(name: str, values: np.ndarray, nonfinite: object = "error") -> 
         where = f"row {first[0]}, col {first[1]}, channel {first[2]}"
     raise InvalidCubeError(
         f"{name} must hold finite values only; got {count} NaN/Inf value{'s' if count != 1 else ''}, "
-        f"the first ({value}) at {where}. Fix the image, or pass nonfinite='zero' to replace them with 0."
+        f"the first ({value}) at {where}. Fix the image, or pass nonfinite='zero' (command line: "
+        "--nonfinite zero) to replace them with 0."
     )

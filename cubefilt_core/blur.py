@@ -348,7 +348,9 @@ def blur_cube(
 
 def _replaced_note(count: int) -> str:
     """The note of ``nonfinite='zero'`` having replaced `count` values."""
-    return f"{count} NaN/Inf value{'s' if count != 1 else ''} of the input {'were' if count != 1 else 'was'} replaced by 0 (nonfinite='zero')."
+    plural = count != 1
+    return (f"{count} NaN/Inf value{'s' if plural else ''} of the input {'were' if plural else 'was'} "
+            "replaced by 0 (nonfinite='zero').")
 
 
 def _check_profile_method(profile: object, method: str) -> Profile:

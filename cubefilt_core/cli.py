@@ -84,6 +84,7 @@ def _cmd_blur(args: argparse.Namespace) -> int:
     if args.threads is not None and args.method in ("auto", "exact"):
         options["threads"] = args.threads
     options["profile"] = args.profile
+    options["nonfinite"] = args.nonfinite
     if meta.layout == "equirect":
         out, info = blur_equirect(
             pixels, args.alpha, args.method, face_size=args.size, progress=bar, return_info=True, **options
@@ -323,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="radial brightness of the disk (lens profile): a name, or weights of equal-angle rings from the centre out "
                            "(per unit solid angle; any scale); other than uniform needs --method exact or auto (default: uniform)")
     blur.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
+    blur.add_argument("--nonfinite", choices=("error", "zero"), default="error",
+                      help="NaN/Inf pixels: 'error' stops with their count and the first one's position, "
+                           "'zero' blurs them as 0 (default: error)")
     blur.add_argument("--quiet", action="store_true", help="print nothing on success")
     blur.set_defaults(run=_cmd_blur, usage_error=blur.error)
 

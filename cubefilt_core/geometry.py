@@ -200,14 +200,21 @@ def smallest_texel_angle(n: int) -> float:
     centre's angle to it is ``asin(|c . m|)`` with m that circle's unit normal
     (a lower bound on the angle to the edge segment). About ``sqrt(2) / 3`` of
     `cube_pixel_angle` for large n (the corner texels).
+
+    The least is always at the four corner texels (texels shrink towards the
+    corners; checked against every texel for n <= 512 by
+    tests/stress/test_numerics.py), so only those are evaluated, with the
+    same arithmetic as for all: O(1) instead of O(n^2) arrays, which at
+    n = 8192 took a minute and ~10 GB every time `planner.plan_blur` ran.
     """
-    c = texel_centres(n)
+    pick = np.unique([0, n - 1])  # the first and last texel along each axis
+    c = texel_centres(n)[pick]
     e = texel_edges(n)
     t, s = np.meshgrid(c, c, indexing="ij")
     centre = np.stack([np.ones_like(s), s, t], axis=-1)
     centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
-    lo_s, hi_s = e[:-1][None, :], e[1:][None, :]
-    lo_t, hi_t = e[:-1][:, None], e[1:][:, None]
+    lo_s, hi_s = e[:-1][pick][None, :], e[1:][pick][None, :]
+    lo_t, hi_t = e[:-1][pick][:, None], e[1:][pick][:, None]
     corners = {
         (k, m): np.stack(np.broadcast_arrays(1.0, sv, tv), axis=-1)
         for k, sv in (("lo", lo_s), ("hi", hi_s))

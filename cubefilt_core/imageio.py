@@ -205,6 +205,23 @@ def _check_readable(path: str) -> None:
         raise ImageIOError(f"cannot read {path!r}: it is a folder, not an image file.")
 
 
+def _check_read_memory(path: str, spec: Any) -> None:
+    """Refuse (`InsufficientMemoryError`) an image whose pixels cannot fit in the memory available.
+
+    Reading holds the float32 pixels (4 bytes a value); decoding an integer
+    (sRGB) image adds float64 temporaries of the colour channels (about 32
+    bytes a value in all). The header's size is checked before any pixel is
+    read, so a huge (or forged) header costs nothing.
+    """
+    from .memory import check_memory
+
+    oiio = _oiio()
+    values = int(spec.width) * int(spec.height) * max(1, int(spec.depth)) * int(spec.nchannels)
+    per_value = 4 if spec.format.basetype in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE) else 32
+    check_memory(values * per_value, f"reading {path!r} ({spec.width}x{spec.height}, {spec.nchannels} channels)",
+                 "use a smaller image")
+
+
 def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageMeta]:
     """Read an image file as scene-linear float32.
 
@@ -231,6 +248,9 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageMeta]:
     ImageIOError
         If the file is missing, is not an image, or is damaged or truncated;
         the message names the path and gives OpenImageIO's error.
+    InsufficientMemoryError
+        If the header's image size cannot fit in the memory available
+        (`cubefilt_core.memory`); checked before reading pixels.
     """
     oiio = _oiio()
     path = os.fspath(path)
@@ -242,6 +262,7 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageMeta]:
         raise ImageIOError(f"cannot read {path!r}: {oiio.geterror() or 'not a readable image'}.")
     try:
         spec = inp.spec()
+        _check_read_memory(path, spec)
         pixels = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
         error = inp.geterror() if inp.has_error else ""
         file_format = inp.format_name()

@@ -15,20 +15,24 @@ rounded up. It is meant to be an upper bound within about 2x. Measured peak
 (tracemalloc, float32 RGB input, threads=1) against the estimate, on this
 project's 2-core machine:
 
-=================================  =========  ========
-call                               measured   estimate
-=================================  =========  ========
-blur_cube N=64,  alpha 10, angular  20.3 MB    22 MB
-blur_cube N=64,  alpha 60, block    69.9 MB    83 MB
-blur_cube N=96, alpha 180, imitat. 180.5 MB   202 MB
-blur_cube N=96,  alpha 10, exact    46.4 MB    59 MB
-blur_equirect 1024x512, 15, auto   139.8 MB   208 MB
-=================================  =========  ========
+====================================  =========  =========
+call                                   measured   estimate
+====================================  =========  =========
+blur_cube N=64, alpha 10, angular       20.3 MB      25 MB
+blur_cube N=64, alpha 60, block         69.9 MB     118 MB
+blur_cube N=96, alpha 180, imitation   180.5 MB     219 MB
+blur_cube N=96, alpha 10, exact         46.4 MB      64 MB
+blur_equirect 1024x512, 15, auto       139.8 MB     303 MB
+====================================  =========  =========
+
+Peak RSS (``ru_maxrss``, a fresh process) agrees: blur_cube N = 128,
+alpha 30, exact: 63.7 MB measured, 82 MB estimated; blur_equirect
+2048 x 1024, alpha 15, auto: 315 MB measured, 489 MB estimated.
 
 (`tests/stress/test_memory.py` re-measures a set of such calls and checks
 measured <= estimate <= 2.5 x measured + 32 MB.) For scale: a 32768 x 16384
 RGB equirect (6 GiB as float32) blurred by "exact" at its full face size
-8192 needs about 180 GB; by "auto" at alpha = 15 about 13 GB, mostly the
+8192 needs about 176 GB; by "auto" at alpha = 15 about 9.1 GB, mostly the
 full-size output and the first halving of the input.
 
 ``method="auto"`` may refine its working size when its self-check misses the
@@ -325,7 +329,7 @@ def estimate_peak_bytes(
     --------
     >>> from cubefilt_core.memory import estimate_peak_bytes, format_bytes
     >>> format_bytes(estimate_peak_bytes((16384, 32768, 3), "exact", 15.0))
-    '1.84e+02 GB'
+    '176 GB'
     """
     import numpy as np
 
@@ -377,7 +381,8 @@ def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, 
         halving = max(halving, (h / 2.0) * h * channels * 4 * 2.5)  # the halved image and its sums
         h //= 2
     cube = 6.0 * work * work * channels * 8
-    filt = cube + _equirect_to_cube_bytes(h, work, channels, 8) + _cube_filter_bytes(work, channels, "exact", alpha, threads)
+    filt = (cube + _equirect_to_cube_bytes(h, work, channels, 8)
+            + _cube_filter_bytes(work, channels, "exact", alpha, threads))
     w = width
     hh = height
     while hh % 2 == 0 and w // 2 >= 8 * work:
@@ -386,9 +391,11 @@ def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, 
     # the result at full size, and the column-interpolated rows
     output = image + float(hh) * width * channels * itemsize * 2 + small
     # the self-check's continuous cap mean of the source (`reference.equirect_cap_mean`): a check
-    # pixel near a pole reads every column of the rows within alpha / 2 of it
+    # pixel near a pole reads every column of the rows within alpha / 2 of it, in bands
+    from .reference import _CAP_MEAN_PIXELS
+
     rows = min(height, (math.radians(alpha) / 2.0 + 2.0 * math.pi / height) / math.pi * height + 2)
-    check = rows * width * _CHECK_PIXEL_BYTES
+    check = min(rows * width, _CAP_MEAN_PIXELS + width) * _CHECK_PIXEL_BYTES
     return max(halving, filt, cube + output, check)
 
 
@@ -464,7 +471,8 @@ def refinement_fits(shape: tuple[int, ...], dtype: object, work_size: int, alpha
     if len(shape) == 4:
         _, n, _, channels = shape
         small = 6.0 * work_size * work_size * channels * 8
-        needed = 2 * small + _exact_bytes(work_size, channels, t, 6 * work_size * work_size) + 3 * 8.0 * channels * 6 * n * n
+        needed = (2 * small + _exact_bytes(work_size, channels, t, 6 * work_size * work_size)
+                  + 3 * 8.0 * channels * 6 * n * n)
     else:
         height, width, channels = shape
         needed = _equirect_auto_bytes(height, width, channels, itemsize, work_size, alpha, t)

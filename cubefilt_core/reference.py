@@ -112,7 +112,7 @@ def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsa
     -------
     (M, C) ndarray of float64
     """
-    from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
+    from .geometry import directions_to_equirect_uv
 
     height, width = img.shape[:2]
     theta = math.radians(alpha_deg) / 2.0
@@ -136,36 +136,58 @@ def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsa
         else:
             cols = np.arange(width)
         u = (cols + 0.5) / width
-        v = 1.0 - (rows + 0.5) / height
-        lat_r, lon_c = (v - 0.5) * np.pi, (0.5 - u) * 2.0 * np.pi
-        # t . centre, separably: cos(lat) (t_x cos(lon) + t_y sin(lon)) + t_z sin(lat)
-        dot = np.cos(lat_r)[:, None] * (t[0] * np.cos(lon_c) + t[1] * np.sin(lon_c))[None, :]
-        dot += t[2] * np.sin(lat_r)[:, None]
-        inside = dot >= math.cos(max(theta - margin, 0.0))
-        cut = ~inside & (dot > math.cos(min(theta + margin, math.pi)))
-        weights = inside * row_omega[rows, None]
-        block = img[top:bottom][:, cols].astype(np.float64)  # (R, W', C)
-        num = np.tensordot(weights, block, axes=([0, 1], [0, 1]))
-        den = weights.sum()
-        rr, cc = np.nonzero(cut)
-        cc = cols[cc]
-        if rr.size:
-            sub = (np.arange(k) + 0.5) / k
-            su = (cc[:, None] + sub[None, :]) / width  # (P, k) sub-pixel u
-            row = rows[rr]
-            sv = 1.0 - (row[:, None] + sub[None, :]) / height  # (P, k) sub-pixel v
-            d = equirect_uv_to_directions(su[:, None, :], sv[:, :, None])  # (P, k, k, 3)
-            sub_lat = np.pi / 2 - np.pi * (row[:, None] + np.arange(k + 1)[None, :] / k) / height
-            sub_omega = (2 * np.pi / width / k) * (np.sin(sub_lat[:, :-1]) - np.sin(sub_lat[:, 1:]))  # (P, k)
-            covered = ((d @ t >= cos_theta) * sub_omega[:, :, None]).sum(axis=(1, 2))
-            num += (covered[:, None] * img[row, cc].astype(np.float64)).sum(axis=0)
-            den += covered.sum()
+        lon_c = (0.5 - u) * 2.0 * np.pi
+        lon_dot = t[0] * np.cos(lon_c) + t[1] * np.sin(lon_c)
+        num, den = np.zeros(img.shape[2]), 0.0
+        # rows in bands of at most _CAP_MEAN_PIXELS pixels: a cap around a pole of a
+        # large image reads every column of hundreds of rows (memory, not time)
+        band = max(1, _CAP_MEAN_PIXELS // max(cols.size, 1))
+        for b0 in range(0, rows.size, band):
+            n_b, d_b = _cap_mean_band(img, t, rows[b0 : b0 + band], cols, lon_dot, row_omega, theta, cos_theta,
+                                      margin, k, width, height)
+            num += n_b
+            den += d_b
         if den > 0:
             out[m] = num / den
         else:  # a cap smaller than a sub-pixel: the limit is the pixel holding t
             u0, v0 = directions_to_equirect_uv(t)
             out[m] = img[min(int((1.0 - v0) * height), height - 1), min(int(u0 * width), width - 1)]
     return out
+
+
+#: Pixels `equirect_cap_mean` handles at once (a band of rows).
+_CAP_MEAN_PIXELS = 1 << 19
+
+
+def _cap_mean_band(img, t, rows, cols, lon_dot, row_omega, theta, cos_theta, margin, k, width, height):
+    """`equirect_cap_mean`'s weighted sum and weight over the pixels (rows x cols) for one direction t."""
+    from .geometry import equirect_uv_to_directions
+
+    v = 1.0 - (rows + 0.5) / height
+    lat_r = (v - 0.5) * np.pi
+    # t . centre, separably: cos(lat) (t_x cos(lon) + t_y sin(lon)) + t_z sin(lat)
+    dot = np.cos(lat_r)[:, None] * lon_dot[None, :]
+    dot += t[2] * np.sin(lat_r)[:, None]
+    inside = dot >= math.cos(max(theta - margin, 0.0))
+    cut = ~inside & (dot > math.cos(min(theta + margin, math.pi)))
+    weights = inside * row_omega[rows, None]
+    block = img[rows[0] : rows[-1] + 1][:, cols].astype(np.float64)  # (R, W', C)
+    num = np.tensordot(weights, block, axes=([0, 1], [0, 1]))
+    den = weights.sum()
+    rr, cc = np.nonzero(cut)
+    cc = cols[cc]
+    if rr.size:
+        sub = (np.arange(k) + 0.5) / k
+        su = (cc[:, None] + sub[None, :]) / width  # (P, k) sub-pixel u
+        row = rows[rr]
+        sv = 1.0 - (row[:, None] + sub[None, :]) / height  # (P, k) sub-pixel v
+        d = equirect_uv_to_directions(su[:, None, :], sv[:, :, None])  # (P, k, k, 3)
+        sub_lat = np.pi / 2 - np.pi * (row[:, None] + np.arange(k + 1)[None, :] / k) / height
+        sub_omega = (2 * np.pi / width / k) * (np.sin(sub_lat[:, :-1]) - np.sin(sub_lat[:, 1:]))  # (P, k)
+        covered = ((d @ t >= cos_theta) * sub_omega[:, :, None]).sum(axis=(1, 2))
+        num += (covered[:, None] * img[row, cc].astype(np.float64)).sum(axis=0)
+        den += covered.sum()
+    return num, den
 
 
 def equirect_profile_mean(img: np.ndarray, alpha_deg: float, profile, dirs: np.ndarray) -> np.ndarray:

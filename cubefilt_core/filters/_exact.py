@@ -1134,7 +1134,8 @@ def exact_filter(
         raise InvalidCubeError(f"alpha_deg must be in (0, 180]; got {alpha_deg}.")
     threads = _check_threads(subrows, threads)
     n = faces.shape[1]
-    out = np.array(faces, dtype=np.float64, copy=True)
+    # C order: the tiles are written through out.reshape(...), which must be a view
+    out = np.array(faces, dtype=np.float64, copy=True, order="C")
     texels = _selected(where, n)
     report(progress, 0.0)
     if texels.size == 0:
@@ -1198,7 +1199,8 @@ def exact_multi_filter(
         raise InvalidCubeError(f"alphas_deg must be one or more angles in (0, 180]; got {list(alphas_deg)!r}.")
     threads = _check_threads(subrows, threads)
     n = faces.shape[1]
-    out = np.array(faces, dtype=np.float64, copy=True)
+    # C order: the tiles are written through out.reshape(...), which must be a view
+    out = np.array(faces, dtype=np.float64, copy=True, order="C")
     texels = _selected(where, n)
     report(progress, 0.0)
     if texels.size == 0:
