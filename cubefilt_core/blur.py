@@ -156,6 +156,25 @@ def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
     return mask
 
 
+def _next_plan(
+    plan: Plan, finer: Plan | None, measured: float, tolerance: float, pixels: np.ndarray, alpha: float,
+    threads: int | None, notes: list[str],
+) -> Plan | None:
+    """The refined plan auto tries next, or None to stop: the check passed, nothing is finer, or it would not fit.
+
+    NaN (from a non-finite input) never passes the check. The reason to refine
+    or to stop short is appended to `notes`.
+    """
+    if measured <= tolerance or finer is None:
+        return None
+    fits, note = memory.refinement_fits(pixels.shape, pixels.dtype, finer.work_size, alpha, threads)
+    if not fits:
+        notes.append(note)
+        return None
+    notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
+    return finer
+
+
 def _blur_auto(
     faces: np.ndarray,
     alpha: float,
@@ -192,14 +211,9 @@ def _blur_auto(
         else:
             out = exact(faces, alpha, where=where, threads=threads, progress=sub)
         measured = relative_l1(out[check], reference, omega)
-        finer = refine(plan)
-        if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
+        finer = _next_plan(plan, refine(plan), measured, tolerance, faces, alpha, threads, notes)
+        if finer is None:
             break
-        fits, note = memory.refinement_fits(faces.shape, faces.dtype, finer.work_size, alpha, threads)
-        if not fits:
-            notes.append(note)
-            break
-        notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer
         done += 0.9 * share
     if not measured <= tolerance:
@@ -556,13 +570,9 @@ def _blur_equirect_auto(
             # small alpha: the cube at W / 4 texels resamples the source too coarsely
             finer = dataclasses.replace(plan, work_size=2 * plan.work_size, output_size=2 * plan.work_size,
                                         reason=f"refined to N = {2 * plan.work_size}, beyond width / 4, for the tolerance.")
-        if measured <= tolerance or finer is None:  # NaN (a non-finite input) never passes
+        finer = _next_plan(plan, finer, measured, tolerance, img, alpha, threads, notes)
+        if finer is None:
             break
-        fits, note = memory.refinement_fits(img.shape, img.dtype, finer.work_size, alpha, threads)
-        if not fits:
-            notes.append(note)
-            break
-        notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
         plan = finer
     if not measured <= tolerance:
         notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at N = {plan.work_size}.")

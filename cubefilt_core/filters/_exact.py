@@ -1049,6 +1049,17 @@ class _Filter:
 # --------------------------------------------------------------------------
 
 
+def _start(faces: np.ndarray, where: np.ndarray | None, progress: ProgressCallback | None) -> tuple[np.ndarray, np.ndarray]:
+    """The output (a float64 C-order copy of `faces`) and the selected texels; reports 0 (and 1 if none)."""
+    # C order: the tiles are written through out.reshape(...), which must be a view
+    out = np.array(faces, dtype=np.float64, copy=True, order="C")
+    texels = _selected(where, faces.shape[1])
+    report(progress, 0.0)
+    if texels.size == 0:
+        report(progress, 1.0)
+    return out, texels
+
+
 def _chunks(texels: np.ndarray, n: int, alpha_deg: float, subrows: int) -> list[np.ndarray]:
     """Split the output texels (sorted flat indices) into square tiles of a face.
 
@@ -1134,12 +1145,8 @@ def exact_filter(
         raise InvalidCubeError(f"alpha_deg must be in (0, 180]; got {alpha_deg}.")
     threads = _check_threads(subrows, threads)
     n = faces.shape[1]
-    # C order: the tiles are written through out.reshape(...), which must be a view
-    out = np.array(faces, dtype=np.float64, copy=True, order="C")
-    texels = _selected(where, n)
-    report(progress, 0.0)
+    out, texels = _start(faces, where, progress)
     if texels.size == 0:
-        report(progress, 1.0)
         return out
     filt = _Filter(out, float(alpha_deg), subrows, _interior_subrows, _end_rule, _sweep, _steep, _tol)
     chunks = _chunks(texels, n, float(alpha_deg), subrows)
@@ -1199,12 +1206,8 @@ def exact_multi_filter(
         raise InvalidCubeError(f"alphas_deg must be one or more angles in (0, 180]; got {list(alphas_deg)!r}.")
     threads = _check_threads(subrows, threads)
     n = faces.shape[1]
-    # C order: the tiles are written through out.reshape(...), which must be a view
-    out = np.array(faces, dtype=np.float64, copy=True, order="C")
-    texels = _selected(where, n)
-    report(progress, 0.0)
+    out, texels = _start(faces, where, progress)
     if texels.size == 0:
-        report(progress, 1.0)
         return out
     first = _Filter(out, alphas[0], subrows, 1, "gauss", _END_SWEEP, _STEEP, _CHORD_TOL)
     filters = [first] + [first.with_angle(a) for a in alphas[1:]]
