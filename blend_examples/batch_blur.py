@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"{type(exc).__name__}: {exc}")
     image = bpy.data.images.get(record.get("result", ""))
     path = image.filepath if image is not None and image.filepath else "packed"
-    print(f"{PROG}: wrote {output}: {record.get('original')!r} blurred by {args.alpha:g} degrees "
+    print(f"{PROG}: wrote {output}: {record.get('original')!r} blurred by {record.get('alpha', 0):g} degrees "
           f"(scope {record.get('scope')}, method {record.get('method', '?')}) into image "
           f"{record.get('result')!r} ({path})", flush=True)
     return 0

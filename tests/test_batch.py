@@ -206,3 +206,36 @@ def test_batch_blur_failure(scenes, runner, case, tmp_path):
     assert text in messages[0], messages[0]
     assert digest(scene) == before and os.listdir(scene_dir) == [SCENE]
     assert not (tmp_path / "out").exists(), sorted((tmp_path / "out").rglob("*"))  # not even the folder
+
+
+WIDE_OPEN = r'''
+import json, math, sys
+import bpy
+from mathutils import Vector
+argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+source, target = argv
+bpy.ops.wm.open_mainfile(filepath=source)
+camera = bpy.context.scene.camera
+camera.data.dof.aperture_fstop = 0.05  # a very wide aperture: the sky blurs by several degrees
+forward = camera.matrix_world.to_3x3().normalized() @ Vector((0.0, 0.0, -1.0))
+depth = (camera.data.dof.focus_object.matrix_world.translation - camera.matrix_world.translation).dot(forward)
+bpy.ops.wm.save_as_mainfile(filepath=target)
+print("EXPECTED " + json.dumps(math.degrees(2 * math.atan(camera.data.lens * 1e-3 / (2 * 0.05 * depth)))))
+'''
+
+
+def test_batch_blur_alpha_from_camera(scenes, tmp_path):
+    script = tmp_path / "wide_open.py"
+    script.write_text(WIDE_OPEN)
+    scene = tmp_path / "wide.blend"
+    proc = run("bpy", script, [str(scenes["bpy"]), str(scene)], tmp_path)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("EXPECTED ")]
+    assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
+    expected = json.loads(lines[-1][len("EXPECTED "):])  # thin lens, focus object's depth along the view axis
+    assert 3.0 < expected < 12.0
+    output = tmp_path / "out" / "blurred.blend"
+    proc = run("bpy", BATCH, ["--alpha-from-camera", "--output", str(output)], tmp_path, blend=scene)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert f"batch_blur: wrote {output}" in proc.stdout
+    record = inspect("bpy", output, tmp_path)["record"]
+    assert record["alpha"] == pytest.approx(expected, abs=1e-4)
