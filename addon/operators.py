@@ -100,7 +100,7 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
     pixels = image_pixels.read_equirect(source)
     width, _ = cf_request.output_shape(pixels.shape[1], pixels.shape[0], resolution)
     pixels = cf_request.reduce_to_width(pixels, width)
-    plan = cf_planner.plan_blur(cf.default_face_size(width), alpha, tolerance)
+    plan = cf_planner.plan_equirect_blur(width, alpha, tolerance)
     if plan.method == "copy":
         raise NothingToDo(f"nothing to blur: {plan.reason}")
     profile = profile.lower()
@@ -149,7 +149,7 @@ def compute(req: Request, progress=None, preview_width: int | None = None):
     """Blur the request's pixels; returns (pixels, BlurInfo).
 
     With `preview_width`: a quick look, the pixels reduced to that width and
-    blurred by "exact" at its face size, without auto's self-check.
+    blurred by "exact" on the equirect grid, without auto's self-check.
     """
     if preview_width is not None:
         if req.profile != "uniform":
@@ -243,13 +243,14 @@ def apply(req: Request, image, info=None) -> dict:
             method=info.method,
             seconds=round(info.seconds, 3),
             work_size=info.work_size,
+            grid=info.grid,
             measured_error=info.measured_error,
             computed_fraction=info.computed_fraction,
             plan=info.plan.reason if info.plan is not None else "",
             notes=list(req.notes) + list(info.notes),
         )
     else:
-        previous_info = {k: image.get("cubefilt_" + k) for k in ("method", "seconds", "work_size")}
+        previous_info = {k: image.get("cubefilt_" + k) for k in ("method", "seconds", "work_size", "grid")}
         record.update({k: v for k, v in previous_info.items() if v is not None})
     req.world[RECORD_KEY] = json.dumps(record)
     return record
@@ -260,6 +261,7 @@ def _stamp(image, info) -> None:
     image["cubefilt_method"] = info.method
     image["cubefilt_seconds"] = round(info.seconds, 3)
     image["cubefilt_work_size"] = info.work_size
+    image["cubefilt_grid"] = info.grid
 
 
 def run_blocking(req: Request) -> tuple[dict, bool]:
@@ -441,7 +443,10 @@ class InteractiveBlur:
 
     def _poll(self) -> str:
         finished = self.job.finished  # before taking results: a result that lands in between is not lost
-        for stage, (pixels, info) in self.job.take_results():
+        results = self.job.take_results()
+        if any(stage == "final" for stage, _ in results):
+            results = [r for r in results if r[0] == "final"]  # the final is here already: no preview flicker
+        for stage, (pixels, info) in results:
             if stage == "preview":
                 self._drop_preview()
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)

@@ -81,8 +81,9 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         bokeh = record.get("profile", "uniform").replace("_", " ")
         box.label(text=f"Last: {record['original']} blurred {record['alpha']:g}°, {bokeh} ({record['scope'].title()})")
         if "seconds" in record:
-            box.label(text=f"{record.get('method', '')} at face size {record.get('work_size', '?')}, "
-                           f"{record['seconds']:.1f} s, width {record.get('width', '?')}")
+            work = record.get("work_size", "?")
+            at = f"{work} x {work // 2} px" if record.get("grid") == "equirect" and isinstance(work, int) else f"face size {work}"
+            box.label(text=f"{record.get('method', '')} at {at}, {record['seconds']:.1f} s, width {record.get('width', '?')}")
         if record.get("measured_error") is not None:
             box.label(text=f"Measured error {record['measured_error']:.2%}")
         if record.get("computed_fraction", 1.0) < 1.0:

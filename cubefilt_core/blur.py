@@ -15,6 +15,7 @@ import numpy as np
 from . import _validate, memory
 from .errors import InvalidCubeError
 from .filters import FILTERS
+from .filters._equirect import equirect_exact_filter, equirect_exact_values
 from .filters._profile import profile_filter
 from .geometry import (
     FACE_FRAMES,
@@ -26,19 +27,11 @@ from .geometry import (
     texel_solid_angles,
 )
 from .metrics import relative_l1, sample_texels
-from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, refine
+from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur, refine
 from .progress import ProgressCallback, report, scaled
 from .profiles import UNIFORM, Profile, ProfileLike, check_profile
-from .reference import equirect_profile_mean
 from .region import check_region, cube_region_mask, equirect_region_mask
-from .resample import (
-    cube_to_equirect,
-    downsample_equirect,
-    equirect_to_cube,
-    resize_cube,
-    sample_cube,
-    upsample_equirect,
-)
+from .resample import cube_to_equirect, downsample_equirect, equirect_to_cube, resize_cube, sample_cube, upsample_equirect
 
 #: Texels the ``auto`` self-check evaluates with the full-resolution exact filter.
 CHECK_TEXELS = 300
@@ -46,7 +39,7 @@ CHECK_TEXELS = 300
 #: Pixels the equirect ``auto`` self-check evaluates against the source.
 EQUIRECT_CHECK_PIXELS = 200
 
-__all__ = ["METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
+__all__ = ["EQUIRECT_METHODS", "METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
 #: Names accepted by ``method=``.
 METHODS: tuple[str, ...] = tuple(FILTERS) + ("auto",)
@@ -71,12 +64,12 @@ class BlurInfo:
         The method that ran ("copy" when nothing needed doing).
     alpha_deg : float
         Full cone angle in degrees.
-    face_size : int
-        Face size N of the full-resolution cube (for an equirect: the cube the
-        equirect corresponds to, width / 4 unless given).
+    face_size : int or None
+        Face size N of the full-resolution cube (for an equirect through a
+        cube: width / 4 unless given); None on the equirect grid.
     work_size : int
-        Face size the filter actually ran at (smaller with "auto" when the
-        result cannot show more detail).
+        Face size (on the equirect grid: image width) the filter actually ran
+        at (smaller with "auto" when the result cannot show more detail).
     seconds : float
         Wall time of the filter.
     notes : tuple of str
@@ -87,7 +80,8 @@ class BlurInfo:
         With ``method="auto"``: the plan that produced the result.
     measured_error : float or None
         With ``method="auto"``: relative L1 error against the full-resolution
-        exact filter, measured on `check_texels` random texels.
+        exact filter (on the equirect grid: the exact continuous cap mean of
+        the source), measured on `check_texels` random texels or pixels.
     check_texels : int
         How many texels the self-check measured.
     computed_fraction : float
@@ -95,11 +89,15 @@ class BlurInfo:
         ``where``; the rest was copied from the input).
     profile : Profile
         The lens profile of the kernel (`cubefilt_core.profiles`).
+    grid : str
+        Where the filter ran: "cube" (its faces) or "equirect" (the equirect
+        grid itself, `blur_equirect` with "exact" or "auto"; `face_size` is
+        then None and `work_size` the working image's width).
     """
 
     method: str
     alpha_deg: float
-    face_size: int
+    face_size: int | None
     work_size: int
     seconds: float
     notes: tuple[str, ...] = ()
@@ -109,6 +107,7 @@ class BlurInfo:
     check_texels: int = 0
     computed_fraction: float = 1.0
     profile: Profile = UNIFORM
+    grid: str = "cube"
 
 
 def _check_where(where: object, n: int) -> np.ndarray | None:
@@ -158,7 +157,7 @@ def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
 
 def _next_plan(
     plan: Plan, finer: Plan | None, measured: float, tolerance: float, pixels: np.ndarray, alpha: float,
-    threads: int | None, notes: list[str],
+    threads: int | None, notes: list[str], size: str | None = None,
 ) -> Plan | None:
     """The refined plan auto tries next, or None to stop: the check passed, nothing is finer, or it would not fit.
 
@@ -171,7 +170,8 @@ def _next_plan(
     if not fits:
         notes.append(note)
         return None
-    notes.append(f"the self-check measured {measured:.3g} at N = {plan.work_size} (tolerance {tolerance:g}); refining.")
+    size = f"N = {plan.work_size}" if size is None else size
+    notes.append(f"the self-check measured {measured:.3g} at {size} (tolerance {tolerance:g}); refining.")
     return finer
 
 
@@ -391,6 +391,13 @@ def default_face_size(width: int) -> int:
     return max(1, width // 4)
 
 
+#: Methods `blur_equirect` runs on the equirect grid itself; the others go through a cube.
+EQUIRECT_METHODS: tuple[str, ...] = ("exact", "auto")
+
+#: Keyword options `blur_equirect` accepts for the methods on the equirect grid.
+_EQUIRECT_OPTIONS: dict[str, tuple[str, ...]] = {"exact": ("threads",), "auto": ("threads",)}
+
+
 def blur_equirect(
     img: np.ndarray,
     alpha_deg: float,
@@ -405,7 +412,12 @@ def blur_equirect(
     nonfinite: str = "error",
     **options: object,
 ) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
-    """Blur an equirect image: equirect -> cube -> `blur_cube` -> equirect.
+    """Blur an equirect image with a disk (cone) of full opening angle alpha.
+
+    "exact" and "auto" filter the equirect on its own grid (no cube, no
+    resampling round trip: `cubefilt_core.filters._equirect`); the paper's
+    cube-face methods "angular", "block" and "imitation" go equirect ->
+    cube of `face_size` -> `blur_cube` -> equirect.
 
     Parameters
     ----------
@@ -414,68 +426,231 @@ def blur_equirect(
     alpha_deg : float
         Full cone opening angle in degrees, in (0, 180].
     method : str
-        See `blur_cube`.
+        One of `METHODS`. "exact": the continuous cap mean of the source's
+        pixels at every pixel centre, on the equirect grid. "auto" (default):
+        the same engine on the image halved as far as `tolerance` allows
+        (`cubefilt_core.planner.plan_equirect_blur`), enlarged bilinearly, and
+        checked against the exact value of the source at
+        `EQUIRECT_CHECK_PIXELS` random pixels (refined when it misses).
+        "angular", "block", "imitation": through a cube, see `blur_cube`.
     face_size : int, optional
-        Cube face size of the full-resolution cube; default `default_face_size(W)`.
-        With "auto" the filter may run at a smaller size (`cubefilt_core.planner`).
+        Only for the cube methods: face size of the cube; default
+        `default_face_size(W)`.
     tolerance : float
-        With "auto": the relative L1 error to meet. The check compares the
-        result, at `EQUIRECT_CHECK_PIXELS` random pixels, with the continuous cap
-        mean of the source equirect itself (`cubefilt_core.reference`).
+        With "auto": the relative L1 error to meet (default 0.005).
     where : cone (axis, half_angle_deg) or list of cones, optional
         A region (`cubefilt_core.region`): only output pixels whose centre lies
-        in it are blurred, the others are the input's, bit for bit.
+        in it are blurred, the others are the input's, bit for bit. On the
+        equirect grid only the rows the region reaches are computed.
     profile : str or sequence of float
-        Lens profile, see `blur_cube`. With "auto" the self-check's reference
-        is the continuous profile-weighted mean of the source.
-    progress, return_info, **options
+        Lens profile, see `blur_cube` (needs "exact" or "auto").
+    progress, return_info
         See `blur_cube`.
     nonfinite : {'error', 'zero'}
         NaN and +-Inf pixels: 'error' (default) raises, giving their count
         and the first one's row, col and channel; 'zero' sets them to 0 in a
         copy (see `blur_cube`).
+    **options
+        "exact" and "auto": ``threads``; the cube methods: as in `blur_cube`.
 
     Returns
     -------
     out : (H, W, C) ndarray, dtype of `img`
+        A new array; `img` is not modified.
     info : BlurInfo
-        Only with ``return_info=True``.
+        Only with ``return_info=True``; ``info.grid`` says where it ran.
 
     Raises
     ------
     TypeError, InvalidCubeError, InsufficientMemoryError
         As for `blur_cube` (the memory estimate is for the whole pipeline,
         `cubefilt_core.memory.estimate_peak_bytes`).
+
+    Examples
+    --------
+    >>> import numpy as np, cubefilt_core as cf
+    >>> sky = np.full((16, 32, 3), 0.5, dtype=np.float32)
+    >>> out, info = cf.blur_equirect(sky, 30.0, "exact", return_info=True)
+    >>> bool(np.allclose(out, 0.5)), info.grid
+    (True, 'equirect')
     """
     img = _validate.check_equirect(img)
     alpha = _validate.check_alpha(alpha_deg)
     _validate.check_choice("method", method, METHODS)
     prof = _check_profile_method(profile, method)
     height, width = img.shape[:2]
+    on_grid = method in EQUIRECT_METHODS
+    if on_grid and face_size is not None:
+        raise InvalidCubeError(
+            f"face_size is only for the cube methods 'angular', 'block' and 'imitation'; method {method!r} filters "
+            f"the equirect on its own grid; got face_size={face_size!r}."
+        )
     n = default_face_size(width) if face_size is None else _validate.check_size("face_size", face_size)
+    if on_grid:
+        _check_options(method, options, _EQUIRECT_OPTIONS[method])
+        if "threads" in options:
+            _check_threads(options["threads"])
     region = None if where is None else check_region(where)
     _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
     memory.check_blur_memory(img.shape, img.dtype, method, alpha, face_size=face_size,
                              threads=options.get("threads"), tolerance=tolerance)
     img, replaced = _validate.check_finite("img", img, nonfinite)
-    if replaced:
-        out, info = blur_equirect(img, alpha, method, face_size=face_size, tolerance=tolerance, where=where,
-                                  profile=prof, progress=progress, return_info=True, **options)
-        info = dataclasses.replace(info, notes=(_replaced_note(replaced),) + info.notes)
-        return (out, info) if return_info else out
+    notes = [_replaced_note(replaced)] if replaced else []
     if method == "auto":
-        return _blur_equirect_auto(img, alpha, n, face_size is None, tolerance, region, progress, return_info,
-                                   profile=prof, **options)
-    faces = equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
-    cube_where = None if region is None else _region_work_mask(region, n)
-    blurred, info = blur_cube(
-        faces, alpha, method, where=cube_where, profile=prof, progress=scaled(progress, 0.1, 0.9), return_info=True,
-        **options
-    )
-    out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
-    if region is not None:
-        out = _keep_outside(img, out, region)
+        out, info = _blur_equirect_auto(img, alpha, tolerance, region, progress, options.get("threads"), prof)
+    elif method == "exact":
+        out, info = _blur_equirect_exact(img, alpha, region, progress, options.get("threads"), prof)
+    else:
+        faces = equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
+        cube_where = None if region is None else _region_work_mask(region, n)
+        blurred, info = blur_cube(
+            faces, alpha, method, where=cube_where, profile=prof, progress=scaled(progress, 0.1, 0.9),
+            return_info=True, **options
+        )
+        out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
+        if region is not None:
+            out = _keep_outside(img, out, region)
+    if notes:
+        info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
     return (out, info) if return_info else out
+
+
+def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None:
+    """Unknown keyword options: the package's own TypeError, naming what the method takes."""
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(
+            f"method {method!r} takes no option(s) {', '.join(unknown)}; "
+            f"allowed: {', '.join(allowed) if allowed else 'none'}."
+        )
+
+
+def _check_threads(threads: object) -> None:
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
+        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+
+
+def _equirect_mask_fraction(mask: np.ndarray) -> float:
+    """Share of the sphere's solid angle in a (H, W) pixel mask of an equirect."""
+    height, width = mask.shape
+    return float(equirect_solid_angles(width, height) @ mask.sum(axis=1) / (4.0 * math.pi))
+
+
+def _blur_equirect_exact(
+    img: np.ndarray, alpha: float, region: tuple | None, progress: ProgressCallback | None, threads: int | None,
+    profile: Profile,
+) -> tuple[np.ndarray, BlurInfo]:
+    """`blur_equirect` with method "exact": the equirect engine at full resolution."""
+    start = time.perf_counter()
+    height, width = img.shape[:2]
+    mask = None if region is None else equirect_region_mask(region, width, height)
+    out = equirect_exact_filter(img, alpha, profile=profile, threads=threads, where=mask, progress=progress)
+    fraction = 1.0 if mask is None else _equirect_mask_fraction(mask)
+    info = BlurInfo("exact", alpha, None, width, time.perf_counter() - start, computed_fraction=fraction,
+                    profile=profile, grid="equirect")
+    return out, info
+
+
+def _check_pixels(height: int, width: int, inside: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and cols of the ``auto`` self-check: `EQUIRECT_CHECK_PIXELS` distinct random pixels (of `inside`).
+
+    Drawn with a fixed seed, uniformly over the pixels (the error measure
+    weights them by solid angle), sorted by row.
+    """
+    rng = np.random.default_rng(0)
+    total = height * width if inside is None else int(np.count_nonzero(inside))
+    count = min(EQUIRECT_CHECK_PIXELS, total)
+    if inside is None or total > 4 * count:
+        # rejection: cheap for a large image, no list of every candidate
+        picked = np.empty(0, dtype=np.int64)
+        while picked.size < count:
+            draw = rng.integers(0, height * width, size=4 * count)
+            if inside is not None:
+                draw = draw[inside.reshape(-1)[draw]]
+            picked = np.concatenate([picked, draw[np.sort(np.unique(draw, return_index=True)[1])]])
+            picked = picked[np.sort(np.unique(picked, return_index=True)[1])]
+        pick = np.sort(picked[:count])
+    else:
+        pick = np.sort(rng.choice(np.flatnonzero(inside), size=count, replace=False))
+    return np.divmod(pick, width)
+
+
+def _work_region_mask(region: tuple, width: int, height: int) -> np.ndarray:
+    """Pixels of a `width` x `height` working equirect that enlarging it reads for the region.
+
+    The region's cones widened by three working pixels of latitude: a
+    bilinear sample reads the four pixel centres around it, all within
+    1.5 pixels' height (and nearer in longitude) of it.
+    """
+    widen = math.degrees(3.0 * math.pi / height)
+    return equirect_region_mask(tuple((axis, min(180.0, half + widen)) for axis, half in region), width, height)
+
+
+def _blur_equirect_auto(
+    img: np.ndarray,
+    alpha: float,
+    tolerance: float,
+    region: tuple | None,
+    progress: ProgressCallback | None,
+    threads: int | None,
+    profile: Profile,
+) -> tuple[np.ndarray, BlurInfo]:
+    """`blur_equirect` with method "auto": plan, blur a halved image, enlarge, check against the source, refine."""
+    start = time.perf_counter()
+    height, width = img.shape[:2]
+    plan = plan_equirect_blur(width, alpha, tolerance, profile)
+    if plan.method == "copy":
+        info = BlurInfo("copy", alpha, None, width, time.perf_counter() - start,
+                        (plan.reason + " The input is returned unchanged.",), plan=plan, profile=profile,
+                        grid="equirect")
+        return img.copy(), info
+    report(progress, 0.0)
+    inside = None if region is None else equirect_region_mask(region, width, height)
+    rows, cols = _check_pixels(height, width, inside)
+    reference = equirect_exact_values(img, alpha, rows, cols, profile=profile)
+    omega = equirect_solid_angles(width, height)[rows]
+    halved = {width: img}  # the image halved, by width: exact 2 x 2 solid-angle means
+    notes: list[str] = []
+    done = 0.05
+    while True:
+        report(progress, done)
+        w = width
+        while w > plan.work_size:
+            halved.setdefault(w // 2, downsample_equirect(halved[w]))
+            w //= 2
+        work = halved[plan.work_size]
+        share = 0.9 * (1.0 - done)
+        sub = scaled(progress, done, done + share)
+        if plan.work_size == width:
+            out = equirect_exact_filter(img, alpha, profile=profile, threads=threads, where=inside, progress=sub)
+        else:
+            h = work.shape[0]
+            work_where = None if region is None else _work_region_mask(region, plan.work_size, h)
+            coarse = equirect_exact_filter(work, alpha, profile=profile, threads=threads, where=work_where,
+                                           progress=sub)
+            out = upsample_equirect(coarse, width, height, threads=threads)
+            if inside is not None:
+                np.copyto(out, img, where=~inside[:, :, None])
+        measured = relative_l1(out[rows, cols], reference, omega) if rows.size else 0.0
+        finer = None
+        if plan.work_size < width:
+            work_size = 2 * plan.work_size
+            finer = dataclasses.replace(plan, work_size=work_size, reason=(
+                f"refined to {work_size} x {work_size // 2} after the self-check missed the tolerance."))
+        finer = _next_plan(plan, finer, measured, tolerance, img, alpha, threads, notes,
+                           size=f"{plan.work_size} x {plan.work_size // 2}")
+        if finer is None:
+            break
+        plan = finer
+        done += share
+    if not measured <= tolerance:
+        notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at "
+                     f"{plan.work_size} x {plan.work_size // 2}.")
+    report(progress, 1.0)
+    fraction = 1.0 if inside is None else _equirect_mask_fraction(inside)
+    info = BlurInfo("exact", alpha, None, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan,
+                    measured, int(rows.size), fraction, profile, grid="equirect")
+    return out, info
 
 
 def _region_work_mask(region: tuple, size: int) -> np.ndarray:
@@ -493,91 +668,3 @@ def _keep_outside(img: np.ndarray, blurred: np.ndarray, region: tuple) -> np.nda
     out = img.copy()
     out[inside] = blurred[inside]
     return out
-
-
-def _equirect_to_work_cube(img: np.ndarray, size: int) -> np.ndarray:
-    """Float64 cube of face size `size` from an equirect, halving the equirect first.
-
-    The equirect is halved (`downsample_equirect`, energy-exact) while it keeps
-    at least pi * size rows, about two rows per cube texel, so the footprint
-    averaging of `equirect_to_cube` sees a few sub-samples per texel, not dozens.
-    """
-    while img.shape[0] % 2 == 0 and img.shape[0] // 2 >= math.pi * size:
-        img = downsample_equirect(img)
-    return equirect_to_cube(img, size).astype(np.float64)
-
-
-def _cube_to_large_equirect(faces: np.ndarray, width: int, height: int) -> np.ndarray:
-    """`cube_to_equirect` of a smooth cube, via an intermediate of 2-4 pixels per cube texel.
-
-    An equirect much finer than the (blurred, coarse) cube is made at the
-    smallest halving of (width, height) with at least 2 pixels per cube texel
-    along the equator, then enlarged bilinearly, which is cheaper than sampling
-    the cube at every output pixel.
-    """
-    n = faces.shape[1]
-    w, h = width, height
-    while h % 2 == 0 and w // 2 >= 8 * n:
-        w, h = w // 2, h // 2
-    small = cube_to_equirect(faces, w, h)
-    return small if w == width else upsample_equirect(small, width, height)
-
-
-def _blur_equirect_auto(
-    img: np.ndarray,
-    alpha: float,
-    n: int,
-    beyond: bool,
-    tolerance: float,
-    region: tuple | None,
-    progress: ProgressCallback | None,
-    return_info: bool,
-    threads: int | None = None,
-    profile: Profile = UNIFORM,
-) -> np.ndarray | tuple[np.ndarray, BlurInfo]:
-    """`blur_equirect` with method "auto": plan, blur at the working size, check against the source."""
-    start = time.perf_counter()
-    height, width = img.shape[:2]
-    plan = plan_blur(n, alpha, tolerance, profile)
-    if plan.method == "copy":
-        info = BlurInfo("copy", alpha, n, n, time.perf_counter() - start, (plan.reason + " The input is returned unchanged.",), plan=plan,
-                        profile=profile)
-        return (img.copy(), info) if return_info else img.copy()
-    # self-check: the continuous cap mean of the source itself at random pixels
-    rng = np.random.default_rng(0)
-    inside = None if region is None else equirect_region_mask(region, width, height)
-    candidates = np.arange(height * width) if inside is None else np.flatnonzero(inside)
-    count = min(EQUIRECT_CHECK_PIXELS, candidates.size)
-    pick = rng.choice(candidates, size=count, replace=False)
-    rows, cols = np.divmod(pick, width)
-    check_dirs = equirect_uv_to_directions((cols + 0.5) / width, 1.0 - (rows + 0.5) / height)
-    reference = equirect_profile_mean(img, alpha, profile, check_dirs)
-    omega = equirect_solid_angles(width, height)[rows]
-    notes: list[str] = []
-    report(progress, 0.05)
-    while True:
-        work = _equirect_to_work_cube(img, plan.work_size)
-        work_where = None if region is None else _region_work_mask(region, plan.work_size)
-        coarse = profile_filter(work, alpha, profile, where=work_where, threads=threads,
-                                progress=scaled(progress, 0.1, 0.85))
-        out = _cube_to_large_equirect(coarse.astype(np.float32 if img.dtype != np.float64 else np.float64), width, height)
-        out = out.astype(img.dtype, copy=False)
-        if inside is not None:
-            out[~inside] = img[~inside]
-        measured = relative_l1(out[rows, cols], reference, omega) if count else 0.0
-        finer = refine(plan)
-        if finer is None and beyond and plan.work_size < 2 * n:
-            # small alpha: the cube at W / 4 texels resamples the source too coarsely
-            finer = dataclasses.replace(plan, work_size=2 * plan.work_size, output_size=2 * plan.work_size,
-                                        reason=f"refined to N = {2 * plan.work_size}, beyond width / 4, for the tolerance.")
-        finer = _next_plan(plan, finer, measured, tolerance, img, alpha, threads, notes)
-        if finer is None:
-            break
-        plan = finer
-    if not measured <= tolerance:
-        notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at N = {plan.work_size}.")
-    report(progress, 1.0)
-    fraction = 1.0 if work_where is None else _mask_fraction(work_where)
-    info = BlurInfo("exact", alpha, n, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan, measured,
-                    count, fraction, profile)
-    return (out, info) if return_info else out

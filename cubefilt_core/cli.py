@@ -98,12 +98,8 @@ def _cmd_blur(args: argparse.Namespace) -> int:
     protect = _input_paths(args.input, meta.layout)
     write_environment(args.output, out, meta, meta.layout, protect=protect)
     if not args.quiet:
-        print(
-            f"{args.output}: alpha {info.alpha_deg:g} deg, method {info.method}, "
-            f"face size {info.face_size}"
-            + (f" (computed at {info.work_size})" if info.work_size != info.face_size else "")
-            + f", {info.seconds:.2f} s"
-        )
+        print(f"{args.output}: alpha {info.alpha_deg:g} deg, method {info.method}, {_resolution(info, out)}, "
+              f"{info.seconds:.2f} s")
         if info.plan is not None and info.method != "copy":
             print(f"plan: {info.plan.reason}")
         if not info.profile.is_uniform:
@@ -114,6 +110,17 @@ def _cmd_blur(args: argparse.Namespace) -> int:
         for note in info.notes:
             print(f"note: {note}")
     return 0
+
+
+def _resolution(info, out: np.ndarray) -> str:
+    """Where a blur ran, for people: the equirect grid and its working size, or the cube's face size."""
+    if info.grid == "equirect":
+        full = f"{out.shape[1]} x {out.shape[0]}"
+        if info.work_size == out.shape[1]:
+            return f"on the equirect grid at {full}"
+        return f"on the equirect grid at {info.work_size} x {info.work_size // 2}, enlarged to {full}"
+    at = f" (computed at {info.work_size})" if info.work_size != info.face_size else ""
+    return f"cube face size {info.face_size}{at}"
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -172,10 +179,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     sheet_pixels = np.concatenate([both[: img.shape[0]], gap, both[img.shape[0] :]], axis=0)
     write_image(sheet, sheet_pixels, png)
     if not args.quiet:
-        print(
-            f"blurred {EXAMPLE_HDRI.name} by alpha = {args.alpha:g} deg with {info.method} "
-            f"(face size {info.face_size}) in {seconds:.1f} s"
-        )
+        print(f"blurred {EXAMPLE_HDRI.name} by alpha = {args.alpha:g} deg with {info.method} "
+              f"({_resolution(info, blurred)}) in {seconds:.1f} s")
         for path in (exr, preview, sheet):
             print(f"wrote {path}")
     return 0
@@ -316,10 +321,16 @@ def build_parser() -> argparse.ArgumentParser:
     blur.add_argument("--lens", type=_positive("millimetres"), default=None, metavar="MM", help="instead of --alpha: focal length in mm (with --fstop and --focus)")
     blur.add_argument("--fstop", type=_positive("f-stops"), default=None, metavar="N", help="instead of --alpha: f-number N, aperture = focal length / N")
     blur.add_argument("--focus", type=_positive("metres"), default=None, metavar="M", help="instead of --alpha: focus distance in metres, beyond the focal length; alpha = 2 atan(f / (2 N s))")
-    blur.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
-    blur.add_argument("--size", type=_size, default=None, help="cube face size in texels to filter an equirect at (default: width / 4)")
+    blur.add_argument("--method", choices=METHODS, default="auto",
+                      help="filter method (default: auto). exact: the continuous cap mean, on the equirect grid itself "
+                           "for an equirect (on the faces for a cube); auto: exact at the lowest resolution that meets "
+                           "--tolerance, checked against the source; angular, block, imitation: the paper's cube-face "
+                           "methods (an equirect goes through a cube of --size)")
+    blur.add_argument("--size", type=_size, default=None,
+                      help="with --method angular, block or imitation on an equirect: the cube's face size in texels "
+                           "(default: width / 4)")
     blur.add_argument("--tolerance", type=_tolerance, default=0.005, help="with --method auto: the relative L1 error to meet (default: 0.005)")
-    blur.add_argument("--threads", type=_size, default=None, help="threads for the exact filter (default: all cores); the result does not depend on it")
+    blur.add_argument("--threads", type=_size, default=None, help="threads for exact and auto (default: all cores); the result does not depend on it")
     blur.add_argument("--profile", type=_profile, default="uniform", metavar="uniform|bright_rim|bright_center|w1,w2,...",
                       help="radial brightness of the disk (lens profile): a name, or weights of equal-angle rings from the centre out "
                            "(per unit solid angle; any scale); other than uniform needs --method exact or auto (default: uniform)")
@@ -338,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="blur the bundled example HDRI", description="Blur the bundled forest HDRI and write an EXR, a tonemapped PNG preview and a before/after sheet.")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
     demo.add_argument("--alpha", type=_alpha, default=15.0, help="full cone angle in degrees (default: 15)")
-    demo.add_argument("--method", choices=METHODS, default="auto", help="filter method (default: auto)")
+    demo.add_argument("--method", choices=METHODS, default="auto", help="filter method, as for blur (default: auto)")
     demo.add_argument("--quiet", action="store_true", help="print nothing on success")
     demo.set_defaults(run=_cmd_demo)
 

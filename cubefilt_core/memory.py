@@ -79,10 +79,6 @@ _SAMPLE_BYTES_PER_CHANNEL = 40
 _EXACT_TILE_BYTES = 32 << 20
 _EXACT_TILE_BYTES_PER_TEXEL = 4000
 
-#: Bytes per source pixel the equirect self-check's cap mean reads at once
-#: (directions, weights, values): measured 260 - 380.
-_CHECK_PIXEL_BYTES = 400
-
 #: Margin on every estimate (allocator slack, small arrays not modelled).
 _MARGIN = 1.2
 
@@ -333,7 +329,7 @@ def estimate_peak_bytes(
     """
     import numpy as np
 
-    from .planner import DEFAULT_TOLERANCE, plan_blur
+    from .planner import DEFAULT_TOLERANCE, plan_blur, plan_equirect_blur
 
     alpha = _validate.check_alpha(alpha_deg)
     method = _validate.check_choice("method", method, ("angular", "block", "imitation", "exact", "auto"))
@@ -352,51 +348,55 @@ def estimate_peak_bytes(
         height, width, channels = shape
         n = max(1, width // 4) if face_size is None else int(face_size)
         image = float(height) * width * channels * itemsize
-        if method != "auto":
+        if method == "exact":
+            total = _equirect_exact_bytes(height, width, channels, itemsize, alpha, threads)
+        elif method == "auto":
+            plan = plan_equirect_blur(width, alpha, tolerance)
+            if plan.method == "copy":
+                total = image
+            else:
+                work = plan.work_size if work_size is None else int(work_size)
+                total = _equirect_auto_bytes(height, width, channels, itemsize, work, alpha, threads)
+        else:
             cube = 6.0 * n * n * channels * itemsize
             total = max(
                 _equirect_to_cube_bytes(height, n, channels, itemsize),
                 cube + _blur_cube_bytes(n, channels, itemsize, method, alpha, threads),
                 2 * cube + _cube_to_equirect_bytes(n, width, height, channels, itemsize),
             )
-        else:
-            plan = plan_blur(n, alpha, tolerance)
-            if plan.method == "copy":
-                total = image
-            else:
-                work = plan.work_size if work_size is None else int(work_size)
-                total = _equirect_auto_bytes(height, width, channels, itemsize, work, alpha, threads)
     else:
         raise _validate.InvalidCubeError(f"shape must be (6, N, N, C) or (H, W, C); got {shape}.")
     return int(math.ceil(total * _MARGIN))
 
 
+def _equirect_exact_bytes(height: int, width: int, channels: int, itemsize: int, alpha: float,
+                          threads: int) -> float:
+    """`blur_equirect` "exact": the engine's own model (`filters._equirect.peak_bytes`)."""
+    from .filters._equirect import peak_bytes
+
+    return peak_bytes(height, width, channels, alpha, itemsize, threads)
+
+
 def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, work: int, alpha: float,
                          threads: int) -> float:
-    """`blur._blur_equirect_auto` at working face size `work`."""
-    image = float(height) * width * channels * itemsize
-    halving = 0.0
-    h = height
-    while h % 2 == 0 and h // 2 >= math.pi * work:
-        halving = max(halving, (h / 2.0) * h * channels * 4 * 2.5)  # the halved image and its sums
-        h //= 2
-    cube = 6.0 * work * work * channels * 8
-    filt = (cube + _equirect_to_cube_bytes(h, work, channels, 8)
-            + _cube_filter_bytes(work, channels, "exact", alpha, threads))
-    w = width
-    hh = height
-    while hh % 2 == 0 and w // 2 >= 8 * work:
-        w, hh = w // 2, hh // 2
-    small = _cube_to_equirect_bytes(work, w, hh, channels, 4)
-    # the result at full size, and the column-interpolated rows
-    output = image + float(hh) * width * channels * itemsize * 2 + small
-    # the self-check's continuous cap mean of the source (`reference.equirect_cap_mean`): a check
-    # pixel near a pole reads every column of the rows within alpha / 2 of it, in bands
-    from .reference import _CAP_MEAN_PIXELS
+    """`blur._blur_equirect_auto` with working width `work`.
 
-    rows = min(height, (math.radians(alpha) / 2.0 + 2.0 * math.pi / height) / math.pi * height + 2)
-    check = min(rows * width, _CAP_MEAN_PIXELS + width) * _CHECK_PIXEL_BYTES
-    return max(halving, filt, cube + output, check)
+    The larger of: the halvings (all kept, input dtype, plus the float32
+    temporaries of the largest), the exact engine on the working image, and
+    the enlargement (the output, its column-interpolated rows and the region
+    merge), each with what is alive beside it.
+    """
+    image = float(height) * width * channels * itemsize
+    levels, largest, w = 0.0, 0.0, width
+    while w > work:
+        w //= 2
+        levels += float(w // 2) * w * channels * itemsize
+        largest = max(largest, float(w // 2) * w * channels * 4 * 3)
+    halving = levels + largest
+    filt = levels + _equirect_exact_bytes(work // 2, work, channels, itemsize, alpha, threads)
+    small = float(work // 2) * work * channels * itemsize
+    enlarge = levels + small + image + float(height) * width  # the output and the region's mask
+    return max(halving, filt, enlarge) if work < width else filt
 
 
 def check_memory(needed: int, what: str, suggestion: str) -> None:
@@ -452,7 +452,7 @@ def refinement_fits(shape: tuple[int, ...], dtype: object, work_size: int, alpha
     dtype : dtype-like
         The input's dtype.
     work_size : int
-        The working face size the refinement would compute at.
+        The working face size (equirect: width) the refinement would compute at.
     alpha : float
         Full cone angle in degrees.
     threads : int, optional
@@ -480,5 +480,6 @@ def refinement_fits(shape: tuple[int, ...], dtype: object, work_size: int, alpha
     available = available_bytes()
     if available is None or needed <= available:
         return True, ""
-    return False, (f"refining to N = {work_size} would need about {format_bytes(needed)} of memory, more than the "
+    size = f"N = {work_size}" if len(shape) == 4 else f"{work_size} x {work_size // 2}"
+    return False, (f"refining to {size} would need about {format_bytes(needed)} of memory, more than the "
                    f"{format_bytes(available)} available: not refined.")

@@ -21,7 +21,16 @@ from . import _validate
 from .geometry import smallest_texel_angle
 from .profiles import ProfileLike, check_profile
 
-__all__ = ["DEFAULT_TOLERANCE", "Plan", "effective_tan", "plan_blur", "refine", "texels_per_radius"]
+__all__ = [
+    "DEFAULT_TOLERANCE",
+    "Plan",
+    "effective_tan",
+    "pixels_per_radius",
+    "plan_blur",
+    "plan_equirect_blur",
+    "refine",
+    "texels_per_radius",
+]
 
 #: Default accuracy target of ``method="auto"``: relative L1 error 0.5 %.
 DEFAULT_TOLERANCE = 0.005
@@ -29,6 +38,9 @@ DEFAULT_TOLERANCE = 0.005
 #: Smallest working face size the planner uses (below it the resampling
 #: overhead is not worth saving).
 MIN_WORK_SIZE = 16
+
+#: Smallest working equirect height (rows) the planner uses.
+MIN_WORK_HEIGHT = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,9 +52,10 @@ class Plan:
     method : str
         "copy" (alpha below a texel: nothing to do) or a filter name.
     work_size : int
-        Face size the filter runs at (input resampled to it).
+        Face size the filter runs at (input resampled to it); for an equirect
+        (`plan_equirect_blur`), the working image's width.
     output_size : int
-        Face size of the result (the input's).
+        Face size (equirect: width) of the result, the input's.
     tolerance : float
         Relative L1 error the plan is meant to meet.
     reason : str
@@ -172,6 +185,72 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     else:
         reason = f"computed at the full face size {n}."
     return Plan("exact", work, n, tol, reason)
+
+
+def pixels_per_radius(tolerance: float) -> float:
+    """Pixels of latitude across the cap radius an equirect working resolution needs for `tolerance`.
+
+    Measured for the equirect exact engine (relative L1 of exact on the
+    equirect halved k times, enlarged bilinearly, against exact at full
+    resolution; the eight studio HDRIs, alpha 8 to 60; table and command in
+    docs/equirect.md): the error falls like r^-1.4 (r = theta / (pi / h)
+    pixels at working height h), and r = 24 meets 0.5 % for all but the skies
+    with a small sun; the self-check refines for those.
+    """
+    return EQUIRECT_PIXELS_PER_RADIUS * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / EQUIRECT_ERROR_EXPONENT)
+
+
+#: `pixels_per_radius` at `DEFAULT_TOLERANCE`, and its error law r ** -EQUIRECT_ERROR_EXPONENT.
+EQUIRECT_PIXELS_PER_RADIUS = 24.0
+EQUIRECT_ERROR_EXPONENT = 1.4
+
+
+def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_TOLERANCE,
+                       profile: ProfileLike = "uniform") -> Plan:
+    """The cheapest plan expected to blur a `width` x `width / 2` equirect by alpha within tolerance.
+
+    The equirect exact engine (`cubefilt_core.filters._equirect`) runs on the
+    image halved k times (exact 2 x 2 solid-angle means), the smallest that
+    keeps `pixels_per_radius` rows across the (effective, `effective_tan`) cap
+    radius, and is enlarged bilinearly. ``work_size`` and ``output_size`` are widths.
+
+    Parameters
+    ----------
+    width : int
+        Width W of the input (height W / 2).
+    alpha_deg : float
+        Full cone angle in degrees, in (0, 180].
+    tolerance : float
+        Target relative L1 error (solid-angle weighted), in (0, 1).
+    profile : str, Profile or sequence of float
+        Lens profile (`cubefilt_core.profiles`).
+
+    Returns
+    -------
+    Plan
+        Method "copy" when alpha is at most one pixel at the equator
+        (360 / W degrees): nothing to blur.
+    """
+    w = _validate.check_size("width", width)
+    alpha = _validate.check_alpha(alpha_deg)
+    tol = _check_tolerance(tolerance)
+    prof = check_profile(profile)
+    pixel_deg = 360.0 / w
+    if alpha <= pixel_deg:
+        return Plan("copy", w, w, tol, f"alpha = {alpha:g} deg is at most one pixel of this {w}-pixel-wide image "
+                    f"({pixel_deg:.3g} deg): nothing to blur.")
+    theta = math.atan(effective_tan(alpha, prof))
+    need = pixels_per_radius(tol)
+    work = w
+    while work % 4 == 0 and work // 4 >= MIN_WORK_HEIGHT and theta / (math.pi / (work // 4)) >= need:
+        work //= 2
+    if work < w:
+        radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
+        reason = (f"{radius} spans {theta / (math.pi / (work // 2)):.1f} pixels at {work} x {work // 2}, "
+                  f"enough for a relative L1 of {tol:g}; computed there and enlarged to {w} x {w // 2}.")
+    else:
+        reason = f"computed at the full size {w} x {w // 2}."
+    return Plan("exact", work, w, tol, reason)
 
 
 def refine(plan: Plan) -> Plan | None:

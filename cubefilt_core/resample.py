@@ -11,6 +11,8 @@ into one texel).
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -366,20 +368,34 @@ def downsample_equirect(img: np.ndarray) -> np.ndarray:
     Returns
     -------
     (H // 2, W // 2, C) ndarray, dtype of `img`; energy kept up to rounding.
+    Computed in float32 (float64 for float64 input): float16 would overflow.
     """
     img = _validate.check_equirect(img)
     height, width = img.shape[:2]
     if height % 2:
         raise _validate.InvalidCubeError(f"img must have an even height to halve; got {height}.")
+    dtype = np.float64 if img.dtype == np.float64 else np.float32
     lat_edges = np.pi / 2 - np.pi * np.arange(height + 1, dtype=np.float64) / height
-    w = (np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:])).astype(np.float32 if img.dtype != np.float64 else np.float64)
-    pairs = img.astype(w.dtype, copy=False).reshape(height // 2, 2, width // 2, 2, -1)  # float16 would overflow
-    num = (pairs[:, 0].sum(axis=2) * w[0::2, None, None] + pairs[:, 1].sum(axis=2) * w[1::2, None, None])
+    w = np.sin(lat_edges[:-1]) - np.sin(lat_edges[1:])  # (H,): each row's solid angle per radian
     den = 2.0 * (w[0::2] + w[1::2])
-    return (num / den[:, None, None]).astype(img.dtype)
+    top_w = (w[0::2] / den).astype(dtype)[:, None, None]
+    bottom_w = (w[1::2] / den).astype(dtype)[:, None, None]
+    quads = img.reshape(height // 2, 2, width // 2, 2, -1)
+    out = np.empty((height // 2, width // 2, img.shape[2]), dtype=dtype)
+    band = max(1, _BAND_SAMPLES // max(1, width * img.shape[2]))  # output rows per step: one small temporary
+    pair = np.empty((band,) + out.shape[1:], dtype=dtype)
+    for r0 in range(0, height // 2, band):
+        r1 = min(height // 2, r0 + band)
+        rows = out[r0:r1]
+        np.add(quads[r0:r1, 0, :, 0], quads[r0:r1, 0, :, 1], out=rows, dtype=dtype)
+        rows *= top_w[r0:r1]
+        np.add(quads[r0:r1, 1, :, 0], quads[r0:r1, 1, :, 1], out=pair[: r1 - r0], dtype=dtype)
+        pair[: r1 - r0] *= bottom_w[r0:r1]
+        rows += pair[: r1 - r0]
+    return out.astype(img.dtype, copy=False)
 
 
-def upsample_equirect(img: np.ndarray, width: int, height: int) -> np.ndarray:
+def upsample_equirect(img: np.ndarray, width: int, height: int, *, threads: int | None = None) -> np.ndarray:
     """Enlarge an equirect image bilinearly (separable), wrapping in longitude.
 
     For smooth (blurred) images only: rows beyond the first and last pixel
@@ -390,6 +406,9 @@ def upsample_equirect(img: np.ndarray, width: int, height: int) -> np.ndarray:
     img : (h, w, C) ndarray of float, w == 2 h
     width, height : int
         Target size, width == 2 height, height >= h.
+    threads : int, optional
+        Worker threads over blocks of output rows (None: ``os.cpu_count()``);
+        the result does not depend on it.
 
     Returns
     -------
@@ -398,16 +417,35 @@ def upsample_equirect(img: np.ndarray, width: int, height: int) -> np.ndarray:
     h, w = img.shape[:2]
     x = (np.arange(width) + 0.5) * (w / width) - 0.5
     x0 = np.floor(x).astype(np.int64)
-    fx = (x - x0).astype(img.dtype)[None, :, None]
+    fx = (x - x0).astype(img.dtype)[:, None]
     c0, c1 = x0 % w, (x0 + 1) % w
     y = np.clip((np.arange(height) + 0.5) * (h / height) - 0.5, 0.0, h - 1.0)
     y0 = np.minimum(np.floor(y).astype(np.int64), max(h - 2, 0))
     y1 = np.minimum(y0 + 1, h - 1)
     fy = (y - y0).astype(img.dtype)
-    wide = img[:, c0] + (img[:, c1] - img[:, c0]) * fx  # (h, width, C): columns first, on the small image
     out = np.empty((height, width, img.shape[2]), dtype=img.dtype)
-    for r in range(height):
-        a, b = wide[y0[r]], wide[y1[r]]
-        np.multiply(b - a, fy[r], out=out[r])
-        out[r] += a
+
+    def widen(row: int) -> np.ndarray:  # one small-image row interpolated along the columns: (width, C)
+        left = img[row, c0]
+        left += (img[row, c1] - left) * fx
+        return left
+
+    def block(r0: int, r1: int) -> None:
+        wide: dict[int, np.ndarray] = {}
+        for r in range(r0, r1):
+            for k in [k for k in wide if k < y0[r]]:
+                del wide[k]
+            a = wide.setdefault(y0[r], widen(y0[r]))
+            b = wide.setdefault(y1[r], widen(y1[r]))
+            np.subtract(b, a, out=out[r])
+            out[r] *= fy[r]
+            out[r] += a
+
+    workers = min(os.cpu_count() or 1, height) if threads is None else max(1, min(int(threads), height))
+    cuts = np.linspace(0, height, workers + 1).astype(int)
+    if workers == 1:
+        block(0, height)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(block, cuts[:-1], cuts[1:]))
     return out

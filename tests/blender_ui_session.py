@@ -66,7 +66,9 @@ def setup():
         bpy.ops.ed.undo_push(message="cubefilt test scene")
     log["sharp"] = world_state()
     with ctx:
-        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=20.0, scope="BACKGROUND")
+        # a cube method: its final image takes long enough for the preview to show first (auto and exact, on
+        # the equirect grid, often finish before the first timer tick, and then no preview is wired)
+        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=20.0, scope="BACKGROUND", method="ANGULAR")
     note("invoke", sorted(result))
     bpy.app.timers.register(watch_first, first_interval=0.02)
 
@@ -99,7 +101,8 @@ def undo_redo():
     image = bpy.data.images[log["redone"]["record"]["result"]]
     log["redone_pixels"] = [tuple(image.size), float(image.pixels[0])]
     with ctx:
-        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=4.0, scope="ALL")
+        # a cube method again: slow enough to press Esc while its final image computes
+        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=4.0, scope="ALL", method="ANGULAR")
     note("invoke", sorted(result))
     bpy.app.timers.register(cancel_after_preview, first_interval=0.02)
     return None
@@ -128,7 +131,29 @@ def after_cancel():
 def much_later():
     """A blur that was not really stopped would have wired its preview or final image by now."""
     log["later"] = world_state()
-    return finish(None)
+    window, ctx = override()
+    with ctx:
+        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=20.0, scope="ALL", method="AUTO")
+    note("invoke default", sorted(result))
+    log["default_started"] = time.monotonic()
+    bpy.app.timers.register(watch_default, first_interval=0.01)
+    return None
+
+
+def watch_default():
+    """The default method on the whole sky: when the preview (if any) and the final image arrive."""
+    record = world_state()["record"]
+    elapsed = round(time.monotonic() - log["default_started"], 2)
+    if record and record["result"] == "cubefilt preview" and "default_preview_s" not in log:
+        log["default_preview_s"] = elapsed
+    if record and record["result"] not in ("cubefilt preview",) and record.get("alpha") == 20.0 \
+            and record.get("scope") == "ALL":
+        log["default_final_s"] = elapsed
+        log["default_record"] = record
+        return finish(None)
+    if time.monotonic() - t0 > 300:
+        return finish("timeout waiting for the default blur")
+    return 0.01
 
 
 def finish(error):

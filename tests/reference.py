@@ -538,3 +538,122 @@ def ref_angular_tie_candidates(faces, alpha_deg, out_index, *, tie_eps=1e-12, ma
     num = num0[None, :] + (sel * w[ti]) @ L[ti]
     den = den0 + sel @ w[ti]
     return num / den[:, None]
+
+
+# --------------------------------------------------------------------------
+# continuous cap mean of an equirect image (SPEC "Equirect inputs")
+# --------------------------------------------------------------------------
+
+#: Gauss-Legendre nodes and weights on [0, 1] for `ref_equirect_cap_mean`.
+_GL_T, _GL_W = np.polynomial.legendre.leggauss(20)
+_GL_T, _GL_W = 0.5 * (_GL_T + 1.0), 0.5 * _GL_W
+
+
+def _ring_half_width(s, sin_c, cos_c, cos_t):
+    """Half-width in longitude of the cap on the circle of latitude asin(s) (SPEC's cos Delta formula).
+
+    Returns Delta in [0, pi] (pi: the whole circle is inside; 0: none of it,
+    or a single point).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = (cos_t - sin_c * s) / (cos_c * np.sqrt(np.maximum(1.0 - s * s, 0.0)))
+    # 0 / 0 at a pole the cap's edge passes through: the numerator vanishes like (1 -+ s), the
+    # denominator like sqrt(1 -+ s), so c -> 0 (near the pole the cap holds half of each small ring)
+    c = np.where(np.isnan(c), 0.0, c)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def _overlap(lo, hi, half):
+    """Length of [lo, hi] (relative longitudes, hi - lo <= 2 pi) inside [-half, half] modulo 2 pi."""
+    total = np.zeros(np.broadcast(lo, hi, half).shape)
+    for shift in (-2.0 * np.pi, 0.0, 2.0 * np.pi):
+        a = np.maximum(lo + shift, -half)
+        b = np.minimum(hi + shift, half)
+        total += np.maximum(b - a, 0.0)
+    return total
+
+
+def ref_equirect_cap_mean(img, alpha_deg, rows, cols):
+    """Continuous cap mean of an equirect image at the centres of pixels (rows, cols).
+
+    Written from SPEC alone: pixel (r, c) covers longitudes
+    ``[(0.5 - (c+1)/W) 2 pi, (0.5 - c/W) 2 pi]`` and latitudes
+    ``[pi/2 - (r+1) pi/H, pi/2 - r pi/H]``; with ``s = sin(latitude)``,
+    ``d omega = ds d lambda``. On the circle at s the cap covers the longitudes
+    within ``Delta(s)`` of its centre (SPEC's formula), so a pixel's covered
+    solid angle is ``integral ds |[lambda0, lambda1] cap [lambda_c - Delta(s),
+    lambda_c + Delta(s)]|``. That integrand is smooth in s between the points
+    where ``lambda_c +- Delta(s)`` crosses a column edge (found by bisection
+    between the samples of a grid of 65 in each row, plus the s where Delta
+    peaks) and where the ring's
+    coverage starts, ends or becomes whole; each piece is integrated by
+    20-point Gauss-Legendre after the substitution
+    ``s = a + (b - a)(1 - cos(pi u))/2``, which removes the square-root
+    behaviour of Delta at the cap's top and bottom. Accurate to about 1e-9
+    relative; slow (milliseconds per covered row). Returns (M, C) float64,
+    normalised by the covered solid angle actually summed.
+    """
+    img = np.asarray(img, dtype=np.float64)
+    H, W, C = img.shape
+    theta = np.radians(alpha_deg) / 2.0
+    cos_t = np.cos(theta)
+    rows = np.asarray(rows).reshape(-1)
+    cols = np.asarray(cols).reshape(-1)
+    lat_edges = np.pi / 2.0 - np.pi * np.arange(H + 1) / H
+    lon_edges = (0.5 - np.arange(W + 1) / W) * 2.0 * np.pi   # col c spans [lon_edges[c+1], lon_edges[c]]
+    out = np.empty((rows.size, C))
+    for m, (r_out, c_out) in enumerate(zip(rows, cols)):
+        lat_c = np.pi / 2.0 - (r_out + 0.5) * np.pi / H
+        lon_c = (0.5 - (c_out + 0.5) / W) * 2.0 * np.pi
+        sin_c, cos_c = np.sin(lat_c), np.cos(lat_c)
+        lat_top = min(np.pi / 2.0, lat_c + theta)
+        lat_bottom = max(-np.pi / 2.0, lat_c - theta)
+        # relative longitudes of the column edges, in (-pi, pi]
+        rel_lo = np.angle(np.exp(1j * (lon_edges[1:] - lon_c)))
+        rel_hi = rel_lo + 2.0 * np.pi / W
+        # the cap's widest longitude extent: the meridians tangent to it, asin(sin theta / cos lat_c), or the
+        # whole circle when it holds a pole
+        holds_pole = np.pi / 2.0 - abs(lat_c) <= theta
+        max_half = np.pi if holds_pole else np.arcsin(min(1.0, np.sin(theta) / cos_c))
+        num = np.zeros(C)
+        den = 0.0
+        for r in range(H):
+            lat_a, lat_b = max(lat_edges[r + 1], lat_bottom), min(lat_edges[r], lat_top)
+            if lat_b <= lat_a:
+                continue
+            s_a, s_b = np.sin(lat_a), np.sin(lat_b)
+            # Delta(s) rises to its largest at s* = sin(lat_c) / cos(theta) (where d/ds of SPEC's formula
+            # vanishes) and falls after: with s* on the grid, a level is crossed at most once between samples
+            peak = sin_c / cos_t
+            grid = np.unique(np.concatenate([np.linspace(s_a, s_b, 65), [peak] if s_a < peak < s_b else []]))
+            half = _ring_half_width(grid, sin_c, cos_c, cos_t)
+            near = np.minimum(np.abs(rel_lo), np.abs(rel_hi)) <= max_half + 1e-12
+            near |= (rel_lo < 0) & (rel_hi > 0)
+            columns = np.flatnonzero(near)
+            # where Delta(s) crosses a column-edge offset e (or 0 / pi): vectorised bisection between grid samples
+            levels = np.concatenate([np.abs(rel_lo[columns]), np.abs(rel_hi[columns]), [1e-300, np.pi - 1e-15]])
+            f = half[None, :] - levels[:, None]
+            which, at = np.nonzero(np.sign(f[:, :-1]) * np.sign(f[:, 1:]) < 0)
+            lo, hi, f_lo = grid[at], grid[at + 1], f[which, at]
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                f_mid = _ring_half_width(mid, sin_c, cos_c, cos_t) - levels[which]
+                same = np.sign(f_mid) == np.sign(f_lo)
+                lo, f_lo, hi = np.where(same, mid, lo), np.where(same, f_mid, f_lo), np.where(same, hi, mid)
+            breaks = np.unique(np.concatenate([[s_a, s_b], 0.5 * (lo + hi)]))
+            a, b = breaks[:-1, None], breaks[1:, None]
+            s = a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * _GL_T))                      # (P, Q)
+            ds_du = (b - a) * 0.5 * np.pi * np.sin(np.pi * _GL_T)
+            hw = _ring_half_width(s, sin_c, cos_c, cos_t)                                 # (P, Q)
+            cover = _overlap(rel_lo[columns], rel_hi[columns], hw[..., None])             # (P, Q, columns)
+            weight = np.einsum("pq,pqc->c", _GL_W * ds_du, cover)
+            num += weight @ img[r, columns]
+            den += weight.sum()
+        out[m] = num / den
+    return out
+
+
+def ref_equirect_solid_angles(H, W):
+    """(H,) solid angle of one pixel of each row: ``(2 pi / W) (sin lat_top - sin lat_bottom)``."""
+    lat = np.pi / 2.0 - np.pi * np.arange(H + 1) / H
+    return (2.0 * np.pi / W) * (np.sin(lat[:-1]) - np.sin(lat[1:]))

@@ -44,9 +44,14 @@ def test_modal_blur_preview_undo_redo_and_escape(tmp_path):
     assert log["redone"]["record"] == blurred["record"]
     assert log["redone_pixels"][0] == [1024, 512] and log["redone_pixels"][1] > 0
     # second blur cancelled with Esc after its preview: the world as before it
-    assert events.count("invoke") == 2 and events[-1] == "preview"
+    assert events.count("invoke") == 2 and events[events.index("invoke", 1) + 1] == "preview"
     cancelled = log["cancelled"]
     assert cancelled["nodes"] == blurred["nodes"] and cancelled["links"] == blurred["links"]
     assert cancelled["record"] == blurred["record"] and cancelled["env_image"] == blurred["env_image"]
     assert "cubefilt preview" not in cancelled["images"]
     assert log["later"] == cancelled, "the cancelled blur went on"
+    # the default method, whole sky, on the equirect grid: the final image (figures for the closing note)
+    default = log["default_record"]
+    assert default["method"] == "exact" and default["grid"] == "equirect" and default["computed_fraction"] == 1.0
+    print(f"\nUI: whole sky, alpha 20, auto: preview after {log.get('default_preview_s', 'none (final first)')} s, "
+          f"final after {log['default_final_s']} s (blur {default['seconds']} s)")

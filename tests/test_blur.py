@@ -242,11 +242,20 @@ def test_blur_equirect_constant_in_constant_out(method):
     out, info = cf.blur_equirect(img, 20.0, method, return_info=True)
     assert out.shape == img.shape and out.dtype == img.dtype
     np.testing.assert_allclose(out, 2.5, rtol=1e-5)
-    assert info.face_size == 16
+    if method in cf.blur.EQUIRECT_METHODS:  # on the equirect grid: no cube
+        assert info.grid == "equirect" and info.face_size is None and info.work_size == 64
+    else:
+        assert info.grid == "cube" and info.face_size == 16
 
 
 def test_blur_equirect_invalid():
     with pytest.raises(ValueError, match=r"width == 2 \* height; got 30x10"):
         cf.blur_equirect(np.zeros((10, 30, 3), np.float32), 10.0)
     with pytest.raises(ValueError, match="face_size must be an integer >= 1"):
-        cf.blur_equirect(np.zeros((8, 16, 3), np.float32), 10.0, face_size=0)
+        cf.blur_equirect(np.zeros((8, 16, 3), np.float32), 10.0, "angular", face_size=0)
+    for method in ("exact", "auto"):
+        with pytest.raises(ValueError, match=f"face_size is only for the cube methods 'angular', 'block' and "
+                                             f"'imitation'; method '{method}' filters the equirect on its own grid"):
+            cf.blur_equirect(np.zeros((8, 16, 3), np.float32), 10.0, method, face_size=4)
+    with pytest.raises(TypeError, match="method 'exact' takes no option.s. subrows; allowed: threads"):
+        cf.blur_equirect(np.zeros((8, 16, 3), np.float32), 10.0, "exact", subrows=2)

@@ -10,10 +10,11 @@ Setup: the bundled forest HDRI, camera aimed at its brightest pixel (the sun
 in the trees), 50 mm f/1.4 focused at 0.25 m (alpha = 8.17 degrees, 23
 equirect pixels), a 12 degree field of view on 64 x 64 pixels, round aperture
 (blades 0), 8192 samples, no denoising, CPU, a box pixel filter of 0.01 px
-(each pixel sees its centre direction). The blurred world is computed as
-`blur_equirect(img, alpha, "exact")` does it (equirect -> cube at N = W / 4
--> exact filter -> equirect), with the filter restricted (``where=``) to the
-cone the camera sees, to keep the test fast.
+(each pixel sees its centre direction). The blurred world is the default
+path, `blur_equirect(img, alpha)` (on the equirect grid), with the filter
+restricted (``where=``) to the cone the camera sees, to keep the test fast;
+the test also renders the full-resolution equirect exact and the old cube
+round trip (equirect -> cube at N = W / 4 -> exact -> equirect) at alpha.
 
 Off axis, Cycles focuses on a plane, not along each chief ray, so its blur at
 an angle phi off the axis is narrower by about cos^2(phi) radially: at the
@@ -132,13 +133,26 @@ def stage(tmp_path_factory):
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def prefiltered(img: np.ndarray, alpha: float, aim: np.ndarray) -> np.ndarray:
-    """`blur_equirect(img, alpha, "exact")`, computed only in the cone the camera sees."""
-    height, width = img.shape[:2]
+def _camera_cone(aim: np.ndarray) -> tuple:
+    """The cone the camera sees (its frame's diagonal) plus 2 degrees."""
     diagonal = math.degrees(math.atan(math.sqrt(2.0) * math.tan(math.radians(FOV_DEG / 2))))
-    faces = cf.equirect_to_cube(img, cf.default_face_size(width))
-    blurred = cf.blur_cube(faces, alpha, "exact", where=(aim, diagonal + 2.0))
-    return cf.cube_to_equirect(blurred, width, height)
+    return aim, diagonal + 2.0
+
+
+def prefiltered(img: np.ndarray, alpha: float, aim: np.ndarray, path: str = "default") -> np.ndarray:
+    """The world blurred by alpha, computed only in the cone the camera sees.
+
+    "default": `blur_equirect(img, alpha)` (method auto, on the equirect grid);
+    "exact": method exact on the equirect grid, full resolution;
+    "cube": the old cube round trip, equirect -> cube at N = W / 4 -> the cube
+    engine's exact filter -> equirect.
+    """
+    height, width = img.shape[:2]
+    cone = _camera_cone(aim)
+    if path == "cube":
+        faces = cf.equirect_to_cube(img, cf.default_face_size(width))
+        return cf.cube_to_equirect(cf.blur_cube(faces, alpha, "exact", where=cone), width, height)
+    return cf.blur_equirect(img, alpha, "auto" if path == "default" else "exact", where=cone)
 
 
 def test_cycles_dof_matches_the_prefilter_at_coc_angle(stage):
@@ -151,14 +165,17 @@ def test_cycles_dof_matches_the_prefilter_at_coc_angle(stage):
     noise_floor = relative_l1(dof[1], dof[0], weights)
     truth = (dof[0] + dof[1]) / 2.0  # its own noise is about noise_floor / 2
 
-    errors = {}
-    for scale in (0.9, 1.0, 1.1):
-        stage.set_world(prefiltered(stage.img, scale * alpha, stage.aim).astype(np.float32))
-        sharp = stage.render(f"prefiltered{scale:g}", dof=False, samples=SHARP_SAMPLES)
-        errors[scale] = relative_l1(sharp, truth, weights)
+    def residual(scale: float, path: str) -> float:
+        stage.set_world(prefiltered(stage.img, scale * alpha, stage.aim, path).astype(np.float32))
+        sharp = stage.render(f"prefiltered_{path}_{scale:g}", dof=False, samples=SHARP_SAMPLES)
+        return relative_l1(sharp, truth, weights)
+
+    errors = {scale: residual(scale, "default") for scale in (0.9, 1.0, 1.1)}
+    exact, cube = residual(1.0, "exact"), residual(1.0, "cube")
     print(
         f"\nalpha = {alpha:.4f} deg; relative L1 against Cycles DOF (mean of 2 seeds): "
         + ", ".join(f"{scale:g} alpha {error:.4f}" for scale, error in errors.items())
+        + f"; at alpha: default path {errors[1.0]:.4f}, equirect exact {exact:.4f}, cube round trip {cube:.4f}"
         + f"; noise floor (seed 0 vs seed 1) {noise_floor:.4f}"
     )
     # the renders are good enough to tell 10 % of alpha apart
@@ -167,6 +184,8 @@ def test_cycles_dof_matches_the_prefilter_at_coc_angle(stage):
     assert errors[1.0] < 4.0 * noise_floor
     # and measurably better than at 0.9 alpha or 1.1 alpha
     assert errors[1.0] < 0.25 * min(errors[0.9], errors[1.1])
+    # the default path is as good as full-resolution exact, and both beat the cube round trip
+    assert errors[1.0] <= 1.3 * exact and exact < cube and errors[1.0] < cube
 
 
 def test_cycles_dof_ignores_unit_scale(stage):

@@ -93,11 +93,11 @@ def test_auto_meets_its_tolerance_against_the_continuous_integral(studio_hdri_di
 
 
 def test_auto_never_hides_a_missed_tolerance():
-    # the equirect check compares with the source itself, which resampling
-    # cannot reproduce to 1e-6: the result must say so
+    # the equirect check compares with the exact cap mean of the source; even at full resolution a float32
+    # result carries ~1e-8 of rounding, so 1e-10 cannot be met: the result must say so
     img = np.random.default_rng(0).random((64, 128, 3)).astype(np.float32)
-    _, info = cf.blur_equirect(img, 12.0, "auto", tolerance=1e-6, return_info=True)
-    assert info.measured_error > 1e-6
+    _, info = cf.blur_equirect(img, 12.0, "auto", tolerance=1e-10, return_info=True)
+    assert info.work_size == 128 and 1e-10 < info.measured_error < 1e-6
     assert any("exceeds the tolerance" in note for note in info.notes)
 
 

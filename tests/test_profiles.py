@@ -22,6 +22,7 @@ from cubefilt_core.filters._profile import profile_filter
 from cubefilt_core.metrics import relative_l1, sample_texels
 from cubefilt_core.planner import effective_tan, plan_blur
 from cubefilt_core.reference import equirect_cap_mean, equirect_profile_mean
+from reference import ref_equirect_cap_mean
 
 
 def _legendre(l, x):
@@ -245,14 +246,18 @@ def test_equirect_profile_reference():
 
 def test_blur_equirect_profile_auto_and_exact():
     img = (np.random.default_rng(5).random((16, 32, 3)) ** 4 * 3.0).astype(np.float32)
-    # two disks keep the self-check's brute-force reference cheap
     out, info = cf.blur_equirect(img, 60.0, profile=[1.0, 3.0], tolerance=0.1, return_info=True, threads=2)
     assert info.profile.weights == (1 / 3, 1.0) and info.measured_error <= 0.1
     exact, info = cf.blur_equirect(img, 60.0, "exact", profile="bright_rim", return_info=True, threads=2)
-    faces = cf.equirect_to_cube(img, 8)
-    expected = cf.cube_to_equirect(cf.blur_cube(faces, 60.0, "exact", profile="bright_rim", threads=2), 32, 16)
-    np.testing.assert_array_equal(exact, expected)
-    assert info.profile.name == "bright_rim"
+    assert info.profile.name == "bright_rim" and info.grid == "equirect"
+    # independent: the ring-weighted mean of the nested disks' brute-force cap means (SPEC; tests/reference.py)
+    rows, cols = np.array([0, 3, 8, 15]), np.array([5, 31, 0, 17])
+    alphas, weights = info.profile.disks(60.0)
+    omega = 2 * np.pi * (1 - np.cos(np.radians(alphas) / 2))
+    disks = np.stack([ref_equirect_cap_mean(img, a, rows, cols) * o for a, o in zip(alphas, omega)])
+    bands = np.diff(disks, axis=0, prepend=0.0)
+    expected = np.tensordot(weights, bands, 1) / (weights @ np.diff(omega, prepend=0.0))
+    np.testing.assert_allclose(exact[rows, cols], expected, rtol=2e-6)
 
 
 # --------------------------------------------------------------------------

@@ -32,6 +32,10 @@ CASES = [
     ((6, 32, 32, 1), "auto", 60.0),
     ((64, 128, 3), "angular", 15.0),
     ((64, 128, 3), "auto", 30.0),
+    ((64, 128, 3), "exact", 30.0),
+    ((256, 512, 3), "exact", 5.0),
+    ((256, 512, 3), "exact", 120.0),
+    ((512, 1024, 3), "auto", 60.0),
 ]
 
 
@@ -71,33 +75,41 @@ def _raises(fn):
 
 
 @pytest.mark.parametrize("method", ["exact", "angular", "block", "imitation"])
-def test_a_32k_equirect_is_really_refused_without_allocating_it(method):
-    # a zero-strided stand-in: a 32768 x 16384 RGB float32 image (6.4 GB) that costs nothing
-    big = np.broadcast_to(np.float32(0.5), (16384, 32768, 3))
+def test_a_huge_equirect_is_really_refused_without_allocating_it(method):
+    # a zero-strided stand-in that costs nothing: 32768 x 16384 RGB float32 (6.4 GB) for the cube methods; the
+    # equirect engine needs little beyond its output, so for "exact" 65536 x 32768 (25.8 GB of output alone)
+    height = 32768 if method == "exact" else 16384
+    big = np.broadcast_to(np.float32(0.5), (height, 2 * height, 3))
     available = memory.available_bytes()
     need = memory.estimate_peak_bytes(big.shape, method, 15.0)
     assert available is not None and need > available, (need, available)
     start = time.perf_counter()
     measured, error = _peak(lambda: _raises(lambda: cf.blur_equirect(big, 15.0, method)))
     assert time.perf_counter() - start < 5.0 and measured < 16e6
-    assert "blur_equirect of a 32768x16384 image" in str(error) and "'auto'" in str(error)
+    assert f"blur_equirect of a {2 * height}x{height} image" in str(error) and "'auto'" in str(error)
 
 
-def test_auto_of_a_32k_equirect_is_estimated_well_below_exact():
+def test_auto_of_a_32k_equirect_is_estimated_below_exact():
     exact = memory.estimate_peak_bytes((16384, 32768, 3), "exact", 15.0)
     auto = memory.estimate_peak_bytes((16384, 32768, 3), "auto", 15.0)
-    assert auto < 12e9 < 150e9 < exact  # auto works at N = 256: the output and the halvings dominate
+    image = 16384 * 32768 * 3 * 4
+    # auto works at 2048 x 1024: the output and the halvings dominate; exact adds its chunks' spectra
+    assert image < auto < 2 * image < exact
 
 
 def test_auto_skips_a_refinement_that_would_not_fit(monkeypatch):
-    img = np.random.default_rng(2).random((64, 128, 3)).astype(np.float32) * 10
-    first = memory.estimate_peak_bytes(img.shape, "auto", 15.0, tolerance=1e-4, work_size=32, threads=1)
-    finer = memory.estimate_peak_bytes(img.shape, "auto", 15.0, tolerance=1e-4, work_size=64, threads=1)
+    rng = np.random.default_rng(2)
+    img = np.full((64, 128, 3), 1e-3, np.float32)
+    img[rng.integers(0, 64, 40), rng.integers(0, 128, 40)] = 1e4  # suns: the halved image misses the tolerance
+    plan = cf.planner.plan_equirect_blur(128, 120.0, 0.02)
+    assert plan.work_size == 64  # the first plan halves once
+    first = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=64, threads=1)
+    finer = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=128, threads=1)
     assert finer > first
     monkeypatch.setattr(memory, "available_bytes", lambda: (first + finer) // 2)
-    out, info = cf.blur_equirect(img, 15.0, "auto", tolerance=1e-4, threads=1, return_info=True)
-    assert info.work_size == 32 and np.isfinite(out).all()
-    assert any("refining to N = 64 would need about" in n and "not refined" in n for n in info.notes), info.notes
+    out, info = cf.blur_equirect(img, 120.0, "auto", tolerance=0.02, threads=1, return_info=True)
+    assert info.work_size == 64 and np.isfinite(out).all()
+    assert any("refining to 128 x 64 would need about" in n and "not refined" in n for n in info.notes), info.notes
     assert any("exceeds the tolerance" in n for n in info.notes)
 
 
