@@ -31,13 +31,14 @@ from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur, ref
 from .progress import ProgressCallback, report, scaled
 from .profiles import UNIFORM, Profile, ProfileLike, check_profile
 from .region import check_region, cube_region_mask, equirect_region_mask
+from .selfcheck import equirect_check_sample, weighted_relative_l1
 from .resample import cube_to_equirect, downsample_equirect, equirect_to_cube, resize_cube, sample_cube, upsample_equirect
 
 #: Texels the ``auto`` self-check evaluates with the full-resolution exact filter.
 CHECK_TEXELS = 300
 
-#: Pixels the equirect ``auto`` self-check evaluates against the source.
-EQUIRECT_CHECK_PIXELS = 200
+#: Pixels the equirect ``auto`` self-check evaluates against the source (`cubefilt_core.selfcheck`).
+EQUIRECT_CHECK_PIXELS = 400
 
 __all__ = ["EQUIRECT_METHODS", "METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
@@ -551,30 +552,6 @@ def _blur_equirect_exact(
     return out, info
 
 
-def _check_pixels(height: int, width: int, inside: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and cols of the ``auto`` self-check: `EQUIRECT_CHECK_PIXELS` distinct random pixels (of `inside`).
-
-    Drawn with a fixed seed, uniformly over the pixels (the error measure
-    weights them by solid angle), sorted by row.
-    """
-    rng = np.random.default_rng(0)
-    total = height * width if inside is None else int(np.count_nonzero(inside))
-    count = min(EQUIRECT_CHECK_PIXELS, total)
-    if inside is None or total > 4 * count:
-        # rejection: cheap for a large image, no list of every candidate
-        picked = np.empty(0, dtype=np.int64)
-        while picked.size < count:
-            draw = rng.integers(0, height * width, size=4 * count)
-            if inside is not None:
-                draw = draw[inside.reshape(-1)[draw]]
-            picked = np.concatenate([picked, draw[np.sort(np.unique(draw, return_index=True)[1])]])
-            picked = picked[np.sort(np.unique(picked, return_index=True)[1])]
-        pick = np.sort(picked[:count])
-    else:
-        pick = np.sort(rng.choice(np.flatnonzero(inside), size=count, replace=False))
-    return np.divmod(pick, width)
-
-
 def _work_region_mask(region: tuple, width: int, height: int) -> np.ndarray:
     """Pixels of a `width` x `height` working equirect that enlarging it reads for the region.
 
@@ -606,12 +583,10 @@ def _blur_equirect_auto(
         return img.copy(), info
     report(progress, 0.0)
     inside = None if region is None else equirect_region_mask(region, width, height)
-    rows, cols = _check_pixels(height, width, inside)
-    reference = equirect_exact_values(img, alpha, rows, cols, profile=profile)
-    omega = equirect_solid_angles(width, height)[rows]
     halved = {width: img}  # the image halved, by width: exact 2 x 2 solid-angle means
     notes: list[str] = []
-    done = 0.05
+    done = 0.0
+    checked = 0
     while True:
         report(progress, done)
         w = width
@@ -619,24 +594,26 @@ def _blur_equirect_auto(
             halved.setdefault(w // 2, downsample_equirect(halved[w]))
             w //= 2
         work = halved[plan.work_size]
-        share = 0.9 * (1.0 - done)
+        share = 0.85 * (1.0 - done)
         sub = scaled(progress, done, done + share)
         if plan.work_size == width:
+            # the exact filter of the source itself: nothing to check against
             out = equirect_exact_filter(img, alpha, profile=profile, threads=threads, where=inside, progress=sub)
-        else:
-            h = work.shape[0]
-            work_where = None if region is None else _work_region_mask(region, plan.work_size, h)
-            coarse = equirect_exact_filter(work, alpha, profile=profile, threads=threads, where=work_where,
-                                           progress=sub)
-            out = upsample_equirect(coarse, width, height, threads=threads)
-            if inside is not None:
-                np.copyto(out, img, where=~inside[:, :, None])
-        measured = relative_l1(out[rows, cols], reference, omega) if rows.size else 0.0
-        finer = None
-        if plan.work_size < width:
-            work_size = 2 * plan.work_size
-            finer = dataclasses.replace(plan, work_size=work_size, reason=(
-                f"refined to {work_size} x {work_size // 2} after the self-check missed the tolerance."))
+            measured = 0.0
+            break
+        h = work.shape[0]
+        work_where = None if region is None else _work_region_mask(region, plan.work_size, h)
+        coarse = equirect_exact_filter(work, alpha, profile=profile, threads=threads, where=work_where, progress=sub)
+        sample = equirect_check_sample(coarse, width, height, EQUIRECT_CHECK_PIXELS, inside)
+        reference = equirect_exact_values(img, alpha, sample.rows, sample.cols, profile=profile)
+        out = upsample_equirect(coarse, width, height, threads=threads)
+        if inside is not None:
+            np.copyto(out, img, where=~inside[:, :, None])
+        measured = weighted_relative_l1(out[sample.rows, sample.cols], reference, sample.weights)
+        checked = int(sample.rows.size)
+        work_size = 2 * plan.work_size
+        finer = dataclasses.replace(plan, work_size=work_size, reason=(
+            f"refined to {work_size} x {work_size // 2} after the self-check missed the tolerance."))
         finer = _next_plan(plan, finer, measured, tolerance, img, alpha, threads, notes,
                            size=f"{plan.work_size} x {plan.work_size // 2}")
         if finer is None:
@@ -649,7 +626,7 @@ def _blur_equirect_auto(
     report(progress, 1.0)
     fraction = 1.0 if inside is None else _equirect_mask_fraction(inside)
     info = BlurInfo("exact", alpha, None, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan,
-                    measured, int(rows.size), fraction, profile, grid="equirect")
+                    measured, checked, fraction, profile, grid="equirect")
     return out, info
 
 

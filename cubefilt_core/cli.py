@@ -199,7 +199,17 @@ def _studio_hdri(name: str) -> Path | None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import EXAMPLE_HDRI, PAPER_TABLE1, error_table, machine_description, plot_time_vs_error, run_benchmark
+    from .bench import (
+        EQUIRECT_CONFIGS,
+        EXAMPLE_HDRI,
+        PAPER_TABLE1,
+        equirect_table,
+        error_table,
+        machine_description,
+        plot_time_vs_error,
+        run_benchmark,
+        run_equirect_benchmark,
+    )
     from .imageio import read_image
 
     if args.goals:
@@ -216,25 +226,41 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     images = {name: np.maximum(read_image(path)[0], 0.0) for name, path in sources.items()}
     if args.sizes or args.alphas:
         configs = [(n, a) for n in (args.sizes or [128]) for a in (args.alphas or [15.0])]
+        equirect_configs = [(w, a) for w in (args.widths or [1024]) for a in (args.alphas or [15.0])]
     elif args.quick:
         configs = [(64, 15.0), (96, 25.0), (128, 15.0), (512, 15.0)]
+        equirect_configs = [(1024, 4.0), (1024, 15.0), (2048, 15.0)]
     else:
         configs = [(n, a) for n in (64, 128, 256) for a in (15.0, 25.0)] + list(PAPER_TABLE1)
+        equirect_configs = list(EQUIRECT_CONFIGS)
+    if args.widths:
+        equirect_configs = [(w, a) for w in args.widths for a in (args.alphas or [4.0, 15.0])]
     samples = 100 if args.quick else 300
+    budget = 10.0 if args.quick else args.budget
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = run_benchmark(images, configs, samples=samples, subsamples=None,
-                         budget_s=10.0 if args.quick else args.budget,
-                         log=(lambda line: None) if args.quiet else (lambda line: print(line, flush=True)))
+    log = (lambda line: None) if args.quiet else (lambda line: print(line, flush=True))
+    equirect_rows = run_equirect_benchmark(images, tuple(equirect_configs), samples=min(samples, 150),
+                                           budget_s=budget, log=log)
+    rows = run_benchmark(images, configs, samples=samples, subsamples=None, budget_s=budget, log=log)
+    command = "cubefilt bench" + (" --quick" if args.quick else "")
     text = (
+        f"Machine: {machine_description()}. Command: {command}.\n\n"
+        f"## blur_equirect: the equirect engine and the old cube round trip\n\n"
+        f"Time against error of `blur_equirect`, whole image, float32 input (widths above the source's are the\n"
+        f"source enlarged, nearest). Error: relative L1 (solid-angle weighted) against the continuous cap mean of\n"
+        f"the source equirect (`equirect_exact_values`; tested against an independent brute force to 1e-8) on\n"
+        f"{min(samples, 150)} random pixels. Cube round trip: equirect -> cube at N = W / 4 -> the cube engine's\n"
+        f"exact -> equirect. ≈: its filter was timed on two samples of texels and extrapolated.\n\n"
+        f"{equirect_table(equirect_rows)}\n\n"
+        f"## blur_cube: the cube methods\n\n"
         f"Time against error of `blur_cube`, whole cube (6 faces), float32 input. Error: relative L1\n"
         f"(solid-angle weighted) against the brute-force continuous cap integral on {samples} random texels.\n"
-        f"≈: too slow to run whole; timed on two samples of texels and extrapolated.\n"
-        f"Machine: {machine_description()}. Command: cubefilt bench{' --quick' if args.quick else ''}.\n\n"
+        f"≈: too slow to run whole; timed on two samples of texels and extrapolated.\n\n"
         f"{error_table(rows)}\n"
     )
     (out_dir / "bench.md").write_text(text, encoding="utf-8")
-    plot_time_vs_error(rows, out_dir / "bench.png")
+    plot_time_vs_error(equirect_rows + rows, out_dir / "bench.png")
     if not args.quiet:
         print(text)
         print(f"wrote {out_dir / 'bench.md'} and {out_dir / 'bench.png'}")
@@ -353,12 +379,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--quiet", action="store_true", help="print nothing on success")
     demo.set_defaults(run=_cmd_demo)
 
-    bench = sub.add_parser("bench", help="time against error of every method", description="Run every method on real HDRIs at several face sizes and angles; measure wall time and error against the brute-force continuous cap integral; write bench.md (table) and bench.png (log time vs log error).")
-    bench.add_argument("--quick", action="store_true", help="a small run (under two minutes)")
-    bench.add_argument("--goals", action="store_true", help="measure the speed goals (exact vs angular, N=512, auto at 1024, an 8K equirect) instead")
+    bench = sub.add_parser("bench", help="time against error of every method", description="Run blur_equirect (the equirect engine and the old cube round trip) on equirects from 1024 x 512 to 8192 x 4096, and every cube method on cube maps at several face sizes (the paper's Table 1 among them); measure wall time and error against the continuous cap mean; write bench.md (tables) and bench.png (log time vs log error).")
+    bench.add_argument("--quick", action="store_true", help="a small run (a few minutes)")
+    bench.add_argument("--goals", action="store_true", help="measure the equirect engine's speed goals instead (1024 x 512 against the cube round trip and cmft; 8192 x 4096 auto and exact)")
     bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
     bench.add_argument("--only-example", action="store_true", help="use only the bundled forest HDRI (by default the full run adds Blender's city HDRI)")
-    bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="face sizes instead of the default set")
+    bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="cube face sizes instead of the default set")
+    bench.add_argument("--widths", type=_size, nargs="+", default=None, help="equirect widths (powers of two times the source's or halvings) instead of the default set")
     bench.add_argument("--alphas", type=_alpha, nargs="+", default=None, help="cone angles in degrees instead of the default set")
     bench.add_argument("--budget", type=float, default=60.0, help="seconds above which a per-texel method is timed on samples and extrapolated (default: 60)")
     bench.add_argument("--out", default="out/bench", help="output folder (default: out/bench)")

@@ -8,7 +8,9 @@ Subcommands (each prints a markdown table):
   cap mean of the source computed by the independent brute force of
   tests/reference.py (`ref_equirect_cap_mean`, written from SPEC alone), on
   PIXELS random pixels of each of Blender's eight studio HDRIs, alpha 2, 4,
-  15, 40; with the wall time of each.
+  15, 40; with the wall time of each, and auto's error against exact over
+  every pixel (its error sits on the rims of bright sources' bokeh disks,
+  which a uniform sample of pixels mostly misses).
 - ``quadrature``: the engine's integration choices (Gauss-Legendre points
   per piece of the cap's boundary, equal azimuth steps) against a converged
   run, and the issue's prototype rule (the midpoint of 4 sub-bands per input
@@ -61,8 +63,9 @@ def timed(fn):
 def accuracy() -> None:
     from reference import ref_equirect_cap_mean
 
-    print("| image | α | exact error | exact s | default (auto) error | auto s | cube round trip error | cube s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| image | α | exact error | exact s | default (auto) error | auto, whole image | auto s "
+          "| cube round trip error | cube s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     summary: dict[str, list[float]] = {"exact": [], "auto": [], "cube": []}
     for name, img in studio_hdris().items():
         height, width = img.shape[:2]
@@ -81,10 +84,14 @@ def accuracy() -> None:
             cube, t_cube = timed(cube_round_trip)
             errors = {key: relative_l1(out[rows, cols], ref, omega) for key, out in
                       (("exact", exact), ("auto", auto), ("cube", cube))}
+            # auto's error is concentrated on the rims of bright sources' bokeh disks, which a uniform
+            # sample mostly misses: also against exact (checked above) over every pixel
+            whole = relative_l1(auto, exact, np.broadcast_to(cf.equirect_solid_angles(width, height)[:, None],
+                                                            (height, width)))
             for key, value in errors.items():
                 summary[key].append(value)
             print(f"| {name} | {alpha:g} | {errors['exact']:.1e} | {t_exact:.2f} | {errors['auto']:.1e} | "
-                  f"{t_auto:.2f} | {errors['cube']:.1e} | {t_cube:.1f} |", flush=True)
+                  f"{whole:.1e} | {t_auto:.2f} | {errors['cube']:.1e} | {t_cube:.1f} |", flush=True)
     for key, values in summary.items():
         print(f"\n{key}: mean {np.mean(values):.2e}, worst {np.max(values):.2e} over {len(values)} runs")
     print(f"\n{PIXELS} random pixels per run. Machine: {machine_description()}.")

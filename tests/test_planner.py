@@ -92,13 +92,25 @@ def test_auto_meets_its_tolerance_against_the_continuous_integral(studio_hdri_di
     assert relative_l1(out[check], ref, omega) < 2 * info.plan.tolerance
 
 
-def test_auto_never_hides_a_missed_tolerance():
-    # the equirect check compares with the exact cap mean of the source; even at full resolution a float32
-    # result carries ~1e-8 of rounding, so 1e-10 cannot be met: the result must say so
-    img = np.random.default_rng(0).random((64, 128, 3)).astype(np.float32)
-    _, info = cf.blur_equirect(img, 12.0, "auto", tolerance=1e-10, return_info=True)
-    assert info.work_size == 128 and 1e-10 < info.measured_error < 1e-6
+def test_auto_never_hides_a_missed_tolerance(monkeypatch):
+    # suns on a dark sky: the halved image misses 1e-6, and no memory for a refinement: the result must say so
+    from cubefilt_core import memory
+
+    rng = np.random.default_rng(0)
+    img = np.full((64, 128, 3), 1e-3, np.float32)
+    img[rng.integers(0, 64, 30), rng.integers(0, 128, 30)] = 1e4
+    first = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=64)
+    monkeypatch.setattr(memory, "available_bytes", lambda: first)
+    _, info = cf.blur_equirect(img, 120.0, "auto", tolerance=0.02, return_info=True)
+    assert info.work_size == 64 and info.measured_error > 0.02
     assert any("exceeds the tolerance" in note for note in info.notes)
+
+
+def test_equirect_auto_at_full_resolution_is_exact_and_needs_no_check():
+    img = np.random.default_rng(1).random((32, 64, 3)).astype(np.float32)
+    out, info = cf.blur_equirect(img, 12.0, "auto", return_info=True)
+    assert info.work_size == 64 and info.measured_error == 0.0 and info.check_texels == 0
+    np.testing.assert_array_equal(out, cf.blur_equirect(img, 12.0, "exact"))
 
 
 def test_auto_at_full_resolution_matches_exact():
