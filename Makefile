@@ -5,7 +5,7 @@
 PYTHON ?= python3.11
 VENV   := .venv
 STAMP  := $(VENV)/.installed
-# Blender 3.4+ binary for tests/test_batch.py (Debian's package; .ci/run installs it).
+# Blender 3.4+ binary for the tests marked blender and ui (Debian's package; .ci/run installs it).
 BLENDER ?= /usr/bin/blender
 
 # The Blender extension. The version lives in pyproject.toml; the add-on's
@@ -18,7 +18,7 @@ COMMA       := ,
 # Blender's extension builder, as the bpy wheel carries it (lazy: the venv may not exist yet)
 BLENDER_EXT  = $(firstword $(wildcard $(VENV)/lib/python3*/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/blender_ext.py))
 
-.PHONY: demo test bench clean extension
+.PHONY: demo test test-fast bench clean extension
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -29,13 +29,15 @@ $(STAMP): requirements.txt pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/cubefilt demo --out out
 
+# Everything this machine can run: tests needing the blender binary or Xvfb skip without them, and the
+# summary names them and what to install (.ci/run installs both and sets CUBEFILT_REQUIRE_ALL=1, which
+# turns such a skip into a failure). The slowest tests are listed at the end.
 test: $(STAMP)
-	@test -x $(BLENDER) || { echo "make test: $(BLENDER) not found: the batch tests run Blender 3.4+;" \
-	  "install it with: apt-get install --no-install-recommends blender python3-numpy xvfb xauth (.ci/run does this itself)," \
-	  "or give another binary: make test BLENDER=/path/to/blender" >&2; exit 1; }
-	@command -v xvfb-run >/dev/null || { echo "make test: xvfb-run not found: the UI test runs Blender in a virtual" \
-	  "display; install it with: apt-get install --no-install-recommends xvfb xauth (.ci/run does this itself)" >&2; exit 1; }
-	CUBEFILT_BLENDER=$(BLENDER) $(VENV)/bin/python -m pytest
+	CUBEFILT_BLENDER=$(BLENDER) $(VENV)/bin/python -m pytest --durations=15
+
+# The core in under a minute: no renders, no Blender binary, no Xvfb, nothing slow.
+test-fast: $(STAMP)
+	$(VENV)/bin/python -m pytest -m "not slow and not render and not blender and not ui"
 
 bench: $(STAMP)
 	$(VENV)/bin/cubefilt bench --out out/bench

@@ -23,6 +23,7 @@ import cubefilt_core as cf
 from cubefilt_core import planner as cf_planner
 from cubefilt_core import region as cf_region
 from cubefilt_core import request as cf_request
+from cubefilt_core import worker as cf_worker
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.job import BlurJob
 
@@ -399,6 +400,31 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
             context.workspace.status_text_set(None)
 
 
+def _job(req: Request):
+    """The interactive blur's job: a preview stage (when the image is wider than it) and the final one.
+
+    In a child process (`cubefilt_core.worker`) wherever a Python with NumPy
+    is found to run it: a Python thread computing beside Blender's main thread
+    crashes Blender when a script runs certain operators meanwhile. Else, a
+    worker thread (`cubefilt_core.job.BlurJob`).
+    """
+    preview_width = PREVIEW_WIDTH // 2 if req.profile != "uniform" else PREVIEW_WIDTH  # a profile costs more
+    has_preview = req.pixels.shape[1] > PREVIEW_WIDTH
+    if cf_worker.python_interpreter() is not None:
+        where = None if req.region is None else cf_region.region_to_list(req.region)
+        common = dict(alpha_deg=req.alpha, profile=req.profile, where=where)
+        stages = [cf_worker.Stage("final", int(req.pixels.shape[1]),
+                                  dict(common, method=req.method.lower(), tolerance=req.tolerance))]
+        if has_preview:
+            stages.insert(0, cf_worker.Stage("preview", preview_width, dict(common, method="exact")))
+        return cf_worker.ProcessBlurJob(req.pixels, stages)
+    stages = []
+    if has_preview:
+        stages.append(("preview", lambda progress: compute(req, progress, PREVIEW_WIDTH)))
+    stages.append(("final", lambda progress: compute(req, progress)))
+    return BlurJob(stages)
+
+
 #: The InteractiveBlur running now (one at a time: a second would capture the first's preview as "previous").
 _RUNNING = None
 
@@ -418,11 +444,7 @@ class InteractiveBlur:
 
     def __init__(self, req: Request) -> None:
         self.req = req
-        stages = []
-        if req.pixels.shape[1] > PREVIEW_WIDTH:
-            stages.append(("preview", lambda progress: compute(req, progress, PREVIEW_WIDTH)))
-        stages.append(("final", lambda progress: compute(req, progress)))
-        self.job = BlurJob(stages)
+        self.job = _job(req)
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview = None
         self.record: dict | None = None

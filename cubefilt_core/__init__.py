@@ -2,15 +2,16 @@
 
 Blurs an environment map on the sphere with a uniform disk, a cone of full
 opening angle alpha (the circle of confusion of a lens focused near), for cube
-maps (6, N, N, C) and Blender equirect images (H, W, C). No Blender needed;
-OpenImageIO is only needed by `cubefilt_core.imageio`.
+maps (6, N, N, C) and Blender equirect images (H, W, C); an equirect is
+filtered on its own grid ("exact", "auto"), or through a cube by the paper's
+methods. No Blender needed; OpenImageIO is only needed by `cubefilt_core.imageio`.
 
 Conventions: `cubefilt_core.geometry`. Error types: `cubefilt_core.errors`.
 """
 
 from __future__ import annotations
 
-from .blur import METHODS, BlurInfo, blur_cube, blur_equirect, default_face_size
+from .blur import EQUIRECT_METHODS, METHODS, BlurInfo, blur_cube, blur_equirect, default_face_size
 from .errors import Cancelled, CubefiltError, ImageIOError, InsufficientMemoryError, InvalidCubeError
 from .geometry import (
     Face,
@@ -28,6 +29,7 @@ from .resample import cube_to_equirect, downsample_cube, equirect_to_cube, sampl
 __version__ = "0.1.0"
 
 __all__ = [
+    "EQUIRECT_METHODS",
     "METHODS",
     "PROFILES",
     "BlurInfo",

@@ -1,7 +1,9 @@
 """The public blur entry points: `blur_cube` and `blur_equirect`.
 
 Each method lives in its own module under `cubefilt_core.filters`; this module
-validates, converts to float64, dispatches, and converts back.
+validates, dispatches, and converts back. An equirect's "exact" and "auto" run
+on the equirect grid (`filters._equirect`); its cube-face methods go through a
+cube.
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ EQUIRECT_CHECK_PIXELS = 400
 
 __all__ = ["EQUIRECT_METHODS", "METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
-#: Names accepted by ``method=``.
+#: Names accepted by ``method=``. For a cube all run on its faces. For an equirect (`blur_equirect`),
+#: "exact" and "auto" run on the equirect grid itself (`EQUIRECT_METHODS`); "angular", "block" and
+#: "imitation" are the paper's cube-face methods and go through a cube of ``face_size``.
 METHODS: tuple[str, ...] = tuple(FILTERS) + ("auto",)
 
 #: Keyword options each method accepts (beyond where, progress, return_info).
@@ -109,6 +113,24 @@ class BlurInfo:
     computed_fraction: float = 1.0
     profile: Profile = UNIFORM
     grid: str = "cube"
+
+    def to_dict(self) -> dict:
+        """The info as plain JSON-able data (for a blur run in another process); inverse of `from_dict`."""
+        data = dataclasses.asdict(self)
+        data["notes"] = list(self.notes)
+        data["stats"] = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in self.stats.items()}
+        data["profile"] = {"name": self.profile.name, "weights": list(self.profile.weights)}
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "BlurInfo":
+        """Inverse of `to_dict`."""
+        data = dict(data)
+        data["notes"] = tuple(data["notes"])
+        data["plan"] = None if data["plan"] is None else Plan(**data["plan"])
+        profile = data["profile"]
+        data["profile"] = Profile(profile["name"], tuple(profile["weights"]))
+        return cls(**data)
 
 
 def _check_where(where: object, n: int) -> np.ndarray | None:

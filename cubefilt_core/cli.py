@@ -183,6 +183,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               f"({_resolution(info, blurred)}) in {seconds:.1f} s")
         for path in (exr, preview, sheet):
             print(f"wrote {path}")
+        print(f"Pictures: {sheet} (before above, after below) and {preview}. In Blender: make extension, install "
+              f"dist/cubefilt-*.zip (Edit > Preferences > Get Extensions > Install from Disk), then Properties > "
+              f"World > Depth of Field Blur.")
     return 0
 
 

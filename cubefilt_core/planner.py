@@ -190,19 +190,26 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
 def pixels_per_radius(tolerance: float) -> float:
     """Pixels of latitude across the cap radius an equirect working resolution needs for `tolerance`.
 
-    Measured for the equirect exact engine (relative L1 of exact on the
-    equirect halved k times, enlarged bilinearly, against exact at full
-    resolution; the eight studio HDRIs, alpha 8 to 60; table and command in
-    docs/equirect.md): the error falls like r^-1.4 (r = theta / (pi / h)
-    pixels at working height h), and r = 24 meets 0.5 % for all but the skies
-    with a small sun; the self-check refines for those.
+    Measured for the equirect exact engine: relative L1 of exact on the
+    equirect halved k times and enlarged bilinearly, against exact at full
+    resolution, whole images, the eight studio HDRIs at alpha 8, 15, 30, 60
+    (``docs/equirect_measure.py auto``; docs/equirect.md), by the cap radius
+    r = theta / (pi / h) in working pixels:
+
+        r (pixels)   2.8     5.3     10.7    21.3    42.7
+        median       0.068   0.036   0.014   0.0067  0.0026
+        worst        0.20    0.11    0.042   0.015   0.0064
+
+    The error falls like r^-1.3; the median meets 0.5 % at about 26 pixels,
+    the skies with a small bright sun need about twice that, and the
+    self-check (`cubefilt_core.selfcheck`) refines for those.
     """
     return EQUIRECT_PIXELS_PER_RADIUS * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / EQUIRECT_ERROR_EXPONENT)
 
 
 #: `pixels_per_radius` at `DEFAULT_TOLERANCE`, and its error law r ** -EQUIRECT_ERROR_EXPONENT.
-EQUIRECT_PIXELS_PER_RADIUS = 24.0
-EQUIRECT_ERROR_EXPONENT = 1.4
+EQUIRECT_PIXELS_PER_RADIUS = 26.0
+EQUIRECT_ERROR_EXPONENT = 1.3
 
 
 def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_TOLERANCE,

@@ -305,6 +305,7 @@ def _render(path: str) -> np.ndarray:
     return pixels
 
 
+@pytest.mark.render
 def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_path):
     """A diffuse sphere in front of the sky: scope BACKGROUND blurs what the camera sees, not the sphere's light."""
     world, env = make_world(small_hdri)
@@ -352,6 +353,7 @@ def _interactive(alpha: float, scope: str):
     return operators.InteractiveBlur(req).start()
 
 
+@pytest.mark.slow
 def test_interactive_blur_shows_a_preview_then_the_final_result():
     import time
 
@@ -594,6 +596,7 @@ def test_texture_mapping_and_muted_mapping(small_hdri):
     np.testing.assert_allclose(np.array(world_nodes.texture_rotation(env)), np.eye(3))
 
 
+@pytest.mark.slow
 def test_interactive_failure_to_store_leaves_the_world_as_it_was(monkeypatch):
     import time
 

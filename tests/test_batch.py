@@ -1,7 +1,8 @@
 """blend_examples/: build_scenes.py and batch_blur.py, under the bpy module and under the blender binary (3.4+).
 
-The blender binary is Debian's (`/usr/bin/blender`, or $CUBEFILT_BLENDER):
-these tests fail, not skip, without it (.ci/run installs it).
+The blender binary is Debian's (`/usr/bin/blender`, or $CUBEFILT_BLENDER); the
+cases that run it are marked ``blender`` and skip without it (fail under
+.ci/run, which installs it: tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 BUILD = REPO / "blend_examples" / "build_scenes.py"
 BATCH = REPO / "blend_examples" / "batch_blur.py"
-BLENDER = os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")
+#: The runners: the bpy module (always installed), and the blender binary (marked: it may be missing).
+RUNNERS = ["bpy", pytest.param("blender", marks=pytest.mark.blender)]
 SCENE = "suzanne_forest.blend"
 ALPHA = "20"
 
@@ -57,14 +59,9 @@ print("INSPECT " + json.dumps({
 
 
 def blender_binary() -> str:
-    if not (os.path.isfile(BLENDER) and os.access(BLENDER, os.X_OK)):
-        pytest.fail(
-            f"{BLENDER} is missing: tests/test_batch.py runs the scripts under Blender 3.4+ too. CI must install it "
-            "(.ci/run does: apt-get install --no-install-recommends blender python3-numpy); set CUBEFILT_BLENDER "
-            "to use another binary.",
-            pytrace=False,
-        )
-    return BLENDER
+    from conftest import blender_path
+
+    return blender_path()
 
 
 def _env(tmp: Path) -> dict:
@@ -112,13 +109,24 @@ def _build(runner: str, tmp_path_factory) -> Path:
     return path
 
 
+class _Scenes(dict):
+    """The example scene built by each runner, on first use: scenes["bpy"], scenes["blender"]."""
+
+    def __init__(self, tmp_path_factory) -> None:
+        super().__init__()
+        self.factory = tmp_path_factory
+
+    def __missing__(self, runner: str) -> Path:
+        self[runner] = _build(runner, self.factory)
+        return self[runner]
+
+
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory) -> dict:
-    """The example scene built by each runner: {"bpy": path, "blender": path}."""
-    return {runner: _build(runner, tmp_path_factory) for runner in ("bpy", "blender")}
+    return _Scenes(tmp_path_factory)
 
 
-@pytest.mark.parametrize("runner", ["bpy", "blender"])
+@pytest.mark.parametrize("runner", RUNNERS)
 def test_build_scenes_scene(scenes, runner, tmp_path):
     info = inspect(runner, scenes[runner], tmp_path)
     assert info["engine"] == "CYCLES" and info["camera"] == "camera"
@@ -153,7 +161,8 @@ def _check_blurred(info: dict, out_dir: Path) -> None:
     assert ["Environment Texture", "Color", "Background", "Color"] not in links
 
 
-@pytest.mark.parametrize(("runner", "built_by"), [("bpy", "bpy"), ("blender", "blender"), ("bpy", "blender")])
+@pytest.mark.parametrize(("runner", "built_by"), [("bpy", "bpy"), pytest.param("blender", "blender", marks=pytest.mark.blender),
+                                                  pytest.param("bpy", "blender", marks=pytest.mark.blender)])
 def test_batch_blur_writes_output(scenes, runner, built_by, tmp_path):
     scene = scenes[built_by]
     before = digest(scene)
@@ -188,7 +197,7 @@ FAILURES = {
 
 
 @pytest.mark.parametrize("case", sorted(FAILURES))
-@pytest.mark.parametrize("runner", ["bpy", "blender"])
+@pytest.mark.parametrize("runner", RUNNERS)
 def test_batch_blur_failure(scenes, runner, case, tmp_path):
     args, with_scene, code, text = FAILURES[case]
     # a copy of the scene, in a folder of its own: nothing may appear beside it or at the output

@@ -3,8 +3,9 @@
 Runs `tests/blender_ui_session.py` under `xvfb-run blender --enable-event-simulate`
 and checks what it saw: the modal operator shows a preview and then the final
 image, Blender's undo and redo take the whole blur back and forth, and Esc
-cancels a running blur leaving the world as it was. `.ci/run` installs
-`xvfb` with `blender`; without them this test fails and says so.
+cancels a running blur leaving the world as it was. Marked ``ui`` (and
+``blender``): skipped without Xvfb or the binary, a failure under `.ci/run`,
+which installs both (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -14,17 +15,20 @@ import os
 import shutil
 import subprocess
 
-BLENDER = os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")
+import pytest
+from conftest import blender_path
+
 SESSION = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender_ui_session.py")
+
+pytestmark = [pytest.mark.blender, pytest.mark.ui, pytest.mark.slow]
 
 
 def test_modal_blur_preview_undo_redo_and_escape(tmp_path):
     xvfb = shutil.which("xvfb-run")
-    assert xvfb, "xvfb-run not found: apt-get install --no-install-recommends xvfb xauth (.ci/run does)"
-    assert os.access(BLENDER, os.X_OK), f"{BLENDER} not found: apt-get install blender (.ci/run does)"
+    blender = blender_path()
     out = tmp_path / "ui.json"
     proc = subprocess.run(
-        [xvfb, "-a", "-s", "-screen 0 1280x800x24", BLENDER, "--factory-startup", "--enable-event-simulate",
+        [xvfb, "-a", "-s", "-screen 0 1280x800x24", blender, "--factory-startup", "--enable-event-simulate",
          "--python", SESSION, "--", str(out)],
         capture_output=True, text=True, timeout=400, env=dict(os.environ, HOME=str(tmp_path)),
     )

@@ -140,6 +140,7 @@ def circle_stays_in_texel(n: int, radius: float) -> bool:
     return bool((index == np.arange(6 * n * n)[:, None]).all())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2, 5, 16])
 def test_smallest_texel_angle_is_the_largest_cap_inside_every_texel(n):
     from cubefilt_core.geometry import smallest_texel_angle
@@ -166,6 +167,7 @@ def test_block_stats_report_h1_share():
     assert 0 < stats["h1_share"] < 1 and sum(stats["h2"]) > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("levels", [(0, 0), (1, 3), (2, 4), (3, 5)])
 def test_block_equals_angular_for_any_levels(levels):
     faces = random_cube(n=24, c=2, seed=5)

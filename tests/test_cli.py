@@ -104,12 +104,15 @@ def test_info_reports_layout_and_nonfinite(tmp_path, capsys):
 def test_demo_writes_three_files(tmp_path):
     out = tmp_path / "demo"
     result = subprocess.run(
-        [sys.executable, "-m", "cubefilt_core", "demo", "--out", str(out), "--alpha", "20", "--method", "imitation"],
+        [sys.executable, "-m", "cubefilt_core", "demo", "--out", str(out), "--alpha", "20"],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert result.returncode == 0, result.stderr
+    last = result.stdout.strip().splitlines()[-1]  # where the pictures are, and how to open the add-on
+    assert str(out / "forest_before_after.png") in last and "World > Depth of Field Blur" in last
+    assert "on the equirect grid at 1024 x 512" in result.stdout
     names = sorted(p.name for p in out.iterdir())
     assert names == ["forest_before_after.png", "forest_blur20.exr", "forest_blur20_preview.png"]
     blurred, _ = read_image(out / "forest_blur20.exr")

@@ -35,6 +35,8 @@ from cubefilt_core.geometry import equirect_uv_to_directions
 from cubefilt_core.imageio import read_image
 from cubefilt_core.metrics import relative_l1
 
+pytestmark = [pytest.mark.render, pytest.mark.slow]
+
 LENS_MM, FSTOP, FOCUS_M = 50.0, 1.4, 0.25
 RESOLUTION = 64
 FOV_DEG = 12.0

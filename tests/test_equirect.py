@@ -227,6 +227,7 @@ def test_blur_equirect_exact_runs_on_the_grid_and_reports_it():
     np.testing.assert_array_equal(out, equirect_exact_filter(img, 20.0).astype(np.float32))
 
 
+@pytest.mark.slow
 def test_blur_equirect_auto_halves_and_checks_against_the_exact_source():
     img = random_sky(128, channels=3).astype(np.float32)
     out, info = cf.blur_equirect(img, 90.0, tolerance=0.02, return_info=True)

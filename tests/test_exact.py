@@ -173,6 +173,7 @@ def hdri_cubes(studio_hdri_dir):
 # --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [10.0, 40.0])
 def test_exact_filter_legendre_closed_form(alpha):
     # L = P_l(w.k) sampled at texel centres; B = lambda_l P_l(t.k) exactly for
@@ -270,6 +271,7 @@ def test_exact_filter_energy_conservation():
         assert abs(float(om @ out.reshape(-1)) / e_in - 1.0) < 1e-4
 
 
+@pytest.mark.slow
 def test_exact_filter_thread_count_bit_identical():
     n = 40
     rng = np.random.default_rng(5)
@@ -310,6 +312,7 @@ def test_exact_filter_tiny_alpha_is_identity():
     np.testing.assert_allclose(out, faces, rtol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_exact_filter_small_faces_match_reference(n):
     # Against the filter's own model of a texel (weight uniform over its

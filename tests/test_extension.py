@@ -209,10 +209,12 @@ print("RESULT " + json.dumps(result))
 '''
 
 
+@pytest.mark.blender
 def test_legacy_zip_installs_and_blurs_in_blender_34(extension_zip, tmp_path):
     """Blender 3.4 (Debian's): the -legacy zip installs as an add-on; the core comes from its bundled wheel."""
-    blender = os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")
-    assert os.access(blender, os.X_OK), f"{blender} not found: apt-get install blender (.ci/run does)"
+    from conftest import blender_path
+
+    blender = blender_path()
     legacy = extension_zip.with_name(extension_zip.stem + "-legacy.zip")
     assert legacy.is_file()
     from cubefilt_core.imageio import read_image, write_image

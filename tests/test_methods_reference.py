@@ -176,6 +176,7 @@ def test_blur_cube_matches_ref_angular_random(method, N, C, dtype, alpha):
     assert_matches_ref_angular(out, faces, alpha, rtol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", ALPHAS)
 @pytest.mark.parametrize("N,dtype", [(16, np.float32), (24, np.float64)])
 @pytest.mark.parametrize("method", DISCRETE)
@@ -187,6 +188,7 @@ def test_blur_cube_matches_ref_angular_hdri(method, N, dtype, alpha):
     assert_matches_ref_angular(out, faces, alpha, rtol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [10, 25, 60])
 @pytest.mark.parametrize("data", ["random", "hdri"])
 def test_blur_cube_block_matches_ref_angular_n32(data, alpha):
@@ -203,6 +205,7 @@ def test_blur_cube_block_matches_ref_angular_n32(data, alpha):
 _BLOCK_CASES = [(8, 3, np.float64), (16, 3, np.float32), (24, 4, np.float64), (32, 1, np.float32)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", ALPHAS)
 @pytest.mark.parametrize("N,C,dtype", _BLOCK_CASES)
 def test_blur_cube_block_equals_angular(N, C, dtype, alpha):
@@ -299,6 +302,7 @@ def test_blur_cube_energy_imitation(alpha):
     assert max(errs.values()) <= 0.10, f"energy relative error {errs}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("N,alpha", [(8, 40), (8, 75), (12, 37)])
 @pytest.mark.parametrize("method", ALL_METHODS)
 def test_blur_cube_commutes_with_cube_rotations(method, N, alpha):
@@ -391,6 +395,7 @@ def test_blur_cube_delta_support_exact(delta):
 # exact: continuous ground truth and closed form
 # --------------------------------------------------------------------------
 
+@pytest.mark.slow
 @needs_exact
 @pytest.mark.parametrize("alpha", [10, 25, 40])
 def test_blur_cube_exact_matches_ref_continuous(alpha):
@@ -431,6 +436,7 @@ def _zonal_error(method, alpha, N=64):
     return np.abs(out - _zonal_lambda(alpha) * L).reshape(-1, 8).max(axis=0)   # per l
 
 
+@pytest.mark.slow
 @needs_exact
 @pytest.mark.parametrize("alpha", [10, 25, 40])
 def test_blur_cube_exact_zonal_closed_form(alpha):
@@ -440,6 +446,7 @@ def test_blur_cube_exact_zonal_closed_form(alpha):
     assert np.all(err < 6e-3), f"max abs error per l=1..8: {np.round(err, 5).tolist()}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [10, 25, 40])
 def test_blur_cube_angular_zonal_closed_form(alpha):
     # ФУМ's binary texel-centre inclusion is coarser: brute force ref_angular

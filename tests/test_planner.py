@@ -79,6 +79,7 @@ def hdri_cube(studio_hdri_dir, name, n):
     return cf.equirect_to_cube(np.maximum(img, 0), n).astype(np.float64)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, alpha", [("forest", 30.0), ("interior", 40.0)])
 def test_auto_meets_its_tolerance_against_the_continuous_integral(studio_hdri_dir, name, alpha):
     faces = hdri_cube(studio_hdri_dir, name, 64)
@@ -120,6 +121,7 @@ def test_auto_at_full_resolution_matches_exact():
     np.testing.assert_array_equal(out, cf.blur_cube(faces, 30.0, "exact"))
 
 
+@pytest.mark.slow
 def test_auto_where_cone_computes_only_the_cone(studio_hdri_dir):
     faces = hdri_cube(studio_hdri_dir, "forest", 64)
     axis, half = (0.2, 1.0, 0.3), 35.0

@@ -207,6 +207,7 @@ def forest32():
     return cf.equirect_to_cube(img, 32).astype(np.float64)
 
 
+@pytest.mark.slow
 def test_profile_auto_meets_tolerance_against_exact_profile(forest32):
     n, alpha, tol = 32, 40.0, 0.05
     profile = cf.check_profile("bright_center")

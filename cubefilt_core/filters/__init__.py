@@ -1,8 +1,11 @@
-"""The blur methods, one private module each, behind `cubefilt_core.blur_cube`.
+"""The blur methods, one private module each, behind `cubefilt_core.blur_cube` and `blur_equirect`.
 
-Every filter takes a validated float64 cube (6, N, N, C) and the full cone
-angle in degrees, plus keyword ``where`` (bool (6, N, N) mask of output texels
-to compute) and ``progress``, and returns a new float64 cube.
+Every cube filter (`FILTERS`) takes a validated float64 cube (6, N, N, C) and
+the full cone angle in degrees, plus keyword ``where`` (bool (6, N, N) mask of
+output texels to compute) and ``progress``, and returns a new float64 cube.
+`_equirect.equirect_exact_filter` is the exact filter on an equirect's own
+grid: it takes a validated (H, W, C) equirect of any float dtype (computing in
+float64), ``where`` a bool (H, W) mask, and returns the input's dtype.
 """
 
 from __future__ import annotations

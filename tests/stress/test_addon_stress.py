@@ -134,24 +134,31 @@ def test_cancel_after_the_preview_without_an_earlier_blur_restores_the_original(
     assert env.image.name == "forest.exr"
 
 
-def test_a_final_stage_that_fails_leaves_the_world_as_it_was(monkeypatch):
+@pytest.mark.parametrize("worker", ["process", "thread"])
+def test_a_final_stage_that_fails_leaves_the_world_as_it_was(monkeypatch, worker):
     world, env = make_world(EXAMPLE_HDRI)
     bpy.ops.world.cubefilt_blur(alpha=40.0, scope="ALL")
     before = scene_state(world)
-    real = operators.compute
+    if worker == "process":
+        # the child's memory estimate refuses the full-size final stage (its preview fits)
+        monkeypatch.setenv("CUBEFILT_MEMORY_LIMIT", "20M")
+    else:
+        real = operators.compute
 
-    def broken(req, progress=None, preview_width=None):
-        if preview_width is None:
-            raise MemoryError("simulated: out of memory in the final stage")
-        return real(req, progress, preview_width)
+        def broken(req, progress=None, preview_width=None):
+            if preview_width is None:
+                raise MemoryError("simulated: out of memory in the final stage")
+            return real(req, progress, preview_width)
 
-    monkeypatch.setattr(operators, "compute", broken)
+        monkeypatch.setattr(operators.cf_worker, "python_interpreter", lambda: None)
+        monkeypatch.setattr(operators, "compute", broken)
     blur = _interactive(7.0)
+    assert type(blur.job).__name__ == ("ProcessBlurJob" if worker == "process" else "BlurJob")
     deadline = time.monotonic() + 60
     state = "running"
     while state == "running" and time.monotonic() < deadline:
         state = blur.poll()
         time.sleep(0.01)
-    assert state == "failed" and "simulated" in str(blur.job.error)
+    assert state == "failed" and ("simulated" if worker == "thread" else "needs about") in str(blur.job.error)
     assert scene_state(world) == before
     assert json.loads(world[operators.RECORD_KEY])["alpha"] == 40.0

@@ -52,6 +52,7 @@ def _cube(seed: int, n: int, c: int, spiky: bool = False) -> np.ndarray:
 
 
 @SETTINGS
+@pytest.mark.slow
 @given(method=st.sampled_from(METHODS), n=st.integers(1, 10), c=st.integers(1, 4),
        alpha=st.floats(0.05, 180.0), value=st.floats(1e-6, 1e6),
        dtype=st.sampled_from([np.float16, np.float32, np.float64]))
@@ -69,6 +70,7 @@ ENERGY_TOL = {"angular": 0.02, "block": 0.02, "imitation": 0.10, "exact": 1e-3, 
 
 
 @SETTINGS
+@pytest.mark.slow
 @given(method=st.sampled_from(METHODS), n=st.integers(10, 16), alpha=st.floats(20.0, 180.0),
        seed=st.integers(0, 2**16))
 def test_energy_is_kept(method, n, alpha, seed):
@@ -78,6 +80,7 @@ def test_energy_is_kept(method, n, alpha, seed):
 
 
 @SETTINGS
+@pytest.mark.slow
 @given(method=st.sampled_from(METHODS), n=st.integers(3, 9), alpha=st.floats(5.0, 178.0),
        rotation=st.integers(0, 23), seed=st.integers(0, 2**16))
 def test_the_24_cube_rotations_commute(method, n, alpha, rotation, seed):
@@ -93,6 +96,7 @@ def test_the_24_cube_rotations_commute(method, n, alpha, rotation, seed):
 
 
 @SETTINGS
+@pytest.mark.slow
 @given(method=st.sampled_from(METHODS), n=st.integers(4, 12), alpha=st.floats(3.0, 180.0),
        a=st.floats(0.01, 100.0), b=st.floats(0.01, 100.0), seed=st.integers(0, 2**16))
 def test_linearity(method, n, alpha, a, b, seed):
@@ -132,6 +136,7 @@ def test_output_within_the_input_range(method, n, alpha, seed):
 
 
 @SETTINGS
+@pytest.mark.slow
 @given(n=st.sampled_from([16, 24, 32]), alpha=st.floats(2.0, 120.0), tolerance=st.floats(1e-4, 0.05),
        spiky=st.booleans(), seed=st.integers(0, 2**16))
 def test_auto_never_hides_a_missed_tolerance(n, alpha, tolerance, spiky, seed):

@@ -39,6 +39,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape, method, alpha", CASES)
 def test_estimate_bounds_the_measured_peak(shape, method, alpha):
     data = np.random.default_rng(0).random(shape).astype(np.float32)
@@ -51,6 +52,7 @@ def test_estimate_bounds_the_measured_peak(shape, method, alpha):
     assert measured <= estimate <= 2.5 * measured + 32e6
 
 
+@pytest.mark.slow
 def test_a_job_that_cannot_fit_is_refused_before_allocating(monkeypatch):
     faces = np.random.default_rng(1).random((6, 64, 64, 3)).astype(np.float32)
     faces.setflags(write=False)

@@ -79,6 +79,7 @@ def _alphas(n: int) -> list[float]:
     return [1e-4, 0.01, texel * (1 - 1e-9), texel, texel * (1 + 1e-9), 89.9, 90.0, 90.1, 179.9, 180.0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2, 3, 8])
 @pytest.mark.parametrize("method", METHODS)
 def test_extreme_alphas_and_tiny_cubes(method, n):
@@ -120,6 +121,7 @@ def _degenerate_alphas(n: int) -> list[tuple[str, float, tuple[int, int, int]]]:
     return cases
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_parabola_and_corner_caps_are_finite_and_bounded(method):
     n = 12
