@@ -3,7 +3,8 @@
 Thin glue over `cubefilt_core` (no decisions here that could be made without
 bpy): `world_nodes` finds and rewires the world's Environment Texture,
 `image_pixels` moves pixels between Blender images and NumPy, `camera_view`
-reads what the scene camera sees, `operators` and `panels` are the UI.
+reads what the scene camera sees, `storage` keeps the results (packed, or
+files written on save), `operators` and `panels` are the UI.
 
 Installs as a Blender extension (4.2+, `blender_manifest.toml`; the core
 comes as a wheel) or as a legacy add-on (3.4-4.1, `bl_info`; the core is
@@ -41,9 +42,9 @@ def _ensure_core() -> None:
 
 _ensure_core()
 
-from . import operators, panels, properties  # noqa: E402
+from . import operators, panels, properties, storage  # noqa: E402
 
-_MODULES = (properties, operators, panels)
+_MODULES = (properties, storage, operators, panels)
 
 
 def register() -> None:

@@ -93,8 +93,6 @@ def save_exr(image, path: str) -> None:
     (`Image.save()` would write what the image's colour space says, not the
     float buffer). The file appears at `path` only when complete.
     """
-    folder = os.path.dirname(path)
-    os.makedirs(folder, exist_ok=True)
     scene = bpy.data.scenes.new("cubefilt exr settings")
     try:
         settings = scene.render.image_settings
@@ -104,57 +102,70 @@ def save_exr(image, path: str) -> None:
         settings.color_depth = "32"
         settings.exr_codec = "ZIP"
         settings.color_mode = "RGB"
-        fd, temp = tempfile.mkstemp(suffix=".exr", dir=folder)
-        os.close(fd)
-        try:
-            image.save_render(temp, scene=scene)
-            umask = os.umask(0)  # mkstemp made the file 0600: give it the permissions of a normal new file
-            os.umask(umask)
-            os.chmod(temp, 0o666 & ~umask)
-            os.replace(temp, path)
-        except BaseException:
-            if os.path.exists(temp):
-                os.remove(temp)
-            raise
+        _write_atomically(path, lambda temp: image.save_render(temp, scene=scene))
     finally:
         bpy.data.scenes.remove(scene)
 
 
-def store_result(name: str, pixels: np.ndarray, blend_path: str, file_path: str | None):
-    """The blurred image as a file-backed Blender image: an EXR beside the .blend, or packed.
-
-    With a saved .blend (`file_path` given), the EXR stays at `file_path` and
-    the image refers to it (relative path); otherwise the EXR is packed into
-    the .blend and the temporary file removed. Either way the pixels are the
-    EXR's 32-bit floats, so undo and reloading keep them.
-    """
-    generated = new_float_image(name, pixels)
+def _write_atomically(path: str, write) -> None:
+    """``write(temp)`` into a temporary file beside `path`, then rename it to `path` (the folder is made)."""
+    folder = os.path.dirname(path)
+    os.makedirs(folder, exist_ok=True)
+    fd, temp = tempfile.mkstemp(suffix=".exr", dir=folder)
+    os.close(fd)
     try:
-        if file_path:
-            save_exr(generated, file_path)
-            path = file_path
-        else:
-            path = os.path.join(tempfile.mkdtemp(prefix="cubefilt_"), "result.exr")
-            save_exr(generated, path)
-    finally:
-        bpy.data.images.remove(generated)
-    try:
-        image = bpy.data.images.load(path, check_existing=False)
-    except RuntimeError:
-        if not file_path:
-            os.remove(path)
-            os.rmdir(os.path.dirname(path))
+        write(temp)
+        umask = os.umask(0)  # mkstemp made the file 0600: give it the permissions of a normal new file
+        os.umask(umask)
+        os.chmod(temp, 0o666 & ~umask)
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.remove(temp)
         raise
-    image.name = name
-    image.colorspace_settings.name = linear_colorspace()
-    if file_path and blend_path:
-        try:
-            image.filepath = bpy.path.relpath(path)
-        except ValueError:  # another drive on Windows
-            pass
-    else:
+
+
+def store_result(name: str, pixels: np.ndarray):
+    """The blurred image, packed into the .blend: nothing is left on disk (until the .blend is saved).
+
+    The pixels go through a temporary 32-bit float EXR (removed at once), so
+    the packed data is that EXR: undo, saving and reloading keep the floats
+    exactly. `write_external` later moves it to a file beside the saved
+    .blend when the preferences ask for that.
+    """
+    generated = new_float_image("cubefilt (writing)", pixels)
+    folder = tempfile.mkdtemp(prefix="cubefilt_")
+    path = os.path.join(folder, "result.exr")
+    try:
+        save_exr(generated, path)
+        bpy.data.images.remove(generated)
+        generated = None
+        image = bpy.data.images.load(path, check_existing=False)
+        image.name = name
+        image.colorspace_settings.name = linear_colorspace()
         image.pack()
         image.filepath = ""
-        os.remove(path)
-        os.rmdir(os.path.dirname(path))
+    finally:
+        if generated is not None:
+            bpy.data.images.remove(generated)
+        if os.path.exists(path):
+            os.remove(path)
+        os.rmdir(folder)
     return image
+
+
+def write_external(image, path: str) -> None:
+    """Move a packed result to the EXR file `path` (atomically) and refer to it by a path relative to the .blend."""
+    data = image.packed_file.data
+
+    def write(temp: str) -> None:
+        with open(temp, "wb") as handle:
+            handle.write(data)
+
+    _write_atomically(path, write)
+    try:
+        image.filepath = bpy.path.relpath(path)
+    except ValueError:  # another drive on Windows
+        image.filepath = path
+    image.unpack(method="REMOVE")  # drop the packed copy: the image now reads the file
+    image.reload()

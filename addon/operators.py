@@ -1,8 +1,8 @@
 """World > Blur and World > Revert.
 
 `bpy.ops.world.cubefilt_blur` reads the world's HDRI, blurs it with
-`cubefilt_core.blur_equirect`, stores the result as an EXR (beside the saved
-.blend, else packed) and wires it into the world; the original image keeps a
+`cubefilt_core.blur_equirect`, keeps the result packed (`storage` writes it
+beside the .blend on save when the preferences say so) and wires it into the world; the original image keeps a
 fake user and the change is recorded as JSON in ``world["cubefilt_record"]`` so
 `bpy.ops.world.cubefilt_revert` restores the node tree exactly. Run from a
 script or in background mode the blur is synchronous; from the UI it runs on
@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 
 import bpy
 import numpy as np
 
 import cubefilt_core as cf
-from cubefilt_core import planner as cf_planner
 from cubefilt_core import region as cf_region
 from cubefilt_core import request as cf_request
 from cubefilt_core import worker as cf_worker
@@ -28,11 +28,10 @@ from cubefilt_core.errors import CubefiltError
 from cubefilt_core.job import BlurJob
 
 from . import camera_view, image_pixels, properties, world_nodes
+from .storage import IMAGE_KEY  # the ID property on a blurred image: the request key it answers
 
 #: ID property holding the JSON record of the last blur on a world.
 RECORD_KEY = "cubefilt_record"  # not "cubefilt": before 5.0 that ID property holds World.cubefilt (the settings)
-#: ID property on a blurred image: the request key it answers.
-IMAGE_KEY = "cubefilt_key"
 #: The interactive preview is computed on an equirect at most this wide.
 PREVIEW_WIDTH = 256
 
@@ -48,7 +47,7 @@ def _record_tree(world, record: dict):
 
 
 class NothingToDo(CubefiltError):
-    """The request needs no work (alpha within one texel); the world stays as it is."""
+    """The request needs no work (the blur is less than a pixel); the world stays as it is."""
 
 
 @dataclasses.dataclass
@@ -69,11 +68,15 @@ class Request:
     region: tuple | None
     key: str
     notes: list
+    outside: str = "source"  # with a region: "coarse" blurs the rest of the sky cheaply (the viewport around it)
 
 
 def gather(context, alpha: float, method: str, tolerance: float, scope: str, resolution: int,
-           profile: str = "UNIFORM") -> Request:
-    """Find the source and everything the result depends on; raises CubefiltError with a user message."""
+           profile: str = "UNIFORM", from_lens: bool = False) -> Request:
+    """Find the source and everything the result depends on; raises CubefiltError with a user message.
+
+    `from_lens`: alpha came from the camera (only the wording of "nothing to blur" changes).
+    """
     scene = context.scene
     world = scene.world
     # the UI's floats are single precision: round so equal requests have equal keys
@@ -98,27 +101,31 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
                 f"the Environment Texture shows {source.name!r}, itself a cubefilt result, not an original HDRI: "
                 "Revert the world that made it (is its node group shared by two worlds?) or open the original."
             )
+    width, _ = cf_request.output_shape(source.size[0], source.size[1], resolution) if source.size[0] else (0, 0)
+    reason = cf_request.nothing_to_blur(alpha, width, from_lens) if width else None
+    if reason:
+        raise NothingToDo(reason[0].upper() + reason[1:] + ".")
     pixels = image_pixels.read_equirect(source)
     width, _ = cf_request.output_shape(pixels.shape[1], pixels.shape[0], resolution)
     pixels = cf_request.reduce_to_width(pixels, width)
-    plan = cf_planner.plan_equirect_blur(width, alpha, tolerance)
-    if plan.method == "copy":
-        raise NothingToDo(f"nothing to blur: {plan.reason}")
     profile = profile.lower()
     if profile != "uniform" and method not in ("AUTO", "EXACT"):
         raise world_nodes.WorldSetupError(
             f"the {profile.replace('_', ' ')} bokeh needs the Auto or Exact method; got {method.title()}."
         )
     region = None
-    visible, why = camera_view.world_visible_to_camera(scene) if scene.camera else (False, "the scene has no camera.")
+    visible, why = camera_view.world_visible_to_camera(scene)
     if scope == "BACKGROUND":
         if not visible:
             raise world_nodes.WorldSetupError(
-                f"nothing to blur with Scope Background: {why} Use Scope All to blur the lighting instead."
+                f"the camera cannot see the background: {why} Use Scope All to blur the lighting instead."
             )
-        region, note = _camera_region(scene, env_node, width)
-        if note:
-            notes.append(note)
+        if scene.camera is None:
+            notes.append("the scene has no camera: the whole sky is blurred (what any camera would see).")
+        else:
+            region, note = _camera_region(scene, env_node, width)
+            if note:
+                notes.append(note)
     elif not visible:
         notes.append(f"{why} Only the lighting changes.")
     key = cf_request.request_key(
@@ -126,8 +133,32 @@ def gather(context, alpha: float, method: str, tolerance: float, scope: str, res
         alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None, scope=scope, profile=profile,
         region=None if region is None else np.round(cf_region.region_to_list(region), 6),
     )
+    outside = "coarse" if region is not None else "source"
     return Request(world, tree, env_node, source, pixels, alpha, method, profile, tolerance, scope, resolution,
-                   region, key, notes)
+                   region, key, notes, outside)
+
+
+def nothing_to_blur(context) -> str | None:
+    """Why the panel's settings would blur nothing (less than a pixel), for the panel and the button; or None.
+
+    Reads the HDRI's size only (no pixels) and the camera's lens when From
+    Camera is on; the decision is `cubefilt_core.request.nothing_to_blur`.
+    """
+    world = context.scene.world
+    settings = getattr(world, "cubefilt", None)
+    if settings is None:
+        return None
+    if settings.alpha_from_camera:
+        alpha, _ = camera_view.camera_alpha_deg(context.scene)
+        if alpha is None:
+            return None  # the panel says why there is no angle
+    else:
+        alpha = settings.alpha_deg()
+    width = properties.source_width(context)
+    if not width:
+        return None
+    width = settings.width(context) or width
+    return cf_request.nothing_to_blur(alpha, width, from_lens=settings.alpha_from_camera)
 
 
 def _camera_region(scene, env_node, width: int) -> tuple[tuple | None, str]:
@@ -157,10 +188,10 @@ def compute(req: Request, progress=None, preview_width: int | None = None):
             preview_width //= 2  # a profile costs several disks
         pixels = cf_request.reduce_to_width(req.pixels, preview_width)
         return cf.blur_equirect(pixels, req.alpha, "exact", profile=req.profile, where=req.region,
-                                progress=progress, return_info=True)
+                                outside=req.outside, progress=progress, return_info=True)
     return cf.blur_equirect(
         req.pixels, req.alpha, req.method.lower(), profile=req.profile, tolerance=req.tolerance, where=req.region,
-        progress=progress, return_info=True,
+        outside=req.outside, progress=progress, return_info=True,
     )
 
 
@@ -180,11 +211,8 @@ def find_cached(key: str):
 
 
 def store(req: Request, pixels: np.ndarray):
-    """The blurred pixels as a file-backed image tagged with the request key."""
-    name = cf_request.result_image_name(req.source.name, req.alpha, req.profile)
-    blend = bpy.data.filepath
-    path = cf_request.result_file_path(blend, name, req.key) if blend else None
-    image = image_pixels.store_result(name, pixels, blend, path)
+    """The blurred pixels as a packed image tagged with the request key (written to disk only on save: `storage`)."""
+    image = image_pixels.store_result(cf_request.result_image_name(req.source.name, req.alpha, req.profile), pixels)
     image[IMAGE_KEY] = req.key
     return image
 
@@ -277,23 +305,33 @@ def run_blocking(req: Request) -> tuple[dict, bool]:
 
 
 def _summary(record: dict, reused: bool) -> str:
-    if reused:
-        return f"cubefilt: reused the blur of {record['original']!r} by {record['alpha']:g} degrees (unchanged request)."
-    text = f"cubefilt: blurred {record['original']!r} by {record['alpha']:g} degrees in {record.get('seconds', 0):.1f} s"
-    if record.get("measured_error") is not None:
-        text += f", measured error {record['measured_error']:.2%}"
-    if record.get("computed_fraction", 1.0) < 1.0:
-        text += f", {record['computed_fraction']:.0%} of the sky computed (what the camera sees)"
-    return text + "."
+    return "cubefilt: " + cf_request.blur_summary(record["alpha"], record.get("seconds", 0.0),
+                                                    record.get("computed_fraction", 1.0),
+                                                    record.get("measured_error"), reused) + "."
+
+
+def redraw_panels() -> None:
+    """Tag every Properties editor for a redraw: the Blur button's enabled state and the summary follow the job.
+
+    Called when a blur starts, when its preview is wired in and when it ends
+    (not on every progress tick: the status bar shows the progress, and a
+    redraw per tick starves the UI where drawing is slow).
+    """
+    wm = getattr(bpy.context, "window_manager", None)
+    for window in getattr(wm, "windows", ()):
+        for area in window.screen.areas:
+            if area.type == "PROPERTIES":
+                area.tag_redraw()
 
 
 class WORLD_OT_cubefilt_blur(bpy.types.Operator):
-    """Blur the world's HDRI by the lens's circle of confusion (a disk on the sphere)"""
+    """Blur the world's HDRI by the lens's circle of confusion, a disk on the sphere"""
 
     bl_idname = "world.cubefilt_blur"
-    bl_label = "Blur Background"
+    bl_label = "Blur"
     bl_options = {"REGISTER", "UNDO"}
 
+    angle: properties.angle_property()
     alpha: properties.alpha_property()
     alpha_from_camera: properties.alpha_from_camera_property()
     profile: properties.profile_property()
@@ -304,25 +342,65 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
 
     _blur = None
     _timer = None
+    #: Why the last call did nothing (less than a pixel to blur), or None.
+    last_reason: str | None = None
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and context.scene.world is not None and not blur_running()
+        if context.scene is None or context.scene.world is None:
+            return False
+        # not disabled while a blur runs (invoke says so instead): Blender keeps the button that started the
+        # blur as its active button, with the disabled state it was drawn with, until the mouse leaves it;
+        # it would stay greyed after the blur and ignore clicks
+        area = getattr(context, "area", None)
+        if area is not None and area.type == "PROPERTIES":  # the panel's button: its settings, not a script's
+            reason = nothing_to_blur(context)
+            if reason:
+                cls.poll_message_set(reason[0].upper() + reason[1:])
+                return False
+        return True
+
+    def draw(self, context):  # the Adjust Last Operation panel
+        layout = self.layout
+        layout.use_property_split = True
+        for name in ("angle", "alpha_from_camera", "profile", "method", "tolerance", "scope", "resolution"):
+            layout.prop(self, name)
+
+    def _alpha_deg(self) -> float:
+        """The angle asked for: `angle` (radians, from the panel) when set, else `alpha` (degrees, scripts)."""
+        if self.properties.is_property_set("angle"):
+            return math.degrees(self.angle)
+        self.angle = math.radians(self.alpha)  # the Adjust Last Operation panel shows it
+        return self.alpha
 
     def _gather(self, context) -> Request | None:
-        alpha = self.alpha
+        type(self).last_reason = None
+        alpha = self._alpha_deg()
         if self.alpha_from_camera:
             alpha, why = camera_view.camera_alpha_deg(context.scene)
             if alpha is None:
                 self.report({"ERROR"}, f"cubefilt: no blur angle from the camera: {why}")
                 return None
         try:
-            return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution, self.profile)
-        except (CubefiltError, ValueError, TypeError) as exc:  # NothingToDo too: the user asked for a no-op
+            return gather(context, alpha, self.method, self.tolerance, self.scope, self.resolution, self.profile,
+                          from_lens=self.alpha_from_camera)
+        except NothingToDo as exc:  # an expected outcome: the status bar, not a popup over the buttons
+            type(self).last_reason = str(exc)  # for scripts (blend_examples/batch_blur.py says it)
+            self.report({"INFO"}, f"cubefilt: {exc}")
+            return None
+        except (CubefiltError, ValueError, TypeError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
 
+    def _busy(self) -> bool:
+        if blur_running():
+            self.report({"INFO"}, "cubefilt: a blur is running: wait for it, or press Esc to cancel it.")
+            return True
+        return False
+
     def execute(self, context):
+        if self._busy():
+            return {"CANCELLED"}
         req = self._gather(context)
         if req is None:
             return {"CANCELLED"}
@@ -339,6 +417,8 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background:
             return self.execute(context)
+        if self._busy():
+            return {"CANCELLED"}
         req = self._gather(context)
         if req is None:
             return {"CANCELLED"}
@@ -349,6 +429,8 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         wm.progress_begin(0, 100)
+        self._preview_drawn = False
+        redraw_panels()  # the Blur button greys out
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
@@ -374,6 +456,9 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
         context.window_manager.progress_update(int(blur.job.fraction * 100))
         context.workspace.status_text_set(f"cubefilt: {blur.job.stage} {blur.job.fraction:.0%} (Esc to cancel)")
         if state == "running":
+            if blur.preview is not None and not self._preview_drawn:  # the panel's summary shows the preview now
+                self._preview_drawn = True
+                redraw_panels()
             return {"RUNNING_MODAL"}
         self._finish(context)
         if state == "done":
@@ -398,6 +483,7 @@ class WORLD_OT_cubefilt_blur(bpy.types.Operator):
         wm.progress_end()
         if context.workspace is not None:
             context.workspace.status_text_set(None)
+        redraw_panels()  # the summary shows the result, Revert is enabled
 
 
 def _job(req: Request):
@@ -412,7 +498,7 @@ def _job(req: Request):
     has_preview = req.pixels.shape[1] > PREVIEW_WIDTH
     if cf_worker.python_interpreter() is not None:
         where = None if req.region is None else cf_region.region_to_list(req.region)
-        common = dict(alpha_deg=req.alpha, profile=req.profile, where=where)
+        common = dict(alpha_deg=req.alpha, profile=req.profile, where=where, outside=req.outside)
         stages = [cf_worker.Stage("final", int(req.pixels.shape[1]),
                                   dict(common, method=req.method.lower(), tolerance=req.tolerance))]
         if has_preview:
@@ -524,7 +610,7 @@ class WORLD_OT_cubefilt_revert(bpy.types.Operator):
     """Restore the world's original, sharp HDRI and node tree"""
 
     bl_idname = "world.cubefilt_revert"
-    bl_label = "Revert Background"
+    bl_label = "Revert"
     bl_options = {"REGISTER", "UNDO"}
 
     @classmethod

@@ -6,6 +6,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core import region as cf_region
+from cubefilt_core import request as cf_request
 
 from . import camera_view, operators, world_nodes
 
@@ -32,6 +33,27 @@ def camera_outside_region(scene, record: dict) -> bool:
     return False
 
 
+def _label(layout, context, text: str, icon: str = "NONE") -> None:
+    """A label wrapped to the panel's width (a long line is cut with "..." otherwise); the icon on the first line."""
+    import textwrap
+
+    region = getattr(context, "region", None)
+    scale = (context.preferences.system.ui_scale if getattr(context, "preferences", None) else 0.0) or 1.0
+    width = region.width if region is not None else 300
+    lines = textwrap.wrap(text, max(20, int((width - 50) / (6.5 * scale)))) or [""]
+    column = layout.column(align=True)
+    for n, line in enumerate(lines):
+        column.label(text=line, icon=icon if n == 0 else "BLANK1")
+
+
+def _length(scene, value: float) -> str:
+    """A distance in scene units, with the scene's unit ("6.09 m", "20 ft")."""
+    units = scene.unit_settings
+    if units.system == "NONE":
+        return f"{value:.3g}"
+    return bpy.utils.units.to_string(units.system, "LENGTH", value * units.scale_length, precision=3)
+
+
 class WORLD_PT_cubefilt(bpy.types.Panel):
     bl_label = "Depth of Field Blur"
     bl_space_type = "PROPERTIES"
@@ -52,50 +74,57 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         camera_alpha, why = camera_view.camera_alpha_deg(scene)
         row = column.row()
         row.active = not settings.alpha_from_camera
-        row.prop(settings, "alpha")
+        row.prop(settings, "blur_angle")
         column.prop(settings, "alpha_from_camera")
         if settings.alpha_from_camera:
             if camera_alpha is None:
-                column.label(text=f"No angle: {why}", icon="ERROR")
+                _label(column, context, f"No angle: {why}", icon="ERROR")
             else:
                 data = scene.camera.data
-                column.label(text=f"{data.lens:g} mm f/{data.dof.aperture_fstop:g} focused at "
-                                  f"{camera_view.focus_distance(scene):.3g}: {camera_alpha:.2f}°", icon="CAMERA_DATA")
+                _label(column, context, f"{data.lens:g} mm f/{data.dof.aperture_fstop:g} at "
+                       f"{_length(scene, camera_view.focus_distance(scene))}: "
+                       f"{cf_request.format_degrees(camera_alpha)}", icon="CAMERA_DATA")
         column.prop(settings, "profile")
         column.prop(settings, "method")
         row = column.row()
         row.active = settings.method == "AUTO"
-        row.prop(settings, "tolerance")
+        row.prop(settings, "accuracy")
         column.prop(settings, "scope", expand=True)
+        if settings.scope == "BACKGROUND" and scene.camera is None:
+            _label(column, context, "No camera: the whole sky is blurred", icon="INFO")
         column.prop(settings, "resolution")
+        reason = operators.nothing_to_blur(context)
+        if reason:
+            _label(layout, context, reason[0].upper() + reason[1:], icon="INFO")
         row = layout.row(align=True)
-        op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, icon="SHADING_RENDERED")
-        op.alpha, op.alpha_from_camera = settings.alpha, settings.alpha_from_camera
-        op.method, op.tolerance, op.profile = settings.method, settings.tolerance, settings.profile
-        op.scope, op.resolution = settings.scope, settings.resolution
-        row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, icon="LOOP_BACK")
+        op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, text="Blur", icon="SHADING_RENDERED")
+        op.angle, op.alpha_from_camera = settings.blur_angle, settings.alpha_from_camera
+        op.method, op.tolerance, op.profile = settings.method, settings.tolerance(), settings.profile
+        op.scope, op.resolution = settings.scope, settings.width(context)
+        row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, text="Revert", icon="LOOP_BACK")
         record = operators.load_record(world)
         if record is None:
             return
         box = layout.box()
         bokeh = record.get("profile", "uniform").replace("_", " ")
-        box.label(text=f"Last: {record['original']} blurred {record['alpha']:g}°, {bokeh} ({record['scope'].title()})")
+        what = "the background" if record["scope"] == "BACKGROUND" else "the world"
+        _label(box, context, f"{record['original']}: {what} blurred {cf_request.format_degrees(record['alpha'])}"
+               + ("" if bokeh == "uniform" else f", {bokeh} bokeh"))
         if "seconds" in record:
-            work = record.get("work_size", "?")
-            at = f"{work} x {work // 2} px" if record.get("grid") == "equirect" and isinstance(work, int) else f"face size {work}"
-            box.label(text=f"{record.get('method', '')} at {at}, {record['seconds']:.1f} s, width {record.get('width', '?')}")
-        if record.get("measured_error") is not None:
-            box.label(text=f"Measured error {record['measured_error']:.2%}")
-        if record.get("computed_fraction", 1.0) < 1.0:
-            box.label(text=f"Computed {record['computed_fraction']:.0%} of the sky (what the camera sees)")
+            _label(box, context, cf_request.blur_summary(record["alpha"], record["seconds"],
+                                                         record.get("computed_fraction", 1.0),
+                                                         record.get("measured_error")))
         for note in record.get("notes", []):
-            box.label(text=note, icon="INFO")
+            if note.startswith("outside the region"):  # the rest of the sky is blurred cheaply: said here plainly
+                note = "the rest of the sky: a quick low-resolution blur, for the viewport"
+            _label(box, context, note[0].upper() + note[1:], icon="INFO")
         if camera_outside_region(scene, record):
-            box.label(text="The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
+            _label(box, context, "The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
         if settings.alpha_from_camera and camera_alpha is not None and abs(camera_alpha - record["alpha"]) > 0.005:
-            box.label(text=f"The camera's lens now gives {camera_alpha:.2f}°: Blur again", icon="ERROR")
+            _label(box, context, f"The camera's lens now gives {cf_request.format_degrees(camera_alpha)}: Blur again",
+                   icon="ERROR")
         if scene.camera is not None and scene.camera.data.dof.use_dof:
-            box.label(text="Camera DOF is on: the renderer blurs this blurred sky again.", icon="ERROR")
+            _label(box, context, "Camera DOF is on: the renderer blurs this blurred sky again.", icon="ERROR")
             row = box.row(align=True)
             row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Prefiltered, DOF Off").mode = "PREFILTERED"
             row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Renderer DOF Only").mode = "RENDERER"

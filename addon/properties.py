@@ -1,43 +1,45 @@
-"""The panel's settings, stored per world (`world.cubefilt`)."""
+"""The panel's settings, stored per world (`world.cubefilt`), and the operator's properties.
+
+Each setting is declared once here. The panel's settings are artist-facing
+(an angle in degrees with its °, an Accuracy and a Resolution by name); the
+operator takes the same values in script terms (degrees as a number, a
+tolerance, a width), so `bpy.ops.world.cubefilt_blur(alpha=15)` keeps working.
+"""
 
 from __future__ import annotations
+
+import math
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
+from cubefilt_core.request import ACCURACY_TOLERANCES, resolution_widths
+
+#: The panel's first blur angle: a 50 mm f/1.4 lens focused at 0.5 m gives 4.1° (see docs/lens.md); in the
+#: example scene it reads as a lens's blur (15° washes the forest out, the scene camera's own 0.12° shows nothing).
+DEFAULT_ANGLE_DEG = 4.0
+
 METHOD_ITEMS = [
-    ("AUTO", "Auto", "The cheapest plan that meets the quality, checked against the exact filter"),
-    ("EXACT", "Exact", "Continuous cap coverage at full resolution"),
-    ("ANGULAR", "Angular Extent", "Texel-centre inclusion (CubeMapGen's filter, the paper's ФУМ)"),
-    ("BLOCK", "Block", "The paper's adaptive block method (БМ), equal to Angular Extent"),
-    ("IMITATION", "Imitation", "The paper's fast approximation (ИР): quick, visibly not a true disk"),
+    ("AUTO", "Auto", "Exact blur at the lowest resolution that meets the Accuracy, checked against the exact "
+                     "blur of the original"),
+    ("EXACT", "Exact", "Exact blur at full resolution (on the HDRI's own grid)"),
+    ("ANGULAR", "Angular Extent", "CubeMapGen's filter through a cube (the paper's ФУМ): slow, for comparison"),
+    ("BLOCK", "Block", "The paper's adaptive block method (БМ) through a cube: slow, for comparison"),
+    ("IMITATION", "Imitation", "The paper's fast approximation (ИР) through a cube: visibly not a true disk"),
 ]
 
 SCOPE_ITEMS = [
-    ("BACKGROUND", "Background", "Camera rays see the blurred sky; lighting and reflections keep the sharp one (what a lens does)"),
-    ("ALL", "All", "The world texture itself is blurred: lighting and reflections too"),
+    ("BACKGROUND", "Background", "The camera sees the blurred sky; lighting and reflections keep the sharp one "
+                                 "(what a lens does)"),
+    ("ALL", "All", "Blur the world texture itself: the lighting and reflections too"),
 ]
 
-
-def alpha_property(**extra):
-    return FloatProperty(
-        name="Blur Angle",
-        description="Full angle of the circle of confusion on the sky (degrees)",
-        default=15.0, min=0.0001, max=180.0, soft_min=0.1, soft_max=60.0, precision=2, **extra,
-    )
-
-
-def method_property(**extra):
-    return EnumProperty(name="Method", items=METHOD_ITEMS, default="AUTO", **extra)
-
-
-def tolerance_property(**extra):
-    return FloatProperty(
-        name="Quality",
-        description="Largest relative error (solid-angle weighted L1) Auto accepts; it measures its own result",
-        default=0.005, min=1e-4, max=0.2, soft_max=0.05, precision=4, step=0.1, **extra,
-    )
-
+ACCURACY_ITEMS = [
+    ("DRAFT", "Draft", "About 2 % from the exact blur: fastest"),
+    ("FINAL", "Final", "About 0.5 % from the exact blur (no visible difference)"),
+    ("FINE", "Fine", "About 0.1 % from the exact blur: slower"),
+]
+assert {item[0] for item in ACCURACY_ITEMS} == set(ACCURACY_TOLERANCES)
 
 PROFILE_ITEMS = [
     ("UNIFORM", "Uniform", "An even disk: the ideal thin lens"),
@@ -46,43 +48,126 @@ PROFILE_ITEMS = [
 ]
 
 
-def profile_property(**extra):
-    return EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion "
-                        "(Bright Rim and Bright Center need the Auto or Exact method)",
-                        items=PROFILE_ITEMS, default="UNIFORM", **extra)
+def source_width(context) -> int | None:
+    """Width of the world's HDRI (from its size, no pixels read), or None when there is none."""
+    from .world_nodes import WorldSetupError, find_environment_texture
+
+    world = getattr(context, "world", None) or getattr(getattr(context, "scene", None), "world", None)
+    try:
+        node, _ = find_environment_texture(world)
+    except (WorldSetupError, AttributeError, TypeError):
+        return None
+    return int(node.image.size[0]) or None
 
 
-def scope_property(**extra):
-    return EnumProperty(name="Scope", items=SCOPE_ITEMS, default="BACKGROUND", **extra)
+_RESOLUTION_ITEMS: list = []  # Blender needs the dynamic items' strings kept alive
 
 
-def resolution_property(**extra):
-    return IntProperty(
-        name="Resolution",
-        description="Width of the blurred image: 0 keeps the HDRI's, else its width divided by a power of two",
-        default=0, min=0, **extra,
+def _resolution_items(self, context):
+    widths = resolution_widths(source_width(context) or 0)
+    labels = {"ORIGINAL": "Original", "HALF": "Half", "QUARTER": "Quarter"}
+    items = [(key, f"{labels[key]} ({width} px)" if width else labels[key],
+              f"The blurred image is {width} pixels wide" if width else "", index)
+             for index, (key, width) in enumerate(widths.items())]
+    if len(items) < 3:
+        items += [(key, labels[key], "Not for this HDRI", index) for index, key in enumerate(labels)
+                  if key not in widths]
+    _RESOLUTION_ITEMS[:] = items
+    return _RESOLUTION_ITEMS
+
+
+def angle_property(**extra):
+    return FloatProperty(
+        name="Blur", subtype="ANGLE",
+        description="Angle of the circle of confusion on the sky: how wide a disk each bright point becomes",
+        default=math.radians(DEFAULT_ANGLE_DEG), min=math.radians(0.0001), max=math.pi,
+        soft_min=math.radians(0.1), soft_max=math.radians(60.0), step=10, precision=2, **extra,
+    )
+
+
+def alpha_property(**extra):
+    return FloatProperty(
+        name="Blur Angle (degrees)",
+        description="For scripts: the angle of the circle of confusion in degrees (the panel sets Blur instead)",
+        default=DEFAULT_ANGLE_DEG, min=0.0001, max=180.0, soft_min=0.1, soft_max=60.0, precision=2, **extra,
     )
 
 
 def alpha_from_camera_property(**extra):
     return BoolProperty(
-        name="Angle from Camera",
-        description="Use the blur angle the scene camera's lens gives the background: "
-        "focal length, f-stop and focus distance (or focus object)",
+        name="From Camera",
+        description="Take the blur from the scene camera's lens: focal length, f-stop and focus distance "
+                    "(or focus object)",
         default=False, **extra,
+    )
+
+
+def profile_property(**extra):
+    return EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion (Bright Rim "
+                        "and Bright Center need the Auto or Exact method)", items=PROFILE_ITEMS,
+                        default="UNIFORM", **extra)
+
+
+def method_property(**extra):
+    return EnumProperty(name="Method", description="How the blur is computed (Auto is exact where it matters "
+                        "and fastest)", items=METHOD_ITEMS, default="AUTO", **extra)
+
+
+def accuracy_property(**extra):
+    return EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
+                        "is slower", items=ACCURACY_ITEMS, default="FINAL", **extra)
+
+
+def tolerance_property(**extra):
+    return FloatProperty(
+        name="Tolerance",
+        description="For scripts: the largest error Auto accepts, as a fraction (0.005 = 0.5 %); lower is slower",
+        default=ACCURACY_TOLERANCES["FINAL"], min=1e-4, max=0.2, soft_max=0.05, precision=4, step=0.1, **extra,
+    )
+
+
+def scope_property(**extra):
+    return EnumProperty(name="Scope", description="What sees the blurred sky", items=SCOPE_ITEMS,
+                        default="BACKGROUND", **extra)
+
+
+def resolution_choice_property(**extra):
+    return EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
+                        "quarter of it (a blurred sky shows no fine detail)", items=_resolution_items, **extra)
+
+
+def resolution_property(**extra):
+    return IntProperty(
+        name="Width",
+        description="For scripts: width of the blurred image in pixels; 0 keeps the HDRI's, else its width "
+                    "divided by a power of two",
+        default=0, min=0, **extra,
     )
 
 
 class CubefiltWorldSettings(bpy.types.PropertyGroup):
     """What the World panel's Blur button asks for."""
 
-    alpha: alpha_property()
+    blur_angle: angle_property()
     alpha_from_camera: alpha_from_camera_property()
     profile: profile_property()
     method: method_property()
-    tolerance: tolerance_property()
+    accuracy: accuracy_property()
     scope: scope_property()
-    resolution: resolution_property()
+    resolution: resolution_choice_property()
+
+    def alpha_deg(self) -> float:
+        """The blur angle in degrees."""
+        return math.degrees(self.blur_angle)
+
+    def tolerance(self) -> float:
+        return ACCURACY_TOLERANCES[self.accuracy]
+
+    def width(self, context) -> int:
+        """The output width the Resolution choice means (0: the HDRI's own)."""
+        if self.resolution == "ORIGINAL":
+            return 0
+        return resolution_widths(source_width(context) or 0).get(self.resolution, 0)
 
 
 def register() -> None:

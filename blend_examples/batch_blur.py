@@ -3,7 +3,7 @@
 With the blender binary (3.4 or later; the script's arguments follow ``--``)::
 
     blender -b scene.blend --python blend_examples/batch_blur.py -- --alpha 15 --output out.blend \\
-        [--method auto] [--tolerance 0.005] [--scope BACKGROUND|ALL] [--resolution 0]
+        [--method auto] [--tolerance 0.005] [--scope BACKGROUND|ALL] [--resolution 0] [--storage external|packed]
 
 With the bpy module::
 
@@ -17,10 +17,12 @@ installed extension or legacy add-on is enabled for the run. The script
 prints which one it used.
 
 The input .blend is never written: the file is first saved to a temporary
-.blend in the output's folder, so the add-on writes the blurred EXR to
-``cubefilt/`` beside the output; after the blur it is saved again and moved
-to ``--output`` in one step. The output keeps the original image (packed or
-file-backed, as it was) and refers to the EXR by a relative path.
+.blend in the output's folder; after the blur the result is written as an
+EXR into ``cubefilt/`` beside the output (``--storage external``, the
+default; ``--storage packed`` keeps it inside the .blend), and the file is
+saved again and moved to ``--output`` in one step. The output keeps the
+original image (packed or file-backed, as it was) and refers to the EXR by
+a relative path.
 
 Exit status: 0 on success (the operator's report and a summary line are
 printed), 2 for bad arguments, 1 when the blur fails (for example the
@@ -103,6 +105,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         help="BACKGROUND: only camera rays see the blur (default); ALL: the lighting too")
     parser.add_argument("--resolution", type=int, default=0,
                         help="output width: 0 keeps the HDRI's, else its width divided by a power of two")
+    parser.add_argument("--storage", type=str.lower, choices=("external", "packed"), default="external",
+                        help="external: the blurred EXR goes into cubefilt/ beside --output (default); "
+                             "packed: inside the .blend")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     args = parser.parse_args(argv)
     if (args.alpha is None) == (not args.alpha_from_camera):
@@ -194,6 +199,12 @@ def load_operator() -> str:
     return f"the add-on in {os.path.dirname(addon.__file__)}"
 
 
+def addon_storage():
+    """The `storage` module of the cubefilt add-on that registered the operator (this repo's or an installed one)."""
+    package = bpy.types.WORLD_OT_cubefilt_blur.__module__.rsplit(".", 1)[0]
+    return sys.modules[package + ".storage"]
+
+
 def _remove(path: str) -> None:
     for candidate in (path, path + "1"):  # and any backup Blender made
         if os.path.exists(candidate):
@@ -231,7 +242,10 @@ def blur(args, source: str, output: str) -> dict:
             message = one_line(exc)
             raise BatchError(message[len("Error: "):] if message.startswith("Error: ") else message) from None
         if "FINISHED" not in result:
-            raise BatchError(f"the cubefilt operator ended {sorted(result)[0] if result else 'without result'}")
+            reason = getattr(bpy.types.WORLD_OT_cubefilt_blur, "last_reason", None)  # an expected outcome
+            raise BatchError(reason or f"the cubefilt operator ended {sorted(result)[0] if result else 'without result'}")
+        if args.storage == "external":
+            addon_storage().externalise_results(final, gather=True)
         bpy.ops.wm.save_as_mainfile(filepath=final, check_existing=False)
         os.replace(final, output)
         done = True

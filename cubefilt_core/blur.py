@@ -429,6 +429,7 @@ def blur_equirect(
     face_size: int | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     where: object = None,
+    outside: str = "source",
     profile: ProfileLike = "uniform",
     progress: ProgressCallback | None = None,
     return_info: bool = False,
@@ -463,8 +464,14 @@ def blur_equirect(
         With "auto": the relative L1 error to meet (default 0.005).
     where : cone (axis, half_angle_deg) or list of cones, optional
         A region (`cubefilt_core.region`): only output pixels whose centre lies
-        in it are blurred, the others are the input's, bit for bit. On the
-        equirect grid only the rows the region reaches are computed.
+        in it are blurred, the others are the input's, bit for bit (see
+        `outside`). On the equirect grid only the rows the region reaches are
+        computed.
+    outside : {'source', 'coarse'}
+        With `where`: the pixels outside the region are the input's ('source',
+        default) or a cheap blur (`OUTSIDE_TOLERANCE`, at most a quarter of
+        the width: 'coarse'), for a preview that looks blurred everywhere (the
+        viewport around a camera's frame).
     profile : str or sequence of float
         Lens profile, see `blur_cube` (needs "exact" or "auto").
     progress, return_info
@@ -514,6 +521,7 @@ def blur_equirect(
         if "threads" in options:
             _check_threads(options["threads"])
     region = None if where is None else check_region(where)
+    _validate.check_choice("outside", outside, OUTSIDE_POLICIES)
     _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
     memory.check_blur_memory(img.shape, img.dtype, method, alpha, face_size=face_size,
                              threads=options.get("threads"), tolerance=tolerance)
@@ -533,9 +541,40 @@ def blur_equirect(
         out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
         if region is not None:
             out = _keep_outside(img, out, region)
+    if region is not None and outside == "coarse":
+        work = _blur_outside(img, out, alpha, region, options.get("threads"), prof)
+        notes.append(f"outside the region: blurred at {work} x {work // 2} (a cheap preview of the rest of the sky).")
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
     return (out, info) if return_info else out
+
+
+#: Values of ``outside=``.
+OUTSIDE_POLICIES: tuple[str, ...] = ("source", "coarse")
+
+#: The tolerance the planner sizes ``outside="coarse"`` for (a preview of the sky beyond the region).
+OUTSIDE_TOLERANCE = 0.05
+
+
+def _blur_outside(img: np.ndarray, out: np.ndarray, alpha: float, region: tuple, threads: int | None,
+                  profile: Profile) -> int:
+    """Fill `out` outside the region with exact at a low resolution, enlarged; returns its width.
+
+    The working width is the planner's for `OUTSIDE_TOLERANCE`, at most a
+    quarter of the image's (so at most 1/16 of its pixels and 1/4 of its rows
+    per cap: about 1/64 of the full blur).
+    """
+    height, width = img.shape[:2]
+    work = plan_equirect_blur(width, alpha, OUTSIDE_TOLERANCE, profile).work_size
+    while work > width // 4 and work % 4 == 0 and work >= 64:
+        work //= 2
+    small = img
+    while small.shape[1] > work:
+        small = downsample_equirect(small)
+    coarse = equirect_exact_filter(small, alpha, profile=profile, threads=threads)
+    enlarged = coarse if work == width else upsample_equirect(coarse, width, height, threads=threads)
+    np.copyto(out, enlarged, where=~equirect_region_mask(region, width, height)[:, :, None])
+    return work
 
 
 def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None:

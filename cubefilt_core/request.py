@@ -25,7 +25,15 @@ __all__ = [
     "format_alpha",
     "output_shape",
     "reduce_to_width",
+    "nothing_to_blur",
+    "format_degrees",
+    "blur_summary",
+    "ACCURACY_TOLERANCES",
+    "resolution_widths",
 ]
+
+#: The add-on's Accuracy choices: the relative L1 error ``auto`` must meet (SPEC's measure).
+ACCURACY_TOLERANCES: dict[str, float] = {"DRAFT": 0.02, "FINAL": 0.005, "FINE": 0.001}
 
 #: Blender's limit on data-block names, in bytes (MAX_ID_NAME - 2).
 BLENDER_NAME_BYTES = 63
@@ -148,3 +156,53 @@ def reduce_to_width(img: np.ndarray, width: int) -> np.ndarray:
     while img.shape[1] > width:
         img = downsample_equirect(img)
     return img
+
+
+def resolution_widths(source_width: int) -> dict[str, int]:
+    """The add-on's Resolution choices for a source this wide: "ORIGINAL", "HALF", "QUARTER" -> output width.
+
+    Only the halvings `output_shape` allows (an even height, at least 8
+    pixels wide) are offered.
+    """
+    widths = {"ORIGINAL": source_width}
+    width = source_width
+    for name in ("HALF", "QUARTER"):
+        if width % 4 or width // 2 < 8:
+            break
+        width //= 2
+        widths[name] = width
+    return widths
+
+
+def nothing_to_blur(alpha_deg: float, width: int, from_lens: bool = False) -> str | None:
+    """Why a blur by `alpha_deg` would change nothing visible on a `width`-pixel-wide HDRI, or None.
+
+    Nothing to blur when alpha is at most one pixel at the equator (360 / W
+    degrees, `planner.plan_equirect_blur`'s "copy"); worded for an artist.
+    """
+    from .planner import plan_equirect_blur
+
+    if plan_equirect_blur(width, alpha_deg).method != "copy":
+        return None
+    what = "the lens blurs the sky by" if from_lens else "a blur of"
+    return f"{what} {format_degrees(alpha_deg)}, less than one pixel of this {width}-px HDRI: nothing to blur"
+
+
+def format_degrees(alpha_deg: float) -> str:
+    """An angle for people: "15°", "4.1°", "0.12°" (two significant digits below 1)."""
+    value = float(alpha_deg)
+    text = f"{value:.2g}" if value < 1 else f"{value:.1f}".rstrip("0").rstrip(".")
+    return text + "°"
+
+
+def blur_summary(alpha_deg: float, seconds: float, computed_fraction: float = 1.0,
+                 measured_error: float | None = None, reused: bool = False) -> str:
+    """One line for the artist: "Blurred 15° in 2.6 s · 8 % of the sky, what the camera sees · error 0.3 %"."""
+    if reused:
+        return f"Reused the {format_degrees(alpha_deg)} blur (nothing changed)"
+    parts = [f"Blurred {format_degrees(alpha_deg)} in {seconds:.1f} s"]
+    if computed_fraction < 1.0:
+        parts.append(f"{max(1, round(100 * computed_fraction))} % of the sky, what the camera sees")
+    if measured_error is not None and measured_error > 0:
+        parts.append(f"error {100 * measured_error:.1f} %")
+    return " · ".join(parts)

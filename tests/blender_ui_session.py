@@ -1,14 +1,19 @@
 """Drive the add-on through Blender's real UI (run by tests/test_blender_ui.py, not by pytest).
 
-    xvfb-run blender --factory-startup --enable-event-simulate --python tests/blender_ui_session.py -- OUT.json
+    xvfb-run blender --factory-startup --enable-event-simulate SCENE.blend --python tests/blender_ui_session.py -- OUT_DIR
 
-Blender's window, event loop and timers: the Blur operator is invoked as
-from the panel button (INVOKE_DEFAULT: modal, worker thread, preview), then
-undone and redone with Blender's undo system, then invoked again and cancelled
-with a simulated Esc. Writes what it observed as JSON to OUT.json and quits.
+SCENE.blend is blend_examples/build_scenes.py's example (Suzanne, the forest
+HDRI, a 35 mm camera at f/2.8 focused on Suzanne: 0.12° of blur on the sky).
+The buttons are found on screen as an artist's mouse finds them: the mouse
+is moved over the World panel and Ctrl C is pressed; over an operator button
+Blender copies its Python command to the clipboard, which names the button.
+Then they are clicked with simulated mouse events. Screenshots go to OUT_DIR;
+what the session saw goes to OUT_DIR/ui.json. Steps are generators that
+yield the seconds to wait; a timer runs them.
 """
 
 import json
+import math
 import os
 import sys
 import time
@@ -20,8 +25,7 @@ sys.path.insert(0, REPO)
 import addon  # noqa: E402
 
 OUT = sys.argv[sys.argv.index("--") + 1]
-HDRI = os.path.join(REPO, "cubefilt_core", "data", "forest.exr")
-log = {"events": []}
+log = {"events": [], "error": None}
 t0 = time.monotonic()
 
 
@@ -29,139 +33,253 @@ def note(*what):
     log["events"].append([round(time.monotonic() - t0, 2), *what])
 
 
+def window():
+    return bpy.context.window_manager.windows[0]
+
+
+def area_of(kind: str):
+    return max((a for a in window().screen.areas if a.type == kind), key=lambda a: a.width * a.height)
+
+
+def override(area=None):
+    return bpy.context.temp_override(window=window(), area=area or area_of("PROPERTIES"))
+
+
+def world():
+    return bpy.context.scene.world
+
+
 def world_state():
-    world = bpy.context.scene.world
-    tree = world.node_tree
-    env = tree.nodes.get("Environment Texture")
+    tree = world().node_tree
     return {
         "nodes": sorted(n.name for n in tree.nodes),
         "links": sorted(f"{l.from_node.name}.{l.from_socket.identifier}>{l.to_node.name}.{l.to_socket.identifier}"
                         for l in tree.links),
-        "env_image": env.image.name if env and env.image else None,
-        "record": json.loads(world["cubefilt_record"]) if "cubefilt_record" in world else None,
+        "record": json.loads(world()["cubefilt_record"]) if "cubefilt_record" in world() else None,
         "images": sorted(i.name for i in bpy.data.images),
     }
 
 
-def override():
-    window = bpy.context.window_manager.windows[0]
-    area = max(window.screen.areas, key=lambda a: a.width * a.height)
-    return window, bpy.context.temp_override(window=window, area=area)
+def running() -> bool:
+    return addon.operators.blur_running()
 
 
-def setup():
-    addon.register()
-    scene = bpy.context.scene
-    world = bpy.data.worlds.new("World")
-    scene.world = world
-    world.use_nodes = True
-    tree = world.node_tree
-    env = tree.nodes.new("ShaderNodeTexEnvironment")
-    env.image = bpy.data.images.load(HDRI)
-    tree.links.new(env.outputs["Color"], tree.nodes["Background"].inputs["Color"])
-    scene.camera.data.dof.use_dof = False
-    world.cubefilt.alpha = 20.0  # the panel's settings: before Blender 5.0 an ID property named "cubefilt"
-    window, ctx = override()
-    with ctx:
-        bpy.ops.ed.undo_push(message="cubefilt test scene")
-    log["sharp"] = world_state()
-    with ctx:
-        # a cube method: its final image takes long enough for the preview to show first (auto and exact, on
-        # the equirect grid, often finish before the first timer tick, and then no preview is wired)
-        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=20.0, scope="BACKGROUND", method="ANGULAR")
-    note("invoke", sorted(result))
-    bpy.app.timers.register(watch_first, first_interval=0.02)
+def screenshot(name: str, kind: str = "PROPERTIES") -> None:
+    """A screenshot of the largest area of this kind (the panel, or the 3D view)."""
+    with override(area_of(kind)):
+        bpy.ops.screen.screenshot_area(filepath=os.path.join(OUT, name))
+    note("screenshot", name)
 
 
-def watch_first():
-    state = world_state()
-    record = state["record"]
-    if record and record["result"] == "cubefilt preview":
-        note("preview", record["result"])
-    if record and record["result"] != "cubefilt preview":
-        note("final", record["result"])
-        bpy.context.scene.world.cubefilt.scope = "ALL"  # touching the settings must not touch the record
-        log["blurred"] = world_state()
-        bpy.context.scene.world.cubefilt.scope = "BACKGROUND"
-        bpy.app.timers.register(undo_redo, first_interval=0.2)
-        return None
-    if time.monotonic() - t0 > 120:
-        return finish("timeout waiting for the first blur")
-    return 0.02
+def find_button(command: str):
+    """(x, y) of the operator button whose Python command starts with `command`, scanning the Properties editor."""
+    area = area_of("PROPERTIES")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    wm = bpy.context.window_manager
+    for x in (region.x + region.width // 4, region.x + region.width // 2):
+        for y in range(region.y + region.height - 8, region.y, -8):
+            wm.clipboard = ""
+            window().event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
+            yield 0.02
+            window().event_simulate(type="C", value="PRESS", ctrl=True, x=x, y=y)
+            window().event_simulate(type="C", value="RELEASE", ctrl=True, x=x, y=y)
+            yield 0.02
+            if wm.clipboard.startswith(command):
+                log.setdefault("buttons", {})[command] = [x, y]
+                return x, y
+    raise RuntimeError(f"no button {command!r} found in the World panel")
 
 
-def undo_redo():
-    window, ctx = override()
-    with ctx:
-        bpy.ops.ed.undo()
-    log["undone"] = world_state()
-    with ctx:
-        bpy.ops.ed.redo()
-    log["redone"] = world_state()
-    image = bpy.data.images[log["redone"]["record"]["result"]]
-    log["redone_pixels"] = [tuple(image.size), float(image.pixels[0])]
-    with ctx:
-        # a cube method again: slow enough to press Esc while its final image computes
-        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=4.0, scope="ALL", method="ANGULAR")
-    note("invoke", sorted(result))
-    bpy.app.timers.register(cancel_after_preview, first_interval=0.02)
-    return None
+def click(xy, arrive: bool = True):
+    """Move the mouse over (x, y), let the button under it light up, press and release.
+
+    With `arrive` the mouse first comes from elsewhere, as after an artist's
+    change of a setting (Blender keeps the button under a resting mouse as it
+    was drawn when the mouse arrived).
+    """
+    x, y = xy
+    if arrive:
+        window().event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y + 180)
+        yield 0.1
+    window().event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
+    yield 0.1
+    window().event_simulate(type="LEFTMOUSE", value="PRESS", x=x, y=y)
+    window().event_simulate(type="LEFTMOUSE", value="RELEASE", x=x, y=y)
+    yield 0.05
 
 
-def cancel_after_preview():
-    state = world_state()
-    if state["env_image"] == "cubefilt preview":
-        note("preview", state["env_image"])
-        window = bpy.context.window_manager.windows[0]
-        window.event_simulate(type="ESC", value="PRESS")
-        window.event_simulate(type="ESC", value="RELEASE")
-        bpy.app.timers.register(after_cancel, first_interval=0.5)
-        return None
-    if time.monotonic() - t0 > 200:
-        return finish("timeout waiting for the second preview")
-    return 0.02
+def until(condition, timeout: float, what: str):
+    start = time.monotonic()
+    while not condition():
+        if time.monotonic() - start > timeout:
+            raise RuntimeError(f"timeout waiting for {what}")
+        yield 0.02
 
 
-def after_cancel():
-    log["cancelled"] = world_state()
-    bpy.app.timers.register(much_later, first_interval=3.0)
-    return None
+def redraw():
+    """After settings changed from Python: an artist's change comes through the UI, which redraws the panel."""
+    for area in window().screen.areas:
+        area.tag_redraw()
 
 
-def much_later():
-    """A blur that was not really stopped would have wired its preview or final image by now."""
-    log["later"] = world_state()
-    window, ctx = override()
-    with ctx:
-        result = bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=20.0, scope="ALL", method="AUTO")
-    note("invoke default", sorted(result))
-    log["default_started"] = time.monotonic()
-    bpy.app.timers.register(watch_default, first_interval=0.01)
-    return None
-
-
-def watch_default():
-    """The default method on the whole sky: when the preview (if any) and the final image arrive."""
+def result_alpha():
     record = world_state()["record"]
-    elapsed = round(time.monotonic() - log["default_started"], 2)
-    if record and record["result"] == "cubefilt preview" and "default_preview_s" not in log:
-        log["default_preview_s"] = elapsed
-    if record and record["result"] not in ("cubefilt preview",) and record.get("alpha") == 20.0 \
-            and record.get("scope") == "ALL":
-        log["default_final_s"] = elapsed
-        log["default_record"] = record
-        return finish(None)
-    if time.monotonic() - t0 > 300:
-        return finish("timeout waiting for the default blur")
-    return 0.01
+    return None if record is None else record["alpha"]
 
 
-def finish(error):
+def steps():
+    window().event_simulate(type="ESC", value="PRESS")  # the splash screen
+    window().event_simulate(type="ESC", value="RELEASE")
+    addon.register()
+    settings = world().cubefilt
+    area_of("PROPERTIES").spaces.active.context = "WORLD"
+    view = area_of("VIEW_3D").spaces.active
+    view.region_3d.view_perspective = "CAMERA"
+    view.shading.use_scene_world = True  # Material Preview shows the world, once it is switched on below
+    view.shading.type = "SOLID"  # until then: compiling the world's shaders in software GL holds the UI for seconds
+    yield 1.0
+    log["sharp"] = world_state()
+    screenshot("panel_before.png")
+    blur = yield from find_button("bpy.ops.world.cubefilt_blur(")
+
+    # the example camera's own lens: too little to blur, said before the click; the button does nothing
+    settings.alpha_from_camera = True
+    redraw()
+    yield 0.5
+    with override():
+        log["poll_from_camera"] = bpy.ops.world.cubefilt_blur.poll()
+    screenshot("panel_nothing_to_blur.png")
+    yield from click(blur)
+    yield 1.0
+    log["after_click_from_camera"] = world_state()
+    settings.alpha_from_camera = False
+    redraw()
+
+    # a blur (a cube method: it runs long enough to be seen): the panel during and after it
+    settings.method = "ANGULAR"
+    redraw()
+    yield 0.5
+    yield from click(blur)
+    yield from until(running, 10, "the first blur to start")
+    note("started", settings.method)
+    yield 0.5
+    screenshot("panel_during.png")
+    yield from until(lambda: not running(), 120, "the first blur to end")
+    note("final", result_alpha())
+    log["blurred"] = world_state()
+    yield 0.5
+    screenshot("panel_after_first.png")
+    # the next click at once, the mouse still on the button: it must work (the same request: reused, instant)
+    calls = {"n": 0}
+    real = addon.operators.run_blocking
+
+    def counted(req):
+        calls["n"] += 1
+        return real(req)
+
+    addon.operators.run_blocking = counted
+    yield from click(blur, arrive=False)
+    yield 0.5
+    log["second_click_ran"] = calls["n"]
+    addon.operators.run_blocking = real
+    # an artist changes the angle and clicks again: a new blur
+    settings.blur_angle = math.radians(5.0)
+    redraw()
+    yield 0.3
+    yield from click(blur)
+    yield from until(lambda: running() or result_alpha() == 5.0, 10, "the blur after changing the angle")
+    yield from until(lambda: not running(), 120, "the second blur to end")
+    note("second", result_alpha())
+    settings.method = "AUTO"
+    redraw()
+    yield 0.5
+    screenshot("panel_after.png")
+    view.shading.type = "MATERIAL"
+    redraw()
+    yield 15.0  # the world's shaders compile (software GL)
+    screenshot("viewport_after.png", "VIEW_3D")
+    view.shading.type = "SOLID"
+    redraw()
+
+    # undo and redo of a blur
+    blurred = world_state()
+    with override():
+        bpy.ops.ed.undo()
+    log["undone_alpha"] = result_alpha()
+    with override():
+        bpy.ops.ed.redo()
+    log["redone"] = world_state() == blurred
+    settings = world().cubefilt  # undo replaced the data: the old reference is gone
+
+    # Esc while a blur computes: the world as before
+    settings.method = "ANGULAR"
+    redraw()
+    settings.blur_angle = math.radians(7.0)
+    redraw()
+    yield 0.5
+    before = world_state()
+    yield from click(blur)
+    yield from until(running, 10, "the blur to cancel to start")
+    yield 0.5
+    window().event_simulate(type="ESC", value="PRESS")
+    window().event_simulate(type="ESC", value="RELEASE")
+    yield 0.5
+    log["cancelled"] = world_state() == before and not running()
+    yield 3.0
+    log["later"] = world_state() == before
+    settings.method = "AUTO"
+    redraw()
+
+    # the default method on the whole sky: how soon the final image is there
+    settings.scope = "ALL"
+    redraw()
+    settings.blur_angle = math.radians(20.0)
+    redraw()
+    yield 0.5
+    start = time.monotonic()
+    yield from click(blur)
+    yield from until(lambda: result_alpha() == 20.0 and not running(), 60, "the whole-sky blur")
+    log["whole_sky_s"] = round(time.monotonic() - start, 2)
+    log["whole_sky"] = world_state()["record"]
+
+    # no camera (a world asset file): scope Background blurs the whole sky, with a note
+    settings.scope = "BACKGROUND"
+    redraw()
+    settings.blur_angle = math.radians(6.0)
+    redraw()
+    bpy.data.objects.remove(bpy.context.scene.camera)
+    redraw()
+    yield 0.5
+    blur = yield from find_button("bpy.ops.world.cubefilt_blur(")  # a note row above it moved it down
+    yield from click(blur)
+    yield from until(lambda: result_alpha() == 6.0 and not running(), 60, "the blur without a camera")
+    yield 0.5
+    log["no_camera"] = world_state()["record"]
+    screenshot("panel_no_camera.png")
+
+
+def finish(error) -> None:
     log["error"] = error
-    with open(OUT, "w") as f:
-        json.dump(log, f)
+    with open(os.path.join(OUT, "ui.json"), "w") as handle:
+        json.dump(log, handle)
     bpy.ops.wm.quit_blender()
-    return None
 
 
-bpy.app.timers.register(setup, first_interval=0.5)
+def run():
+    generator = steps()
+
+    def step():
+        try:
+            return next(generator)
+        except StopIteration:
+            finish(None)
+        except Exception as exc:  # reported in ui.json
+            import traceback
+
+            finish(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        return None
+
+    bpy.app.timers.register(step, first_interval=0.5)
+
+
+run()

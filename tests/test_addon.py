@@ -147,14 +147,18 @@ def test_background_scope_wiring_and_region(small_hdri):
     assert tree.nodes["Background"].inputs["Color"].links[0].from_node == mix
     record = record_of(world)
     assert 0.0 < record["computed_fraction"] < 0.5, "a 39.6 degree camera sees well under half the sky"
-    # inside the camera's view the result is the full blur; outside it, the source
+    # inside the camera's view the result is the full blur; outside it, a cheap coarse blur (the viewport
+    # around the camera's frame looks blurred, not sharp with a hard edge)
     blurred = result_pixels(blurred_node.image)
     full = cf.blur_equirect(source, ALPHA)
     region = cf.region.region_from_list(record["region"])
     inside = cf.region.equirect_region_mask(region, 256, 128)
     assert inside.any() and not inside.all()
     np.testing.assert_allclose(blurred[inside], full[inside], rtol=1e-5, atol=1e-6 * float(full.max()))
-    np.testing.assert_array_equal(blurred[~inside], source[~inside])
+    coarse = cf.blur_equirect(source, ALPHA, where=region, outside="coarse")
+    np.testing.assert_allclose(blurred[~inside], coarse[~inside], rtol=1e-5, atol=1e-6 * float(full.max()))
+    assert not np.allclose(blurred[~inside], source[~inside], rtol=1e-2)
+    assert any(note.startswith("outside the region: blurred at") for note in record["notes"])
     # the camera's forward direction (+Y) is inside
     assert cf.region.region_contains(region, np.array([0.0, 1.0, 0.0]))
     assert not panels.camera_outside_region(bpy.context.scene, record)
@@ -211,20 +215,48 @@ def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
         bpy.ops.world.cubefilt_blur(alpha=ALPHA + 1.0, scope="ALL")
 
 
-def test_saved_blend_gets_an_exr_beside_it(small_hdri, tmp_path):
+def test_nothing_is_written_before_saving_and_saving_packs_it(small_hdri, tmp_path):
     world, env = make_world(small_hdri)
     blend = str(tmp_path / "scene.blend")
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     source = result_pixels(env.image)
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert sorted(os.listdir(tmp_path)) == ["scene.blend"], "nothing written beside the .blend"
+    image = env.image
+    assert image.packed_file is not None and image.filepath == ""
+    np.testing.assert_allclose(result_pixels(image), cf.blur_equirect(source, ALPHA), rtol=1e-6, atol=1e-6)
+    bpy.ops.wm.save_mainfile()
+    assert sorted(os.listdir(tmp_path)) == ["scene.blend", "scene.blend1"] and image.packed_file is not None
+    name = image.name
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    reopened = bpy.data.images[name]
+    assert reopened.packed_file is not None
+    np.testing.assert_allclose(result_pixels(reopened), cf.blur_equirect(source, ALPHA), rtol=1e-6, atol=1e-6)
+
+
+def test_external_storage_writes_on_save_and_leaves_no_orphans(small_hdri, tmp_path, monkeypatch):
+    from addon import storage
+
+    monkeypatch.setattr(storage, "storage_mode", lambda: "EXTERNAL")
+    world, env = make_world(small_hdri)
+    blend = str(tmp_path / "scene.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    source = result_pixels(env.image)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert not (tmp_path / "cubefilt").exists(), "nothing on disk before the save"
+    bpy.ops.wm.save_mainfile()
     image = env.image
     path = bpy.path.abspath(image.filepath)
     assert image.filepath.startswith("//") and os.path.dirname(path) == str(tmp_path / "cubefilt")
-    assert os.path.isfile(path) and image.packed_file is None
+    assert image.packed_file is None and os.listdir(tmp_path / "cubefilt") == [os.path.basename(path)]
     on_disk, meta = read_image(path)
     assert meta.file_format == "openexr" and meta.pixel_type == "float"
     np.testing.assert_allclose(on_disk, cf.blur_equirect(source, ALPHA), rtol=1e-6, atol=1e-6)
-    assert [f for f in os.listdir(tmp_path / "cubefilt")] == [os.path.basename(path)], "no temporary files left"
+    # a re-blur: after the next save only the new result's file is left
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA + 5, scope="ALL") == {"FINISHED"}
+    bpy.ops.wm.save_mainfile()
+    files = os.listdir(tmp_path / "cubefilt")
+    assert files == [os.path.basename(bpy.path.abspath(env.image.filepath))] and files[0] != os.path.basename(path)
 
 
 def test_srgb_png_is_linearised(tmp_path, small_hdri):
@@ -287,7 +319,10 @@ def test_alpha_within_a_texel_changes_nothing(small_hdri):
     world, env = make_world(small_hdri)
     before = tree_snapshot(world.node_tree)
     images = len(bpy.data.images)
-    assert "nothing to blur" in run_op(alpha=0.05)
+    # an expected outcome, said in the status bar (INFO), not an error popup
+    assert bpy.ops.world.cubefilt_blur(alpha=0.05) == {"CANCELLED"}
+    assert operators.WORLD_OT_cubefilt_blur.last_reason == (
+        "A blur of 0.05°, less than one pixel of this 256-px HDRI: nothing to blur.")
     assert tree_snapshot(world.node_tree) == before and len(bpy.data.images) == images and "cubefilt" not in world
 
 
@@ -469,17 +504,22 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
     def draw():
         log = []
         panel = SimpleNamespace(layout=_Layout(log))
-        panels.WORLD_PT_cubefilt.draw(panel, SimpleNamespace(world=world, scene=scene))
+        panels.WORLD_PT_cubefilt.draw(panel, SimpleNamespace(world=world, scene=scene, region=SimpleNamespace(width=2000),
+                                                             preferences=bpy.context.preferences))
         return log
 
     before = draw()
-    assert "op world.cubefilt_blur" in before and "prop alpha_from_camera" in before
+    assert "op world.cubefilt_blur" in before and "prop alpha_from_camera" in before and "prop blur_angle" in before
     world.cubefilt.alpha_from_camera = True
     scene.camera.data.dof.use_dof = True
     scene.camera.data.dof.aperture_fstop, scene.camera.data.dof.focus_distance = 1.4, 0.2  # alpha 10.2 degrees
     bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND")
     after = " | ".join(draw())
-    assert "Measured error" in after and "Computed" in after and "renderer blurs this blurred sky again" in after
+    assert "50 mm f/1.4 at 20 cm: 10.2°" in after, after  # the scene's length unit
+    assert "Blurred 10.2°" in after and "of the sky, what the camera sees" in after
+    assert "renderer blurs this blurred sky again" in after
+    for jargon in ("cap", "texel", "face", "N ="):
+        assert jargon not in after
     assert "now gives" not in after and "did not compute" not in after
     scene.camera.data.dof.aperture_fstop *= 2
     scene.camera.rotation_euler = (math.radians(90), 0.0, math.radians(120))
@@ -609,7 +649,9 @@ def test_interactive_failure_to_store_leaves_the_world_as_it_was(monkeypatch):
 
     monkeypatch.setattr(operators, "store", full_disk)
     blur = _interactive(30.0, "ALL")
-    assert not bpy.ops.world.cubefilt_blur.poll(), "one interactive blur at a time"
+    # one interactive blur at a time: a second call says so and changes nothing
+    assert bpy.ops.world.cubefilt_blur(alpha=10.0, scope="ALL") == {"CANCELLED"}
+    assert world["cubefilt_record"] == before_record
     deadline = time.monotonic() + 120
     state = "running"
     while state == "running" and time.monotonic() < deadline:

@@ -172,7 +172,7 @@ def test_batch_blur_writes_output(scenes, runner, built_by, tmp_path):
     proc = run(runner, BATCH, ["--alpha", ALPHA, "--output", str(output)], tmp_path, blend=scene)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"batch_blur: wrote {output}" in proc.stdout
-    assert "cubefilt: blurred 'forest.exr' by 20 degrees" in proc.stdout  # the operator's report
+    assert "cubefilt: Blurred 20° in" in proc.stdout  # the operator's report
     assert digest(scene) == before and sorted(os.listdir(scene.parent)) == listing  # the input is untouched
     assert sorted(os.listdir(out_dir)) == ["blurred.blend", "cubefilt"]  # no temporary .blend left behind
     assert len(os.listdir(out_dir / "cubefilt")) == 1
@@ -189,8 +189,10 @@ FAILURES = {
     "output_is_input": (["--alpha", ALPHA, "--output", "{scene}"], True, 2, "--output is the input .blend"),
     "alpha_twice": (["--alpha", ALPHA, "--alpha-from-camera", "--output", "{out}"], True, 2, "exactly one of"),
     "no_alpha": (["--output", "{out}"], True, 2, "exactly one of"),
-    # the scene's 35 mm camera at f/2.8 focused on Suzanne, 6 m away, blurs the sky by 0.06 degrees: under a texel
-    "camera_alpha_below_a_texel": (["--alpha-from-camera", "--output", "{out}"], True, 1, "nothing to blur"),
+    # the scene's 35 mm camera at f/2.8 focused on Suzanne, 6.09 m away, blurs the sky by 0.12 degrees
+    "camera_alpha_below_a_pixel": (["--alpha-from-camera", "--output", "{out}"], True, 1,
+                                   "The lens blurs the sky by 0.12°, less than one pixel of this 1024-px HDRI: "
+                                   "nothing to blur."),
     "operator_cancelled": (["--alpha", ALPHA, "--resolution", "300", "--output", "{out}"], True, 1,
                            "resolution must be 0"),
 }
@@ -248,3 +250,29 @@ def test_batch_blur_alpha_from_camera(scenes, tmp_path):
     assert f"batch_blur: wrote {output}" in proc.stdout
     record = inspect("bpy", output, tmp_path)["record"]
     assert record["alpha"] == pytest.approx(expected, abs=1e-4)
+
+
+NO_CAMERA = r'''
+import sys
+import bpy
+argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+source, target = argv
+bpy.ops.wm.open_mainfile(filepath=source)
+bpy.data.objects.remove(bpy.context.scene.camera)  # a world asset file, an HDRI library: no camera
+bpy.ops.wm.save_as_mainfile(filepath=target)
+'''
+
+
+@pytest.mark.parametrize("runner", RUNNERS)
+def test_batch_blur_without_a_camera_blurs_the_whole_sky(scenes, runner, tmp_path):
+    script = tmp_path / "no_camera.py"
+    script.write_text(NO_CAMERA)
+    scene = tmp_path / "no_camera.blend"
+    proc = run(runner, script, [str(scenes[runner]), str(scene)], tmp_path)  # Blender 3.4 cannot read 5.0's files
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    output = tmp_path / "out" / "blurred.blend"
+    proc = run(runner, BATCH, ["--alpha", ALPHA, "--output", str(output)], tmp_path, blend=scene)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    record = inspect(runner, output, tmp_path)["record"]
+    assert record["scope"] == "BACKGROUND" and record["computed_fraction"] == 1.0 and record["region"] is None
+    assert "the scene has no camera: the whole sky is blurred (what any camera would see)." in record["notes"]

@@ -1,11 +1,15 @@
-"""The add-on in Blender's real UI (Debian's Blender 3.4.1 in a virtual X display).
+"""The add-on in Blender's real UI (Debian's Blender 3.4.1 in a virtual X display), through its buttons.
 
-Runs `tests/blender_ui_session.py` under `xvfb-run blender --enable-event-simulate`
-and checks what it saw: the modal operator shows a preview and then the final
-image, Blender's undo and redo take the whole blur back and forth, and Esc
-cancels a running blur leaving the world as it was. Marked ``ui`` (and
-``blender``): skipped without Xvfb or the binary, a failure under `.ci/run`,
-which installs both (tests/conftest.py).
+Runs `tests/blender_ui_session.py` on the example scene under
+`xvfb-run blender --enable-event-simulate` and checks what it saw: "nothing
+to blur" before the click when the camera's lens gives 0.12°, a blur with its
+panel during and after, a second click with no other event in between (the
+button is enabled again when a blur ends), undo and redo, Esc while a blur
+computes, the whole sky with the default method, and a scene without a
+camera. Screenshots of the panel are taken on the way; with
+``CUBEFILT_UPDATE_SCREENSHOTS=1`` they are copied into docs/. Marked ``ui``
+(and ``blender``): skipped without Xvfb or the binary, a failure under
+`.ci/run`, which installs both (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -14,48 +18,62 @@ import json
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 from conftest import blender_path
 
-SESSION = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender_ui_session.py")
+REPO = Path(__file__).resolve().parents[1]
+SESSION = Path(__file__).with_name("blender_ui_session.py")
+SCREENSHOTS = ("panel_before.png", "panel_nothing_to_blur.png", "panel_during.png", "panel_after_first.png",
+               "panel_after.png", "viewport_after.png", "panel_no_camera.png")
 
 pytestmark = [pytest.mark.blender, pytest.mark.ui, pytest.mark.slow]
 
 
-def test_modal_blur_preview_undo_redo_and_escape(tmp_path):
-    xvfb = shutil.which("xvfb-run")
+def test_the_world_panel_through_its_buttons(tmp_path):
     blender = blender_path()
-    out = tmp_path / "ui.json"
+    env = dict(os.environ, HOME=str(tmp_path))
+    build = subprocess.run([blender, "-b", "--factory-startup", "--python",
+                            str(REPO / "blend_examples" / "build_scenes.py"), "--", "--out", str(tmp_path)],
+                           capture_output=True, text=True, timeout=300, env=env)
+    scene = tmp_path / "suzanne_forest.blend"
+    assert build.returncode == 0 and scene.is_file(), build.stdout[-3000:] + build.stderr[-3000:]
     proc = subprocess.run(
-        [xvfb, "-a", "-s", "-screen 0 1280x800x24", blender, "--factory-startup", "--enable-event-simulate",
-         "--python", SESSION, "--", str(out)],
-        capture_output=True, text=True, timeout=400, env=dict(os.environ, HOME=str(tmp_path)),
+        [shutil.which("xvfb-run"), "-a", "-s", "-screen 0 1920x1080x24", blender, "--factory-startup",
+         "--window-geometry", "0", "0", "1920", "1080", "--enable-event-simulate", str(scene),
+         "--python", str(SESSION), "--", str(tmp_path)],
+        capture_output=True, text=True, timeout=600, env=env,
     )
+    out = tmp_path / "ui.json"
     assert out.exists(), f"the UI session wrote nothing; rc {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     log = json.loads(out.read_text())
-    assert log["error"] is None, log
-    events = [e[1] for e in log["events"]]
-    # first blur: modal, a preview wired in before the final image
-    assert events[0] == "invoke" and log["events"][0][2] == ["RUNNING_MODAL"]
-    assert "preview" in events[: events.index("final")]
-    sharp, blurred = log["sharp"], log["blurred"]
+    assert log["error"] is None, log["error"]
+    sharp = log["sharp"]
+    # the camera's own lens gives 0.12 degrees: the button is disabled and a click changes nothing
+    assert log["poll_from_camera"] is False
+    assert log["after_click_from_camera"] == sharp
+    # a blur; a click at once after it (the mouse still on the button) works; a new angle, a new blur
+    events = {e[1]: e[2:] for e in log["events"]}
+    assert events["final"] == [4.0] and log["second_click_ran"] == 1 and events["second"] == [5.0]
+    blurred = log["blurred"]
     assert blurred["record"]["scope"] == "BACKGROUND" and "cubefilt camera mix" in blurred["nodes"]
     assert "cubefilt preview" not in blurred["images"]
-    # undo: exactly the sharp world; redo: the blur again, with its pixels
-    assert log["undone"] == sharp
-    assert log["redone"]["nodes"] == blurred["nodes"] and log["redone"]["links"] == blurred["links"]
-    assert log["redone"]["record"] == blurred["record"]
-    assert log["redone_pixels"][0] == [1024, 512] and log["redone_pixels"][1] > 0
-    # second blur cancelled with Esc after its preview: the world as before it
-    assert events.count("invoke") == 2 and events[events.index("invoke", 1) + 1] == "preview"
-    cancelled = log["cancelled"]
-    assert cancelled["nodes"] == blurred["nodes"] and cancelled["links"] == blurred["links"]
-    assert cancelled["record"] == blurred["record"] and cancelled["env_image"] == blurred["env_image"]
-    assert "cubefilt preview" not in cancelled["images"]
-    assert log["later"] == cancelled, "the cancelled blur went on"
-    # the default method, whole sky, on the equirect grid: the final image (figures for the closing note)
-    default = log["default_record"]
-    assert default["method"] == "exact" and default["grid"] == "equirect" and default["computed_fraction"] == 1.0
-    print(f"\nUI: whole sky, alpha 20, auto: preview after {log.get('default_preview_s', 'none (final first)')} s, "
-          f"final after {log['default_final_s']} s (blur {default['seconds']} s)")
+    # undo: the first blur again; redo: the second
+    assert log["undone_alpha"] == 4.0 and log["redone"]
+    # Esc while computing: the world as it was, and it stays so
+    assert log["cancelled"] and log["later"]
+    # the default method on the whole sky, on the equirect grid
+    whole = log["whole_sky"]
+    assert whole["method"] == "exact" and whole["grid"] == "equirect" and whole["computed_fraction"] == 1.0
+    # no camera: the whole sky, with a note
+    no_camera = log["no_camera"]
+    assert no_camera["scope"] == "BACKGROUND" and no_camera["computed_fraction"] == 1.0
+    assert any("the scene has no camera" in n for n in no_camera["notes"])
+    for name in SCREENSHOTS:
+        assert (tmp_path / name).is_file(), name
+    print(f"\nUI: whole sky, alpha 20, auto: final image {log['whole_sky_s']} s after the click "
+          f"(blur {whole['seconds']} s); buttons found at {log['buttons']}")
+    if os.environ.get("CUBEFILT_UPDATE_SCREENSHOTS", "") not in ("", "0"):
+        for name in SCREENSHOTS:
+            shutil.copy2(tmp_path / name, REPO / "docs" / name)

@@ -22,6 +22,7 @@ from cubefilt_core.filters._equirect import (
     row_kernel,
     unchanged_rows,
 )
+from cubefilt_core.metrics import relative_l1
 from cubefilt_core.profiles import check_profile
 
 
@@ -251,3 +252,20 @@ def test_blur_equirect_auto_where_keeps_the_outside_and_matches_the_full_run():
     np.testing.assert_array_equal(part[~inside], img[~inside])
     np.testing.assert_allclose(part[inside], full[inside], rtol=1e-6)
     assert 0.0 < info_part.computed_fraction < 0.1
+
+
+def test_outside_coarse_blurs_the_rest_of_the_sky_cheaply():
+    img = random_sky(64, channels=3).astype(np.float32)
+    region = ((1.0, 0.0, 0.0), 40.0)
+    inside = cf.region.equirect_region_mask(region, 128, 64)
+    source, info_source = cf.blur_equirect(img, 30.0, "exact", where=region, return_info=True)
+    coarse, info = cf.blur_equirect(img, 30.0, "exact", where=region, outside="coarse", return_info=True)
+    np.testing.assert_array_equal(coarse[inside], source[inside])  # the region: the full result
+    np.testing.assert_array_equal(source[~inside], img[~inside])
+    full = equirect_exact_filter(img, 30.0)
+    omega = np.broadcast_to(cf.equirect_solid_angles(128, 64)[:, None], (64, 128))[~inside]
+    # outside: a blur (not the sharp source), close to the exact one
+    assert relative_l1(coarse[~inside], full[~inside], omega) < 0.1 < relative_l1(img[~inside], full[~inside], omega)
+    assert any("outside the region: blurred at 32 x 16" in note for note in info.notes)
+    with pytest.raises(ValueError, match="outside must be one of 'source', 'coarse'; got 'blur'"):
+        cf.blur_equirect(img, 30.0, where=region, outside="blur")

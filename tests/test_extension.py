@@ -100,6 +100,10 @@ bpy.ops.wm.save_as_mainfile(filepath=blend_path)
 blurred = bpy.ops.world.cubefilt_blur(alpha=20.0, scope="ALL")
 record = json.loads(world["cubefilt_record"])
 image = bpy.data.images[record["result"]]
+packed_before_save = image.packed_file is not None
+# the preference "Files beside the .blend": saving writes the result to //cubefilt/
+bpy.context.preferences.addons["bl_ext.user_default.cubefilt"].preferences.storage = "EXTERNAL"
+bpy.ops.wm.save_mainfile()
 def rgb(im):
     buf = np.empty(im.size[0] * im.size[1] * im.channels, dtype=np.float32)
     im.pixels.foreach_get(buf)
@@ -115,6 +119,7 @@ print("RESULT " + json.dumps({
                           if n.startswith("cubefilt_core") and getattr(m, "__file__", None)}),
     "addon_imported": "addon" in sys.modules,
     "record": record,
+    "packed_before_save": packed_before_save,
     "image_path": bpy.path.abspath(image.filepath),
     "image_size": list(image.size),
     "roughness": [roughness(rgb(bpy.data.images[record["original"]])), roughness(rgb(image))],
@@ -159,7 +164,7 @@ def test_extension_installs_and_blurs(installed):
     assert record["scope"] == "ALL" and record["original"] == "sky.exr" and record["alpha"] == 20.0
     assert record["width"] == 256 and record["method"] == "exact"
     exr = Path(out["image_path"])
-    assert exr.is_file() and exr.parent == tmp_path / "cubefilt"
+    assert out["packed_before_save"] and exr.is_file() and exr.parent == tmp_path / "cubefilt"
     # it blurred: the blurred image is much smoother than the source (neighbour differences shrink)
     assert out["image_size"] == [256, 128]
     source, result = out["roughness"]
