@@ -468,10 +468,12 @@ def measure_goals(img: np.ndarray, log=print) -> list[dict]:
     rows.append(dict(name="1024x512, α=24: exact, 2 threads", seconds=t24, ratio=7.9 / t24))
     log(f"goal 2: alpha 24, two threads: {t24:.2f} s = 1/{7.9 / t24:.0f} of cmft's 7.9 s (goal <= 1/8)")
     big = np.repeat(np.repeat(img, 8, axis=0), 8, axis=1)
-    tracemalloc.start()
     start = time.perf_counter()
     _, info = blur_equirect(big, 15.0, "auto", return_info=True)
     t8k = time.perf_counter() - start
+    # the peak in a second run: tracing every allocation made this one about 4x slower
+    tracemalloc.start()
+    blur_equirect(big, 15.0, "auto")
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     rows.append(dict(name="8192x4096, α=15: auto end to end", seconds=t8k, error=info.measured_error,

@@ -354,6 +354,7 @@ def _dense_groups(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, keep: np.nda
     groups: list[np.ndarray] = []
     current: list[int] = []
     g_lo = g_hi = 0
+    lo, hi = lo.tolist(), hi.tolist()  # Python ints: this loop runs once per input row of every kernel
     for run in np.flatnonzero(keep).tolist():
         new_lo, new_hi = (min(g_lo, lo[run]), max(g_hi, hi[run])) if current else (lo[run], hi[run])
         if current and (len(current) + 1) * (new_hi - new_lo) > len(current) * (g_hi - g_lo) + (hi[run] - lo[run]) + 8:
@@ -445,7 +446,8 @@ def equirect_exact_filter(
         A validated lens profile (`cubefilt_core.profiles.check_profile`),
         applied as one kernel (`profile_kernel`). Default: the uniform disk.
     threads : int, optional
-        Worker threads (None: ``os.cpu_count()``); the result does not depend on it.
+        Worker threads; the result does not depend on it. None: one below
+        `_THREADS_FROM_WIDTH` columns, ``os.cpu_count()`` from there.
     where : (H, W) ndarray of bool, optional
         Output pixels to compute; the others keep the input's value, bit for bit.
     progress : callable, optional
@@ -461,7 +463,7 @@ def equirect_exact_filter(
     """
     height, width = img.shape[:2]
     theta = math.radians(alpha_deg) / 2.0
-    threads = _check_threads(threads)
+    threads = _check_threads(threads, width)
     out = np.array(img, copy=True, order="C")
     report(progress, 0.0)
     wanted = np.ones(height, dtype=bool) if where is None else where.any(axis=1)
@@ -517,9 +519,16 @@ def _run(work: Callable, store: Callable, chunks: list, threads: int, progress: 
             raise
 
 
-def _check_threads(threads: object) -> int:
+#: Narrower images run on one thread by default: the kernels are assembled in
+#: Python, under the GIL, and below this width a second thread costs more than
+#: it saves (1024 x 512, 2 cores: 0.26 s on one thread, 0.29 s on two at
+#: alpha 15; 2048 x 1024: 1.6 s and 1.3 s; 8192 x 4096 at alpha 1: 9.6 s and 6.9 s).
+_THREADS_FROM_WIDTH = 2048
+
+
+def _check_threads(threads: object, width: int) -> int:
     if threads is None:
-        return os.cpu_count() or 1
+        return 1 if width < _THREADS_FROM_WIDTH else (os.cpu_count() or 1)
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
     return int(threads)
