@@ -1,10 +1,13 @@
 """cubefilt for Blender: blur the world's HDRI with a lens's circle of confusion.
 
 Thin glue over `cubefilt_core` (no decisions here that could be made without
-bpy): `world_nodes` finds and rewires the world's Environment Texture,
-`image_pixels` moves pixels between Blender images and NumPy, `camera_view`
-reads what the scene camera sees, `storage` keeps the results (packed, or
-files written on save), `operators` and `panels` are the UI.
+bpy): `blurring` gathers a request from the scene and blurs it,
+`interactive` runs it in a worker for the UI, `world_record` keeps the
+world's record of its blur, `world_nodes` finds and rewires the world's
+Environment Texture, `image_pixels` moves pixels between Blender images and
+NumPy, `camera_view` reads what the scene camera sees, `storage` keeps the
+results (packed, or files written on save); `properties`, `operators` and
+`panels` are the UI.
 
 Installs as a Blender extension (4.2+, `blender_manifest.toml`; the core
 comes as a wheel) or as a legacy add-on (3.4-4.1, `bl_info`; the core is

@@ -68,7 +68,7 @@ def _key_frames(scene, camera) -> set[int]:
     return {f for f in frames if scene.frame_start <= f <= scene.frame_end}
 
 
-def _corners(scene, camera) -> np.ndarray | None:
+def frame_corners(scene, camera) -> np.ndarray | None:
     """(4, 3) world directions through the frame corners; None for a panoramic camera (all directions)."""
     data = camera.data
     if data.type == "PANO":
@@ -100,7 +100,7 @@ def camera_corner_directions(scene, all_frames: bool = True) -> list[np.ndarray]
     """
     camera = scene.camera
     if not all_frames or not _is_animated(scene, camera):
-        corners = _corners(scene, camera)
+        corners = frame_corners(scene, camera)
         return None if corners is None else [corners]
     start, end = scene.frame_start, scene.frame_end
     count = min(MAX_SAMPLED_FRAMES, end - start + 1)
@@ -111,7 +111,7 @@ def camera_corner_directions(scene, all_frames: bool = True) -> list[np.ndarray]
     try:
         for frame in frames:
             scene.frame_set(frame)
-            corners = _corners(scene, scene.camera)  # a marker may have switched the camera
+            corners = frame_corners(scene, scene.camera)  # a marker may have switched the camera
             if corners is None:
                 return None
             result.append(corners)

@@ -21,12 +21,8 @@ from .world_nodes import WorldSetupError
 LINEAR_COLORSPACES = ("Linear Rec.709", "Linear")
 
 
-def read_equirect(image) -> np.ndarray:
-    """The image's RGB as a (H, W, 3) float32 scene-linear equirect, row 0 at the top.
-
-    Raises WorldSetupError for an image with no pixels (a missing file) or
-    one that is not 2:1.
-    """
+def check_pixels(image) -> tuple[int, int]:
+    """The image's (width, height), once its pixels are loaded; WorldSetupError when it has none (a missing file)."""
     width, height = image.size[:]
     if width == 0 or height == 0 or not image.has_data and not _load(image):
         where = f" (file {bpy.path.abspath(image.filepath)!r})" if image.filepath else ""
@@ -34,7 +30,16 @@ def read_equirect(image) -> np.ndarray:
             f"image {image.name!r} has no pixels{where}: the file is missing or unreadable. "
             "Fix the path in the Image Editor (or File > External Data > Find Missing Files)."
         )
-    width, height = image.size[:]
+    return tuple(image.size[:])
+
+
+def read_equirect(image) -> np.ndarray:
+    """The image's RGB as a (H, W, 3) float32 scene-linear equirect, row 0 at the top.
+
+    Raises WorldSetupError for an image with no pixels (a missing file) or
+    one that is not 2:1.
+    """
+    width, height = check_pixels(image)
     if width != 2 * height:
         raise WorldSetupError(
             f"image {image.name!r} is {width}x{height}; an equirectangular HDRI is twice as wide as high."
@@ -64,7 +69,8 @@ def _load(image) -> bool:
 
 
 def linear_colorspace() -> str:
-    """The colour space `Image.pixels` of float images are in: the file's working space (Blender 5.0+), else linear Rec.709.
+    """The colour space `Image.pixels` of float images are in: the file's working space (Blender 5.0+), else
+    linear Rec.709.
 
     Tagging the result with it means Blender converts nothing a second time.
     """

@@ -7,24 +7,27 @@ import numpy as np
 
 from cubefilt_core import region as cf_region
 from cubefilt_core import request as cf_request
+from cubefilt_core.record import BlurRecord, RecordError
 
 from . import camera_view, operators, world_nodes
+from .blurring import nothing_to_blur
+from .world_record import load_record, record_tree
 
 
-def camera_outside_region(scene, record: dict) -> bool:
+def camera_outside_region(scene: bpy.types.Scene, record: BlurRecord) -> bool:
     """True when the camera, at the current frame, sees sky outside the region the last blur computed."""
-    if record.get("scope") != "BACKGROUND" or not record.get("region") or scene.camera is None:
+    if record.scope != "BACKGROUND" or not record.region or scene.camera is None:
         return False
     corners = camera_view.camera_corner_directions(scene, all_frames=False)
     if corners is None:
         return True
     world = scene.world
-    tree = operators._record_tree(world, record)
-    node = tree.nodes.get(record["node"]) if tree is not None else None
+    tree = record_tree(world, record)
+    node = tree.nodes.get(record.node) if tree is not None else None
     rotation = world_nodes.texture_rotation(node) if node is not None else None
     if rotation is None:
         return True
-    region = cf_region.region_from_list(record["region"])
+    region = cf_region.region_from_list(record.region)
     for frame_corners in corners:
         axis, half = cf_region.frustum_cone(frame_corners)
         axis = np.array(rotation) @ axis
@@ -72,11 +75,19 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         column = layout.column()
         scene = context.scene
         camera_alpha, why = camera_view.camera_alpha_deg(scene)
+        animated = settings.lens == "ANIMATED"
+        column.prop(settings, "lens", expand=True)
         row = column.row()
-        row.active = not settings.alpha_from_camera
+        row.active = not settings.alpha_from_camera and not animated
         row.prop(settings, "blur_angle")
-        column.prop(settings, "alpha_from_camera")
-        if settings.alpha_from_camera:
+        if animated:
+            _label(column, context, f"Frames {scene.frame_start}-{scene.frame_end}: each frame's own lens, baked "
+                   "as an image sequence", icon="RENDER_ANIMATION")
+            if not bpy.data.filepath:
+                _label(column, context, "Save the .blend first: the frames are files beside it", icon="ERROR")
+        else:
+            column.prop(settings, "alpha_from_camera")
+        if settings.alpha_from_camera and not animated:
             if camera_alpha is None:
                 _label(column, context, f"No angle: {why}", icon="ERROR")
             else:
@@ -93,41 +104,47 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         if settings.scope == "BACKGROUND" and scene.camera is None:
             _label(column, context, "No camera: the whole sky is blurred", icon="INFO")
         column.prop(settings, "resolution")
-        reason = operators.nothing_to_blur(context)
+        reason = nothing_to_blur(context)
         if reason:
             _label(layout, context, reason[0].upper() + reason[1:], icon="INFO")
         row = layout.row(align=True)
         op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, text="Blur", icon="SHADING_RENDERED")
-        op.angle, op.alpha_from_camera = settings.blur_angle, settings.alpha_from_camera
-        op.method, op.tolerance, op.profile = settings.method, settings.tolerance(), settings.profile
-        op.scope, op.resolution = settings.scope, settings.width(context)
+        for name, value in settings.operator_values(context).items():
+            setattr(op, name, value)
         row.operator(operators.WORLD_OT_cubefilt_revert.bl_idname, text="Revert", icon="LOOP_BACK")
-        record = operators.load_record(world)
+        try:
+            record = load_record(world)
+        except RecordError as exc:
+            _label(layout, context, f"The last blur's record cannot be read: {exc}", icon="ERROR")
+            return
         if record is None:
             return
         box = layout.box()
-        bokeh = record.get("profile", "uniform").replace("_", " ")
-        what = "the background" if record["scope"] == "BACKGROUND" else "the world"
-        _label(box, context, f"{record['original']}: {what} blurred {cf_request.format_degrees(record['alpha'])}"
+        bokeh = record.profile.replace("_", " ")
+        what = "the background" if record.scope == "BACKGROUND" else "the world"
+        _label(box, context, f"{record.original}: {what} blurred {cf_request.format_degrees(record.alpha)}"
                + ("" if bokeh == "uniform" else f", {bokeh} bokeh"))
-        if "seconds" in record:
-            _label(box, context, cf_request.blur_summary(record["alpha"], record["seconds"],
-                                                         record.get("computed_fraction", 1.0),
-                                                         record.get("measured_error")))
-        for note in record.get("notes", []):
+        if record.seconds is not None:
+            _label(box, context, record.summary())
+        for note in record.notes:
             if note.startswith("outside the region"):  # the rest of the sky is blurred cheaply: said here plainly
                 note = "the rest of the sky: a quick low-resolution blur, for the viewport"
             _label(box, context, note[0].upper() + note[1:], icon="INFO")
-        if camera_outside_region(scene, record):
+        if record.sequence is not None:
+            first, last, images = record.sequence
+            _label(box, context, f"Animated: frames {first}-{last}, {images} distinct blurs", icon="RENDER_ANIMATION")
+        elif camera_outside_region(scene, record):
             _label(box, context, "The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
-        if settings.alpha_from_camera and camera_alpha is not None and abs(camera_alpha - record["alpha"]) > 0.005:
+        if (settings.alpha_from_camera and record.sequence is None and camera_alpha is not None
+                and abs(camera_alpha - record.alpha) > 0.005):
             _label(box, context, f"The camera's lens now gives {cf_request.format_degrees(camera_alpha)}: Blur again",
                    icon="ERROR")
         if scene.camera is not None and scene.camera.data.dof.use_dof:
             _label(box, context, "Camera DOF is on: the renderer blurs this blurred sky again.", icon="ERROR")
             row = box.row(align=True)
-            row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Prefiltered, DOF Off").mode = "PREFILTERED"
-            row.operator(operators.WORLD_OT_cubefilt_dof_setup.bl_idname, text="Renderer DOF Only").mode = "RENDERER"
+            setup = operators.WORLD_OT_cubefilt_dof_setup.bl_idname
+            row.operator(setup, text="Prefiltered, DOF Off").mode = "PREFILTERED"
+            row.operator(setup, text="Renderer DOF Only").mode = "RENDERER"
 
 
 CLASSES = (WORLD_PT_cubefilt,)

@@ -1,9 +1,19 @@
-"""The panel's settings, stored per world (`world.cubefilt`), and the operator's properties.
+"""The blur settings, each declared once: the World panel's (`world.cubefilt`) and the Blur operator's.
 
-Each setting is declared once here. The panel's settings are artist-facing
-(an angle in degrees with its °, an Accuracy and a Resolution by name); the
-operator takes the same values in script terms (degrees as a number, a
-tolerance, a width), so `bpy.ops.world.cubefilt_blur(alpha=15)` keeps working.
+Blender gathers the `bpy.props` annotations of a class's plain mixin bases, so
+each setting is one annotation on one mixin here:
+
+- `BlurSettings`: the settings both take as they are (From Camera, Bokeh,
+  Method, Scope);
+- `WorldBlurSettings`: the panel's artist-facing forms (an angle with its °,
+  Accuracy and Resolution by name), on `CubefiltWorldSettings`;
+- `BlurOperatorSettings`: the operator's script forms (also the degrees as a
+  number, a tolerance, a width), on ``WORLD_OT_cubefilt_blur``, so
+  ``bpy.ops.world.cubefilt_blur(alpha=15, method="EXACT")`` keeps working.
+
+A new setting both share is one line in `BlurSettings` (and its use in
+`cubefilt_core.request.prepare_request` and the panel's layout); the panel
+hands it to the operator by name (`CubefiltWorldSettings.operator_values`).
 """
 
 from __future__ import annotations
@@ -11,9 +21,9 @@ from __future__ import annotations
 import math
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from cubefilt_core.request import ACCURACY_TOLERANCES, resolution_widths
+from cubefilt_core.request import ACCURACY_TOLERANCES, METHODS, SCOPES, resolution_widths
 
 #: The panel's first blur angle: a 50 mm f/1.4 lens focused at 0.5 m gives 4.1° (see docs/lens.md); in the
 #: example scene it reads as a lens's blur (15° washes the forest out, the scene camera's own 0.12° shows nothing).
@@ -27,12 +37,14 @@ METHOD_ITEMS = [
     ("BLOCK", "Block", "The paper's adaptive block method (БМ) through a cube: slow, for comparison"),
     ("IMITATION", "Imitation", "The paper's fast approximation (ИР) through a cube: visibly not a true disk"),
 ]
+assert tuple(item[0] for item in METHOD_ITEMS) == METHODS
 
 SCOPE_ITEMS = [
     ("BACKGROUND", "Background", "The camera sees the blurred sky; lighting and reflections keep the sharp one "
                                  "(what a lens does)"),
     ("ALL", "All", "Blur the world texture itself: the lighting and reflections too"),
 ]
+assert tuple(item[0] for item in SCOPE_ITEMS) == SCOPES
 
 ACCURACY_ITEMS = [
     ("DRAFT", "Draft", "About 2 % from the exact blur: fastest"),
@@ -41,6 +53,13 @@ ACCURACY_ITEMS = [
 ]
 assert {item[0] for item in ACCURACY_ITEMS} == set(ACCURACY_TOLERANCES)
 
+LENS_ITEMS = [
+    ("STATIC", "Static", "One blur for the whole shot: the angle set here, or the camera's at the current frame"),
+    ("ANIMATED", "Animated", "Every frame gets the blur of its own lens (focus pulls, f-stop or zoom changes): "
+                             "baked as an image sequence into a cubefilt folder beside the saved .blend, which "
+                             "renders anywhere, a render farm included, without the add-on"),
+]
+
 PROFILE_ITEMS = [
     ("UNIFORM", "Uniform", "An even disk: the ideal thin lens"),
     ("BRIGHT_RIM", "Bright Rim", "Brighter towards the edge of the disk (over-corrected lenses, soap-bubble bokeh)"),
@@ -48,7 +67,7 @@ PROFILE_ITEMS = [
 ]
 
 
-def source_width(context) -> int | None:
+def source_width(context: bpy.types.Context) -> int | None:
     """Width of the world's HDRI (from its size, no pixels read), or None when there is none."""
     from .world_nodes import WorldSetupError, find_environment_texture
 
@@ -76,98 +95,99 @@ def _resolution_items(self, context):
     return _RESOLUTION_ITEMS
 
 
-def angle_property(**extra):
-    return FloatProperty(
-        name="Blur", subtype="ANGLE",
-        description="Angle of the circle of confusion on the sky: how wide a disk each bright point becomes",
-        default=math.radians(DEFAULT_ANGLE_DEG), min=math.radians(0.0001), max=math.pi,
-        soft_min=math.radians(0.1), soft_max=math.radians(60.0), step=10, precision=2, **extra,
-    )
+#: The blur angle in radians: the panel's ``blur_angle`` and the operator's ``angle`` (one declaration, two names).
+ANGLE = FloatProperty(
+    name="Blur", subtype="ANGLE",
+    description="Angle of the circle of confusion on the sky: how wide a disk each bright point becomes",
+    default=math.radians(DEFAULT_ANGLE_DEG), min=math.radians(0.0001), max=math.pi,
+    soft_min=math.radians(0.1), soft_max=math.radians(60.0), step=10, precision=2,
+)
 
 
-def alpha_property(**extra):
-    return FloatProperty(
-        name="Blur Angle (degrees)",
-        description="For scripts: the angle of the circle of confusion in degrees (the panel sets Blur instead)",
-        default=DEFAULT_ANGLE_DEG, min=0.0001, max=180.0, soft_min=0.1, soft_max=60.0, precision=2, **extra,
-    )
+class BlurSettings:
+    """The settings the World panel and the Blur operator share, under the same names."""
 
-
-def alpha_from_camera_property(**extra):
-    return BoolProperty(
+    alpha_from_camera: BoolProperty(
         name="From Camera",
         description="Take the blur from the scene camera's lens: focal length, f-stop and focus distance "
                     "(or focus object)",
-        default=False, **extra,
+        default=False,
     )
+    profile: EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion (Bright Rim "
+                          "and Bright Center need the Auto or Exact method)", items=PROFILE_ITEMS,
+                          default="UNIFORM")
+    method: EnumProperty(name="Method", description="How the blur is computed (Auto is exact where it matters "
+                         "and fastest)", items=METHOD_ITEMS, default="AUTO")
+    scope: EnumProperty(name="Scope", description="What sees the blurred sky", items=SCOPE_ITEMS,
+                        default="BACKGROUND")
+    lens: EnumProperty(name="Lens", description="One blur, or each frame's own from the camera's animated lens",
+                       items=LENS_ITEMS, default="STATIC")
 
 
-def profile_property(**extra):
-    return EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion (Bright Rim "
-                        "and Bright Center need the Auto or Exact method)", items=PROFILE_ITEMS,
-                        default="UNIFORM", **extra)
+class WorldBlurSettings(BlurSettings):
+    """The panel's settings: the shared ones, the angle with its °, Accuracy and Resolution by name."""
+
+    blur_angle: ANGLE
+    accuracy: EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
+                           "is slower", items=ACCURACY_ITEMS, default="FINAL")
+    resolution: EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
+                             "quarter of it (a blurred sky shows no fine detail)", items=_resolution_items)
 
 
-def method_property(**extra):
-    return EnumProperty(name="Method", description="How the blur is computed (Auto is exact where it matters "
-                        "and fastest)", items=METHOD_ITEMS, default="AUTO", **extra)
+class BlurOperatorSettings(BlurSettings):
+    """The operator's settings: the shared ones, and the angle, accuracy and resolution in script terms."""
 
-
-def accuracy_property(**extra):
-    return EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
-                        "is slower", items=ACCURACY_ITEMS, default="FINAL", **extra)
-
-
-def tolerance_property(**extra):
-    return FloatProperty(
+    angle: ANGLE
+    alpha: FloatProperty(
+        name="Blur Angle (degrees)",
+        description="For scripts: the angle of the circle of confusion in degrees (the panel sets Blur instead)",
+        default=DEFAULT_ANGLE_DEG, min=0.0001, max=180.0, soft_min=0.1, soft_max=60.0, precision=2,
+    )
+    tolerance: FloatProperty(
         name="Tolerance",
         description="For scripts: the largest error Auto accepts, as a fraction (0.005 = 0.5 %); lower is slower",
-        default=ACCURACY_TOLERANCES["FINAL"], min=1e-4, max=0.2, soft_max=0.05, precision=4, step=0.1, **extra,
+        default=ACCURACY_TOLERANCES["FINAL"], min=1e-4, max=0.2, soft_max=0.05, precision=4, step=0.1,
     )
-
-
-def scope_property(**extra):
-    return EnumProperty(name="Scope", description="What sees the blurred sky", items=SCOPE_ITEMS,
-                        default="BACKGROUND", **extra)
-
-
-def resolution_choice_property(**extra):
-    return EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
-                        "quarter of it (a blurred sky shows no fine detail)", items=_resolution_items, **extra)
-
-
-def resolution_property(**extra):
-    return IntProperty(
+    resolution: IntProperty(
         name="Width",
         description="For scripts: width of the blurred image in pixels; 0 keeps the HDRI's, else its width "
                     "divided by a power of two",
-        default=0, min=0, **extra,
+        default=0, min=0,
+    )
+    frames: StringProperty(
+        name="Frames",
+        description="For scripts, with Lens Animated: the frames to bake, as 1-48 or 1-10,20 (empty: the "
+                    "scene's frame range)",
+        default="",
     )
 
 
-class CubefiltWorldSettings(bpy.types.PropertyGroup):
-    """What the World panel's Blur button asks for."""
+#: The names `BlurSettings` gives both the panel and the operator.
+SHARED_SETTINGS: tuple[str, ...] = tuple(BlurSettings.__annotations__)
 
-    blur_angle: angle_property()
-    alpha_from_camera: alpha_from_camera_property()
-    profile: profile_property()
-    method: method_property()
-    accuracy: accuracy_property()
-    scope: scope_property()
-    resolution: resolution_choice_property()
+
+class CubefiltWorldSettings(WorldBlurSettings, bpy.types.PropertyGroup):
+    """What the World panel's Blur button asks for."""
 
     def alpha_deg(self) -> float:
         """The blur angle in degrees."""
         return math.degrees(self.blur_angle)
 
     def tolerance(self) -> float:
+        """Auto's tolerance the Accuracy choice means (a relative error)."""
         return ACCURACY_TOLERANCES[self.accuracy]
 
-    def width(self, context) -> int:
+    def width(self, context: bpy.types.Context) -> int:
         """The output width the Resolution choice means (0: the HDRI's own)."""
         if self.resolution == "ORIGINAL":
             return 0
         return resolution_widths(source_width(context) or 0).get(self.resolution, 0)
+
+    def operator_values(self, context: bpy.types.Context) -> dict[str, object]:
+        """These settings as the Blur operator's properties (`BlurOperatorSettings`), by name."""
+        values = {name: getattr(self, name) for name in SHARED_SETTINGS}
+        values.update(angle=self.blur_angle, tolerance=self.tolerance(), resolution=self.width(context))
+        return values
 
 
 def register() -> None:

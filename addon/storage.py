@@ -19,7 +19,7 @@ from cubefilt_core import request as cf_request
 
 from . import image_pixels
 
-#: ID property on a blurred image: the request key it answers (`operators`).
+#: ID property on a blurred image: the request key it answers (`blurring`).
 IMAGE_KEY = "cubefilt_key"
 
 STORAGE_ITEMS = [
@@ -47,7 +47,8 @@ def storage_mode() -> str:
 
 
 def _results():
-    return [image for image in bpy.data.images if IMAGE_KEY in image]
+    """The blurred still images (an animated bake's image sequence is files already: `animated`)."""
+    return [image for image in bpy.data.images if IMAGE_KEY in image and image.source != "SEQUENCE"]
 
 
 def externalise_results(blend_path: str, gather: bool = False) -> list[str]:

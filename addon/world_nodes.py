@@ -1,7 +1,8 @@
 """The world's shader nodes: find the Environment Texture, wire the blurred image in, undo it exactly.
 
-What was changed is recorded as a plain dict (stored as JSON on the world by
-`operators`), so `revert` needs nothing but the record and the node tree.
+What was changed is a `cubefilt_core.record.NodeWiring`, kept in the world's
+`BlurRecord` (`world_record`), so `revert` needs nothing but the record and
+the node tree.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import bpy
 
 from cubefilt_core.errors import CubefiltError
+from cubefilt_core.record import BlurRecord, LinkTarget, NodeWiring
 
 #: Names of the nodes the BACKGROUND scope adds (Blender may append .001).
 BLURRED_NODE = "cubefilt blurred background"
@@ -183,40 +185,47 @@ def _tag(node, role: str) -> None:
     node[ROLE] = role
 
 
-def recorded_source_node(tree, record: dict):
+def recorded_source_node(tree, record: BlurRecord):
     """The Environment Texture a record changed: by its recorded name, else by its tag (the user renamed it)."""
-    node = tree.nodes.get(record["node"])
+    node = tree.nodes.get(record.node)
     if node is not None and node.get(ROLE) == "source":
         return node
     return next((n for n in tree.nodes if n.get(ROLE) == "source"), node)
 
 
-def _added_nodes(tree, record: dict) -> list:
-    named = [tree.nodes.get(name) for name in record.get("added", [])]
+def _added_nodes(tree, record: BlurRecord) -> list:
+    named = [tree.nodes.get(name) for name in record.added]
     tagged = [n for n in tree.nodes if n.get(ROLE) == "added"]
     return list({n.name: n for n in named + tagged if n is not None}.values())
 
 
-def wire_all(env_node, source_image, blurred_image) -> dict:
-    """Scope ALL: the Environment Texture shows the blurred image. Returns the record of the change."""
-    record = {"scope": "ALL", "node": env_node.name, "original": source_image.name}
+def wire(scope: str, tree, env_node, source_image, blurred_image) -> NodeWiring:
+    """`wire_all` for scope "ALL", else `wire_background`."""
+    if scope == "ALL":
+        return wire_all(env_node, source_image, blurred_image)
+    return wire_background(tree, env_node, source_image, blurred_image)
+
+
+def wire_all(env_node, source_image, blurred_image) -> NodeWiring:
+    """Scope ALL: the Environment Texture shows the blurred image. Returns what changed."""
+    wiring = NodeWiring(scope="ALL", node=env_node.name, original=source_image.name)
     env_node.image = blurred_image
     _tag(env_node, "source")
-    return record
+    return wiring
 
 
-def wire_background(tree, env_node, source_image, blurred_image) -> dict:
+def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
     """Scope BACKGROUND: camera rays see the blurred image, all other rays the original.
 
     Adds a copy of the Environment Texture (same projection, interpolation,
     texture and colour mapping, vector input) with the blurred image, a Light
     Path node and a Mix (Color) with Factor = Is Camera Ray, A = original,
     B = blurred, and moves the original Color's links (muted or not) onto the
-    mix. Returns the record of the change.
+    mix. Returns what changed.
     """
     color = env_node.outputs["Color"]
-    targets = [(link.to_node.name, link.to_socket.identifier, bool(getattr(link, "is_muted", False)))
-               for link in color.links]
+    targets = tuple(LinkTarget(link.to_node.name, link.to_socket.identifier, bool(getattr(link, "is_muted", False)))
+                    for link in color.links)
     nodes, links = tree.nodes, tree.links
     blurred = nodes.new("ShaderNodeTexEnvironment")
     blurred.name = blurred.label = BLURRED_NODE
@@ -251,27 +260,42 @@ def wire_background(tree, env_node, source_image, blurred_image) -> dict:
     for node in (blurred, light_path, mix):
         _tag(node, "added")
     _tag(env_node, "source")
-    return {
-        "scope": "BACKGROUND",
-        "node": env_node.name,
-        "original": source_image.name,
-        "added": [blurred.name, light_path.name, mix.name],
-        "targets": targets,
-    }
+    return NodeWiring(scope="BACKGROUND", node=env_node.name, original=source_image.name,
+                      added=(blurred.name, light_path.name, mix.name), targets=targets)
 
 
-def record_is_current(tree, record: dict) -> bool:
+def image_user_settings(node) -> tuple[int, int, int, bool]:
+    """A texture node's image-user playback settings: (frame_start, frame_duration, frame_offset, auto_refresh)."""
+    user = node.image_user
+    return int(user.frame_start), int(user.frame_duration), int(user.frame_offset), bool(user.use_auto_refresh)
+
+
+def set_image_user(node, frame_start: int, frame_duration: int, frame_offset: int, auto_refresh: bool) -> None:
+    """Set a texture node's image-user playback settings (the inverse of `image_user_settings`)."""
+    user = node.image_user
+    user.frame_start, user.frame_duration, user.frame_offset = frame_start, frame_duration, frame_offset
+    user.use_auto_refresh = auto_refresh
+
+
+def result_node(tree, record: BlurRecord):
+    """The node that shows the blurred image: the Environment Texture (ALL) or the added copy (BACKGROUND)."""
+    if record.scope == "ALL":
+        return recorded_source_node(tree, record)
+    return tree.nodes.get(record.added[0]) if record.added else None
+
+
+def record_is_current(tree, record: BlurRecord) -> bool:
     """Whether the tree still shows what the record says (the user did not swap the image or delete nodes)."""
     node = recorded_source_node(tree, record)
     if node is None or node.image is None:
         return False
-    if record["scope"] == "ALL":
-        return node.image.name == record.get("result")
-    blurred = tree.nodes.get(record["added"][0]) if record.get("added") else None
-    return node.image.name == record["original"] and blurred is not None
+    if record.scope == "ALL":
+        return node.image.name == record.result
+    blurred = tree.nodes.get(record.added[0]) if record.added else None
+    return node.image.name == record.original and blurred is not None
 
 
-def revert(tree, record: dict, *, restore_image: bool = True) -> None:
+def revert(tree, record: BlurRecord, *, restore_image: bool = True) -> None:
     """Undo `wire_all` or `wire_background` from its record; the tree is as before.
 
     With ``restore_image=False`` (a stale record: the user has since put
@@ -280,26 +304,28 @@ def revert(tree, record: dict, *, restore_image: bool = True) -> None:
     """
     env_node = recorded_source_node(tree, record)
     if env_node is None:
-        raise WorldSetupError(f"the Environment Texture {record['node']!r} that cubefilt changed is gone.")
+        raise WorldSetupError(f"the Environment Texture {record.node!r} that cubefilt changed is gone.")
     if ROLE in env_node:
         del env_node[ROLE]
-    if record["scope"] == "ALL":
+    if record.scope == "ALL":
         if not restore_image:
             return
-        original = bpy.data.images.get(record["original"])
+        original = bpy.data.images.get(record.original)
         if original is None:
-            raise WorldSetupError(f"the original image {record['original']!r} is gone from the file.")
+            raise WorldSetupError(f"the original image {record.original!r} is gone from the file.")
         env_node.image = original
+        if record.image_user_before is not None:  # an animated bake played its sequence through this node
+            set_image_user(env_node, *record.image_user_before)
         return
     for node in _added_nodes(tree, record):
         tree.nodes.remove(node)
     color = env_node.outputs["Color"]
-    for node_name, socket_id, *muted in record["targets"]:
-        node = tree.nodes.get(node_name)
+    for target in record.targets:
+        node = tree.nodes.get(target.node)
         if node is None:
             continue
-        target = next((s for s in node.inputs if s.identifier == socket_id), None)
-        if target is not None:
-            link = tree.links.new(color, target)
-            if muted and muted[0]:
+        socket = next((s for s in node.inputs if s.identifier == target.socket), None)
+        if socket is not None:
+            link = tree.links.new(color, socket)
+            if target.muted:
                 link.is_muted = True

@@ -4,6 +4,7 @@ With the blender binary (3.4 or later; the script's arguments follow ``--``)::
 
     blender -b scene.blend --python blend_examples/batch_blur.py -- --alpha 15 --output out.blend \\
         [--method auto] [--tolerance 0.005] [--scope BACKGROUND|ALL] [--resolution 0] [--storage external|packed]
+    blender -b shot.blend --python blend_examples/batch_blur.py -- --animated [--frames 1-48] --output out.blend
 
 With the bpy module::
 
@@ -23,6 +24,13 @@ default; ``--storage packed`` keeps it inside the .blend), and the file is
 saved again and moved to ``--output`` in one step. The output keeps the
 original image (packed or file-backed, as it was) and refers to the EXR by
 a relative path.
+
+With ``--animated`` every frame gets the blur of its own lens (a focus pull,
+an f-stop change, a zoom): the shot (``--frames A-B``, default the scene's
+frame range) is baked into an image sequence, one EXR per frame, in
+``cubefilt/<world>/`` beside the output, which the world plays back; the
+.blend then renders anywhere (``blender -b out.blend -a`` on a render farm)
+without the add-on.
 
 Exit status: 0 on success (the operator's report and a summary line are
 printed), 2 for bad arguments, 1 when the blur fails (for example the
@@ -95,7 +103,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--alpha", type=_float,
                         help="full angle of the circle of confusion on the sky, degrees (0 < alpha <= 180)")
     parser.add_argument("--alpha-from-camera", action="store_true",
-                        help="instead of --alpha: the angle the scene camera's lens gives (focal length, f-stop, focus)")
+                        help="instead of --alpha: the angle the scene camera's lens gives "
+                             "(focal length, f-stop, focus)")
+    parser.add_argument("--animated", action="store_true",
+                        help="instead of --alpha: every frame the blur of its own lens, baked as an image sequence")
+    parser.add_argument("--frames", help="with --animated: the frames to bake, as 1-48 or 1-10,20 (default: the "
+                                         "scene's frame range)")
     parser.add_argument("--profile", type=str.lower, choices=PROFILES, default="uniform",
                         help="bokeh: uniform (default), bright_rim or bright_center (these need auto or exact)")
     parser.add_argument("--method", type=str.lower, choices=METHODS, default="auto", help="filter (default auto)")
@@ -110,8 +123,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                              "packed: inside the .blend")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     args = parser.parse_args(argv)
-    if (args.alpha is None) == (not args.alpha_from_camera):
-        parser.error("give exactly one of --alpha DEG and --alpha-from-camera")
+    if sum((args.alpha is not None, args.alpha_from_camera, args.animated)) != 1:
+        parser.error("give exactly one of --alpha DEG, --alpha-from-camera and --animated")
+    if args.frames is not None and not args.animated:
+        parser.error("--frames is for --animated")
+    if args.animated and args.storage == "packed":
+        parser.error("--animated writes an image sequence beside the output; --storage packed cannot hold it")
     # the operator's properties clamp out-of-range values silently: refuse them here instead
     if args.alpha is not None and not 0.0 < args.alpha <= 180.0:
         parser.error(f"--alpha must be in (0, 180] degrees; got {args.alpha:g}")
@@ -233,7 +250,10 @@ def blur(args, source: str, output: str) -> dict:
         bpy.ops.wm.save_as_mainfile(filepath=working, check_existing=False)
         print(f"{PROG}: blurring {source} with {where}", flush=True)
         try:
-            angle = {"alpha_from_camera": True} if args.alpha_from_camera else {"alpha": args.alpha}
+            if args.animated:
+                angle = {"lens": "ANIMATED", "frames": args.frames or ""}
+            else:
+                angle = {"alpha_from_camera": True} if args.alpha_from_camera else {"alpha": args.alpha}
             result = bpy.ops.world.cubefilt_blur(
                 **angle, profile=args.profile.upper(), method=args.method.upper(), tolerance=args.tolerance,
                 scope=args.scope, resolution=args.resolution,
@@ -243,7 +263,9 @@ def blur(args, source: str, output: str) -> dict:
             raise BatchError(message[len("Error: "):] if message.startswith("Error: ") else message) from None
         if "FINISHED" not in result:
             reason = getattr(bpy.types.WORLD_OT_cubefilt_blur, "last_reason", None)  # an expected outcome
-            raise BatchError(reason or f"the cubefilt operator ended {sorted(result)[0] if result else 'without result'}")
+            raise BatchError(
+                reason or f"the cubefilt operator ended {sorted(result)[0] if result else 'without result'}"
+            )
         if args.storage == "external":
             addon_storage().externalise_results(final, gather=True)
         bpy.ops.wm.save_as_mainfile(filepath=final, check_existing=False)
@@ -274,6 +296,12 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"{type(exc).__name__}: {exc}")
     image = bpy.data.images.get(record.get("result", ""))
     path = image.filepath if image is not None and image.filepath else "packed"
+    if record.get("sequence"):
+        first, last, images = record["sequence"]
+        print(f"{PROG}: wrote {output}: {record.get('original')!r} blurred per frame, frames {first}-{last} "
+              f"({images} distinct blurs, {record.get('seconds', 0):g} s) into the image sequence "
+              f"{record.get('result')!r} ({path})", flush=True)
+        return 0
     print(f"{PROG}: wrote {output}: {record.get('original')!r} blurred by {record.get('alpha', 0):g} degrees "
           f"(scope {record.get('scope')}, method {record.get('method', '?')}) into image "
           f"{record.get('result')!r} ({path})", flush=True)

@@ -5,7 +5,8 @@ Run with Blender (3.4 or later) or with the `bpy` module::
     blender -b --factory-startup --python blend_examples/build_scenes.py -- --out out/scenes
     .venv/bin/python blend_examples/build_scenes.py --out out/scenes
 
-Writes ``DIR/suzanne_forest.blend`` (default DIR: ``out/scenes``, relative to
+Writes ``DIR/suzanne_forest.blend`` and ``DIR/focus_pull.blend`` (the same
+scene as a 24-frame shot with a focus pull; default DIR: ``out/scenes``, relative to
 the current directory): Cycles, a 35 mm camera at eye level looking at the
 object with the trees behind it, and a world made of an Environment Texture
 with ``cubefilt_core/data/forest.exr`` **packed** into the .blend, so the file
@@ -23,9 +24,11 @@ import math
 import os
 import sys
 
+# isort: off
 import bpy  # first: under the bpy module, bmesh and mathutils exist only once bpy is imported
-import bmesh  # noqa: I001
+import bmesh
 from mathutils import Vector
+# isort: on
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HDRI = os.path.join(REPO, "cubefilt_core", "data", "forest.exr")
@@ -133,7 +136,29 @@ def build_suzanne_forest(hdri: str = HDRI):
     return scene
 
 
-SCENES = {"suzanne_forest": build_suzanne_forest}
+def build_focus_pull(hdri: str = HDRI):
+    """The Suzanne scene as a 24-frame shot with a focus pull: the background's blur changes on every frame.
+
+    A 50 mm f/1.4 lens pulls focus from Suzanne (6.1 m: the sky blurred by
+    0.17 degrees, under a pixel) at frame 1 to 0.5 m (4.1 degrees) at frame 24.
+    The camera's own depth of field is off: ``batch_blur.py --animated`` bakes
+    each frame's background blur.
+    """
+    scene = build_suzanne_forest(hdri)
+    scene.name = "focus_pull"
+    scene.frame_start, scene.frame_end = 1, 24
+    camera = scene.camera.data
+    camera.lens = 50.0
+    camera.dof.aperture_fstop = 1.4
+    camera.dof.focus_object = None
+    for frame, distance in ((1, 6.1), (24, 0.5)):
+        camera.dof.focus_distance = distance
+        camera.dof.keyframe_insert("focus_distance", frame=frame)
+    scene.frame_set(1)
+    return scene
+
+
+SCENES = {"suzanne_forest": build_suzanne_forest, "focus_pull": build_focus_pull}
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,7 +1,7 @@
 """Benchmarks: wall time and accuracy of each method on real HDRIs.
 
 `run_benchmark` measures the cube methods on cube maps (relative L1 against the
-brute-force continuous cap integral of `cubefilt_core.reference`, on a random
+brute-force continuous cap integral of `cubefilt_core.brute_force`, on a random
 sample of texels); `run_equirect_benchmark` measures `blur_equirect` on
 equirects from 1024 x 512 to 8192 x 4096: the equirect engine (exact, auto)
 and the old cube round trip, against the continuous cap mean of the source
@@ -22,13 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from .blur import blur_cube
+from .brute_force import continuous_cap_mean
 from .metrics import relative_l1, sample_texels
-from .reference import continuous_cap_mean
 from .resample import equirect_to_cube
 
 __all__ = [
     "EQUIRECT_CONFIGS",
-    "EXAMPLE_HDRI",
     "PAPER_TABLE1",
     "machine_description",
     "run_benchmark",
@@ -50,10 +49,6 @@ PAPER_TABLE1: dict[tuple[int, float], tuple[float, float, float]] = {
     (2048, 10.0): (1625, 537, 17),
     (2048, 15.0): (3817, 982, 22),
 }
-
-#: The bundled example: Blender's CC0 "forest" studio HDRI, 1024 x 512.
-EXAMPLE_HDRI = Path(__file__).parent / "data" / "forest.exr"
-
 
 def machine_description() -> str:
     """One line naming the CPU, core count and Python/NumPy versions."""
@@ -229,8 +224,9 @@ def _cube_round_trip(img: np.ndarray, alpha: float, rows: np.ndarray, cols: np.n
     pixels' bilinear lookups read are filtered, and the filter's full time is
     extrapolated from two samples of texel blocks (as `run_benchmark` does).
     """
-    from .blur import _coarse_mask, default_face_size
+    from .blur import default_face_size
     from .geometry import equirect_directions
+    from .region import upsampling_support_mask
     from .resample import cube_to_equirect, sample_cube
 
     height, width = img.shape[:2]
@@ -252,8 +248,10 @@ def _cube_round_trip(img: np.ndarray, alpha: float, rows: np.ndarray, cols: np.n
 
     face, s, t = directions_to_face_st(dirs)
     mask = np.zeros((6, n, n), dtype=bool)
-    mask[face, np.clip(((t + 1) * n / 2).astype(int), 0, n - 1), np.clip(((s + 1) * n / 2).astype(int), 0, n - 1)] = True
-    blurred = blur_cube(faces, alpha, "exact", where=_coarse_mask(mask, n))
+    mask[
+        face, np.clip(((t + 1) * n / 2).astype(int), 0, n - 1), np.clip(((s + 1) * n / 2).astype(int), 0, n - 1)
+    ] = True
+    blurred = blur_cube(faces, alpha, "exact", where=upsampling_support_mask(mask, n))
     values = sample_cube(blurred, dirs)
     # the resampling back costs about as much as the way in
     return values, t_to_cube + predicted + t_to_cube, True
@@ -292,7 +290,7 @@ def run_equirect_benchmark(
         image, size (width), alpha, label, method, seconds, extrapolated, error, grid ("equirect").
     """
     from .blur import blur_equirect
-    from .filters._equirect import equirect_exact_values
+    from .filters import equirect_exact_values
     from .geometry import equirect_solid_angles
 
     rows_out = []
@@ -442,7 +440,7 @@ def measure_goals(img: np.ndarray, log=print) -> list[dict]:
     import tracemalloc
 
     from .blur import blur_equirect
-    from .filters._equirect import equirect_exact_values
+    from .filters import equirect_exact_values
     from .geometry import equirect_solid_angles
 
     rows = []

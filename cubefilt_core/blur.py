@@ -14,33 +14,16 @@ import time
 
 import numpy as np
 
-from . import _validate, memory
+from . import _resampling, _validate, memory
 from .errors import InvalidCubeError
-from .filters import FILTERS
-from .filters._equirect import equirect_exact_filter, equirect_exact_values
-from .filters._profile import profile_filter
-from .geometry import (
-    FACE_FRAMES,
-    directions_to_face_st,
-    equirect_solid_angles,
-    equirect_uv_to_directions,
-    face_directions,
-    texel_centres,
-    texel_solid_angles,
-)
+from .filters import FILTERS, equirect_exact_filter, equirect_exact_values, profile_filter
+from .geometry import equirect_solid_angles, face_directions, texel_solid_angles
 from .metrics import relative_l1, sample_texels
 from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur, refine
-from .progress import ProgressCallback, report, scaled
 from .profiles import UNIFORM, Profile, ProfileLike, check_profile
-from .region import check_region, cube_region_mask, equirect_region_mask
-from .selfcheck import equirect_check_sample, weighted_relative_l1
-from .resample import cube_to_equirect, downsample_equirect, equirect_to_cube, resize_cube, sample_cube, upsample_equirect
-
-#: Texels the ``auto`` self-check evaluates with the full-resolution exact filter.
-CHECK_TEXELS = 300
-
-#: Pixels the equirect ``auto`` self-check evaluates against the source (`cubefilt_core.selfcheck`).
-EQUIRECT_CHECK_PIXELS = 400
+from .progress import ProgressCallback, report, scaled
+from .region import check_region, cube_region_mask, equirect_region_mask, upsampling_support_mask
+from .selfcheck import CHECK_TEXELS, EQUIRECT_CHECK_PIXELS, equirect_check_sample, weighted_relative_l1
 
 __all__ = ["EQUIRECT_METHODS", "METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
@@ -134,7 +117,8 @@ class BlurInfo:
 
 
 def _check_where(where: object, n: int) -> np.ndarray | None:
-    """Validate `where`: a (6, n, n) bool mask, or a region (a cone (axis, half-angle in degrees) or a list of cones)."""
+    """Validate `where`: a (6, n, n) bool mask, or a region (a cone (axis, half-angle in degrees) or a list of
+    cones)."""
     if where is None:
         return None
     if isinstance(where, (tuple, list)):
@@ -149,33 +133,6 @@ def _check_where(where: object, n: int) -> np.ndarray | None:
     if where.shape != (6, n, n):
         raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
     return where
-
-
-def _coarse_mask(where: np.ndarray, size: int) -> np.ndarray:
-    """Texels of a face-size-`size` cube that bilinear upsampling of `where` reads.
-
-    Marks the coarse texels containing each masked fine texel's direction
-    offset by up to two coarse texels along both face axes, so the texels a
-    bilinear sample needs are all computed, across seams too (where the
-    padding it reads is itself interpolated).
-    """
-    n = where.shape[1]
-    f, j, i = np.nonzero(where)
-    c = texel_centres(n)
-    mask = np.zeros((6, size, size), dtype=bool)
-    step = 2.0 / size
-    # a bilinear sample next to a seam reads padding, itself a bilinear read one
-    # texel further into the neighbour face: two coarse texels either way
-    offsets = tuple(k * step for k in (-2, -1, 0, 1, 2))
-    for ds in offsets:
-        for dt in offsets:
-            frames = FACE_FRAMES[f]
-            d = frames[:, 0] + (c[i] + ds)[:, None] * frames[:, 1] + (c[j] + dt)[:, None] * frames[:, 2]
-            face, s, t = directions_to_face_st(d)
-            col = np.clip(np.floor((s + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
-            row = np.clip(np.floor((t + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
-            mask[face, row, col] = True
-    return mask
 
 
 def _next_plan(
@@ -201,19 +158,20 @@ def _next_plan(
 def _blur_auto(
     faces: np.ndarray,
     alpha: float,
-    tolerance: float,
+    plan: Plan,
     where: np.ndarray | None,
     progress: ProgressCallback | None,
     threads: int | None,
     profile: Profile = UNIFORM,
 ) -> tuple[np.ndarray, Plan, float, int, list[str]]:
-    """Plan, compute, check against full-resolution exact (with the profile) on a sample, refine if needed."""
+    """Compute `plan` (float64 `faces`), check against full-resolution exact (with the profile) on a sample,
+    refine if needed."""
 
     def exact(cube: np.ndarray, alpha: float, **kw: object) -> np.ndarray:
         return profile_filter(cube, alpha, profile, **kw)
 
     n = faces.shape[1]
-    plan = plan_blur(n, alpha, tolerance, profile)
+    tolerance = plan.tolerance
     notes: list[str] = []
     check = sample_texels(n, CHECK_TEXELS, where=where)
     reference = exact(faces, alpha, where=check, threads=threads)[check]
@@ -223,14 +181,14 @@ def _blur_auto(
         share = 1.0 - done
         sub = scaled(progress, done, done + 0.9 * share if plan.downsampled else 1.0)
         if plan.downsampled:
-            work = resize_cube(faces, plan.work_size)
-            work_where = None if where is None else _coarse_mask(where, plan.work_size)
+            work = _resampling.resize_cube(faces, plan.work_size)
+            work_where = None if where is None else upsampling_support_mask(where, plan.work_size)
             coarse = exact(work, alpha, where=work_where, threads=threads, progress=sub)
             if where is None:
-                out = resize_cube(coarse, n)
+                out = _resampling.resize_cube(coarse, n)
             else:
                 out = faces.copy()
-                out[where] = sample_cube(coarse, face_directions(n)[where])
+                out[where] = _resampling.sample_cube(coarse, face_directions(n)[where])
         else:
             out = exact(faces, alpha, where=where, threads=threads, progress=sub)
         measured = relative_l1(out[check], reference, omega)
@@ -336,32 +294,34 @@ def blur_cube(
     prof = _check_profile_method(profile, method)
     n = faces.shape[1]
     where = _check_where(where, n)
-    allowed = _OPTIONS[method]
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise TypeError(
-            f"method {method!r} takes no option(s) {', '.join(unknown)}; "
-            f"allowed: {', '.join(allowed) if allowed else 'none'}."
-        )
+    _check_options(method, options, _OPTIONS[method])
     _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
-    memory.check_blur_memory(faces.shape, faces.dtype, method, alpha, threads=options.get("threads"),
-                             tolerance=tolerance)
+    plan = plan_blur(n, alpha, tolerance, prof) if method == "auto" else None
+    memory.check_blur_memory(faces.shape, faces.dtype, method, alpha, plan=plan, threads=options.get("threads"))
     faces, replaced = _validate.check_finite("faces", faces, nonfinite)
-    notes: list[str] = [_replaced_note(replaced)] if replaced else []
+    out, info = _blur_cube(faces, alpha, method, plan, where, prof, progress, options)
+    if replaced:
+        info = dataclasses.replace(info, notes=(_replaced_note(replaced),) + info.notes)
+    return (out, info) if return_info else out
+
+
+def _blur_cube(faces: np.ndarray, alpha: float, method: str, plan: Plan | None, where: np.ndarray | None,
+               profile: Profile, progress: ProgressCallback | None, options: dict) -> tuple[np.ndarray, BlurInfo]:
+    """`blur_cube` on validated, finite arguments: `plan` is auto's (None for the other methods)."""
+    n = faces.shape[1]
+    notes: list[str] = []
     stats: dict = {}
-    plan = measured = None
+    measured = None
     checked = 0
     start = time.perf_counter()
     report(progress, 0.0)
-    if method == "auto":
-        plan = plan_blur(n, alpha, tolerance, prof)
     if plan is not None and plan.method == "copy":
         notes.append(plan.reason + " The input is returned unchanged.")
         out = faces.copy()
         ran = "copy"
-    elif method == "auto":
+    elif plan is not None:
         result, plan, measured, checked, auto_notes = _blur_auto(
-            faces.astype(np.float64), alpha, plan.tolerance, where, progress, options.get("threads"), prof
+            faces.astype(np.float64), alpha, plan, where, progress, options.get("threads"), profile
         )
         notes += auto_notes
         out = result.astype(faces.dtype)
@@ -370,17 +330,18 @@ def blur_cube(
         ran = method
         if ran == "block":
             options = dict(options, stats=stats)
-        if prof.is_uniform:
+        if profile.is_uniform:
             result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
         else:
-            result = profile_filter(faces.astype(np.float64), alpha, prof, where=where, progress=progress, **options)
+            result = profile_filter(faces.astype(np.float64), alpha, profile, where=where, progress=progress,
+                                    **options)
         out = result.astype(faces.dtype)
     report(progress, 1.0)
     work = plan.work_size if plan is not None else n
     fraction = 1.0 if where is None else _mask_fraction(where)
     info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked,
-                    fraction, prof)
-    return (out, info) if return_info else out
+                    fraction, profile)
+    return out, info
 
 
 def _replaced_note(count: int) -> str:
@@ -506,7 +467,7 @@ def blur_equirect(
     """
     img = _validate.check_equirect(img)
     alpha = _validate.check_alpha(alpha_deg)
-    _validate.check_choice("method", method, METHODS)
+    method = _validate.check_choice("method", method, METHODS)
     prof = _check_profile_method(profile, method)
     height, width = img.shape[:2]
     on_grid = method in EQUIRECT_METHODS
@@ -516,33 +477,29 @@ def blur_equirect(
             f"the equirect on its own grid; got face_size={face_size!r}."
         )
     n = default_face_size(width) if face_size is None else _validate.check_size("face_size", face_size)
-    if on_grid:
-        _check_options(method, options, _EQUIRECT_OPTIONS[method])
-        if "threads" in options:
-            _check_threads(options["threads"])
+    _check_options(method, options, _EQUIRECT_OPTIONS[method] if on_grid else _OPTIONS[method])
     region = None if where is None else check_region(where)
     _validate.check_choice("outside", outside, OUTSIDE_POLICIES)
     _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
-    memory.check_blur_memory(img.shape, img.dtype, method, alpha, face_size=face_size,
-                             threads=options.get("threads"), tolerance=tolerance)
+    plan = plan_equirect_blur(width, alpha, tolerance, prof) if method == "auto" else None
+    memory.check_blur_memory(img.shape, img.dtype, method, alpha, plan=plan, face_size=None if on_grid else n,
+                             threads=options.get("threads"))
     img, replaced = _validate.check_finite("img", img, nonfinite)
+    threads = options.get("threads")
     notes = [_replaced_note(replaced)] if replaced else []
     if method == "auto":
-        out, info = _blur_equirect_auto(img, alpha, tolerance, region, progress, options.get("threads"), prof)
+        out, info = _blur_equirect_auto(img, alpha, plan, region, progress, threads, prof)
     elif method == "exact":
-        out, info = _blur_equirect_exact(img, alpha, region, progress, options.get("threads"), prof)
+        out, info = _blur_equirect_exact(img, alpha, region, progress, threads, prof)
     else:
-        faces = equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
+        faces = _resampling.equirect_to_cube(img, n, progress=scaled(progress, 0.0, 0.1))
         cube_where = None if region is None else _region_work_mask(region, n)
-        blurred, info = blur_cube(
-            faces, alpha, method, where=cube_where, profile=prof, progress=scaled(progress, 0.1, 0.9),
-            return_info=True, **options
-        )
-        out = cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
+        blurred, info = _blur_cube(faces, alpha, method, None, cube_where, prof, scaled(progress, 0.1, 0.9), options)
+        out = _resampling.cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
         if region is not None:
             out = _keep_outside(img, out, region)
     if region is not None and outside == "coarse":
-        work = _blur_outside(img, out, alpha, region, options.get("threads"), prof)
+        work = _blur_outside(img, out, alpha, region, threads, prof)
         notes.append(f"outside the region: blurred at {work} x {work // 2} (a cheap preview of the rest of the sky).")
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
@@ -570,26 +527,32 @@ def _blur_outside(img: np.ndarray, out: np.ndarray, alpha: float, region: tuple,
         work //= 2
     small = img
     while small.shape[1] > work:
-        small = downsample_equirect(small)
+        small = _resampling.downsample_equirect(small)
     coarse = equirect_exact_filter(small, alpha, profile=profile, threads=threads)
-    enlarged = coarse if work == width else upsample_equirect(coarse, width, height, threads=threads)
+    enlarged = coarse if work == width else _resampling.upsample_equirect(coarse, width, height, threads=threads)
     np.copyto(out, enlarged, where=~equirect_region_mask(region, width, height)[:, :, None])
     return work
 
 
 def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None:
-    """Unknown keyword options: the package's own TypeError, naming what the method takes."""
+    """The method's keyword options: unknown names get the package's own TypeError; values are checked here.
+
+    ``threads`` (None or an integer >= 1) and ``subrows`` (an integer >= 1)
+    are checked here, once; the block method's ``lower`` and ``upper`` depend
+    on N and alpha, and the block filter checks them.
+    """
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise TypeError(
             f"method {method!r} takes no option(s) {', '.join(unknown)}; "
             f"allowed: {', '.join(allowed) if allowed else 'none'}."
         )
-
-
-def _check_threads(threads: object) -> None:
+    threads = options.get("threads")
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
         raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    subrows = options.get("subrows", 1)
+    if isinstance(subrows, bool) or not isinstance(subrows, (int, np.integer)) or subrows < 1:
+        raise InvalidCubeError(f"subrows must be an integer >= 1; got {subrows!r}.")
 
 
 def _equirect_mask_fraction(mask: np.ndarray) -> float:
@@ -627,16 +590,17 @@ def _work_region_mask(region: tuple, width: int, height: int) -> np.ndarray:
 def _blur_equirect_auto(
     img: np.ndarray,
     alpha: float,
-    tolerance: float,
+    plan: Plan,
     region: tuple | None,
     progress: ProgressCallback | None,
     threads: int | None,
     profile: Profile,
 ) -> tuple[np.ndarray, BlurInfo]:
-    """`blur_equirect` with method "auto": plan, blur a halved image, enlarge, check against the source, refine."""
+    """`blur_equirect` with method "auto" and its `plan`: blur a halved image, enlarge, check against the source,
+    refine."""
     start = time.perf_counter()
     height, width = img.shape[:2]
-    plan = plan_equirect_blur(width, alpha, tolerance, profile)
+    tolerance = plan.tolerance
     if plan.method == "copy":
         info = BlurInfo("copy", alpha, None, width, time.perf_counter() - start,
                         (plan.reason + " The input is returned unchanged.",), plan=plan, profile=profile,
@@ -652,7 +616,7 @@ def _blur_equirect_auto(
         report(progress, done)
         w = width
         while w > plan.work_size:
-            halved.setdefault(w // 2, downsample_equirect(halved[w]))
+            halved.setdefault(w // 2, _resampling.downsample_equirect(halved[w]))
             w //= 2
         work = halved[plan.work_size]
         share = 0.85 * (1.0 - done)
@@ -667,7 +631,7 @@ def _blur_equirect_auto(
         coarse = equirect_exact_filter(work, alpha, profile=profile, threads=threads, where=work_where, progress=sub)
         sample = equirect_check_sample(coarse, width, height, EQUIRECT_CHECK_PIXELS, inside)
         reference = equirect_exact_values(img, alpha, sample.rows, sample.cols, profile=profile)
-        out = upsample_equirect(coarse, width, height, threads=threads)
+        out = _resampling.upsample_equirect(coarse, width, height, threads=threads)
         if inside is not None:
             np.copyto(out, img, where=~inside[:, :, None])
         measured = weighted_relative_l1(out[sample.rows, sample.cols], reference, sample.weights)
@@ -695,9 +659,9 @@ def _region_work_mask(region: tuple, size: int) -> np.ndarray:
     """Texels of a face-size-`size` cube to compute so that sampling it anywhere in `region` reads only computed texels.
 
     The texels whose centre is in the region, widened by two texels
-    (`_coarse_mask`): a pixel near the region's edge samples its neighbours.
+    (`upsampling_support_mask`): a pixel near the region's edge samples its neighbours.
     """
-    return _coarse_mask(cube_region_mask(region, size), size)
+    return upsampling_support_mask(cube_region_mask(region, size), size)
 
 
 def _keep_outside(img: np.ndarray, blurred: np.ndarray, region: tuple) -> np.ndarray:

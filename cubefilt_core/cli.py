@@ -57,7 +57,9 @@ def _lens_alpha(args: argparse.Namespace) -> float:
     given = [flag for flag, value in lens_flags.items() if value is not None]
     if args.alpha is not None:
         if given:
-            args.usage_error(f"give either --alpha or --lens/--fstop/--focus, not both; got --alpha and {', '.join(given)}")
+            args.usage_error(
+                f"give either --alpha or --lens/--fstop/--focus, not both; got --alpha and {', '.join(given)}"
+            )
         return args.alpha
     if not given:
         args.usage_error("the following arguments are required: --alpha (or --lens, --fstop and --focus together)")
@@ -134,30 +136,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def tonemap_preview(img: np.ndarray) -> np.ndarray:
-    """Display-referred preview of a linear HDR image (linear values in [0, 1]).
-
-    Exposure puts the median luminance at 0.18, then Reinhard x / (1 + x); the
-    PNG writer applies the sRGB encoding.
-
-    Parameters
-    ----------
-    img : (H, W, C) ndarray of float, C >= 3 (the first three are RGB)
-
-    Returns
-    -------
-    (H, W, 3) ndarray of float32 in [0, 1]
-    """
-    rgb = np.maximum(np.nan_to_num(img[..., :3].astype(np.float64)), 0.0)
-    luminance = rgb @ np.array([0.2126, 0.7152, 0.0722])
-    median = float(np.median(luminance))
-    scaled = rgb * (0.18 / median if median > 0 else 1.0)
-    return (scaled / (1.0 + scaled)).astype(np.float32)
-
-
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .bench import EXAMPLE_HDRI
-    from .imageio import ImageMeta, read_image, write_image
+    from .data import EXAMPLE_HDRI
+    from .imageio import ImageMeta, read_image, tonemap_preview, write_image
 
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -189,22 +170,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _studio_hdri(name: str) -> Path | None:
-    """Path of one of Blender's CC0 studio HDRIs in an installed bpy wheel, if any."""
-    import importlib.util
-
-    spec = importlib.util.find_spec("bpy")
-    if spec is None or not spec.origin:
-        return None
-    for path in Path(spec.origin).parent.glob(f"*/datafiles/studiolights/world/{name}.exr"):
-        return path
-    return None
-
-
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import (
         EQUIRECT_CONFIGS,
-        EXAMPLE_HDRI,
         PAPER_TABLE1,
         equirect_table,
         error_table,
@@ -213,6 +181,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         run_benchmark,
         run_equirect_benchmark,
     )
+    from .data import EXAMPLE_HDRI, studio_hdri
     from .imageio import read_image
 
     if args.goals:
@@ -222,8 +191,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"Machine: {machine_description()}.")
         return 0
     sources = {"forest": EXAMPLE_HDRI}
-    if not args.quick and not args.only_example and _studio_hdri("city") is not None:
-        sources["city"] = _studio_hdri("city")
+    if not args.quick and not args.only_example and studio_hdri("city") is not None:
+        sources["city"] = studio_hdri("city")
     for path in args.input or []:
         sources[Path(path).stem] = Path(path)
     images = {name: np.maximum(read_image(path)[0], 0.0) for name, path in sources.items()}
@@ -343,13 +312,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    blur = sub.add_parser("blur", help="blur an environment map", description="Blur IN by a cone of full angle --alpha (or the blur of a lens: --lens, --fstop, --focus) and write OUT in the same layout.")
+    blur = sub.add_parser("blur", help="blur an environment map",
+                          description="Blur IN by a cone of full angle --alpha (or the blur of a lens: --lens, "
+                                      "--fstop, --focus) and write OUT in the same layout.")
     blur.add_argument("input", metavar="IN", help="equirect (2:1), cross (4:3 or 3:4) or six faces (name_{face}.exr)")
     blur.add_argument("output", metavar="OUT", help="output file (never the input); the format follows the extension")
     blur.add_argument("--alpha", type=_alpha, default=None, help="full cone opening angle in degrees, in (0, 180]")
-    blur.add_argument("--lens", type=_positive("millimetres"), default=None, metavar="MM", help="instead of --alpha: focal length in mm (with --fstop and --focus)")
-    blur.add_argument("--fstop", type=_positive("f-stops"), default=None, metavar="N", help="instead of --alpha: f-number N, aperture = focal length / N")
-    blur.add_argument("--focus", type=_positive("metres"), default=None, metavar="M", help="instead of --alpha: focus distance in metres, beyond the focal length; alpha = 2 atan(f / (2 N s))")
+    blur.add_argument("--lens", type=_positive("millimetres"), default=None, metavar="MM",
+                      help="instead of --alpha: focal length in mm (with --fstop and --focus)")
+    blur.add_argument("--fstop", type=_positive("f-stops"), default=None, metavar="N",
+                      help="instead of --alpha: f-number N, aperture = focal length / N")
+    blur.add_argument("--focus", type=_positive("metres"), default=None, metavar="M",
+                      help="instead of --alpha: focus distance in metres, beyond the focal length; "
+                           "alpha = 2 atan(f / (2 N s))")
     blur.add_argument("--method", choices=METHODS, default="auto",
                       help="filter method (default: auto). exact: the continuous cap mean, on the equirect grid itself "
                            "for an equirect (on the faces for a cube); auto: exact at the lowest resolution that meets "
@@ -358,11 +333,15 @@ def build_parser() -> argparse.ArgumentParser:
     blur.add_argument("--size", type=_size, default=None,
                       help="with --method angular, block or imitation on an equirect: the cube's face size in texels "
                            "(default: width / 4)")
-    blur.add_argument("--tolerance", type=_tolerance, default=0.005, help="with --method auto: the relative L1 error to meet (default: 0.005)")
-    blur.add_argument("--threads", type=_size, default=None, help="threads for exact and auto (default: all cores); the result does not depend on it")
-    blur.add_argument("--profile", type=_profile, default="uniform", metavar="uniform|bright_rim|bright_center|w1,w2,...",
-                      help="radial brightness of the disk (lens profile): a name, or weights of equal-angle rings from the centre out "
-                           "(per unit solid angle; any scale); other than uniform needs --method exact or auto (default: uniform)")
+    blur.add_argument("--tolerance", type=_tolerance, default=0.005,
+                      help="with --method auto: the relative L1 error to meet (default: 0.005)")
+    blur.add_argument("--threads", type=_size, default=None,
+                      help="threads for exact and auto (default: all cores); the result does not depend on it")
+    blur.add_argument("--profile", type=_profile, default="uniform",
+                      metavar="uniform|bright_rim|bright_center|w1,w2,...",
+                      help="radial brightness of the disk (lens profile): a name, or weights of equal-angle rings "
+                           "from the centre out (per unit solid angle; any scale); other than uniform needs "
+                           "--method exact or auto (default: uniform)")
     blur.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
     blur.add_argument("--nonfinite", choices=("error", "zero"), default="error",
                       help="NaN/Inf pixels: 'error' stops with their count and the first one's position, "
@@ -370,27 +349,44 @@ def build_parser() -> argparse.ArgumentParser:
     blur.add_argument("--quiet", action="store_true", help="print nothing on success")
     blur.set_defaults(run=_cmd_blur, usage_error=blur.error)
 
-    info = sub.add_parser("info", help="describe an environment map", description="Print layout, size, range, dynamic range and the count of NaN/Inf values.")
+    info = sub.add_parser("info", help="describe an environment map",
+                          description="Print layout, size, range, dynamic range and the count of NaN/Inf values.")
     info.add_argument("input", metavar="IN")
     info.add_argument("--layout", choices=layouts, default="auto", help="input layout (default: from the shape)")
     info.set_defaults(run=_cmd_info)
 
-    demo = sub.add_parser("demo", help="blur the bundled example HDRI", description="Blur the bundled forest HDRI and write an EXR, a tonemapped PNG preview and a before/after sheet.")
+    demo = sub.add_parser("demo", help="blur the bundled example HDRI",
+                          description="Blur the bundled forest HDRI and write an EXR, a tonemapped PNG preview and "
+                                      "a before/after sheet.")
     demo.add_argument("--out", default="out", help="output folder (default: out)")
     demo.add_argument("--alpha", type=_alpha, default=15.0, help="full cone angle in degrees (default: 15)")
     demo.add_argument("--method", choices=METHODS, default="auto", help="filter method, as for blur (default: auto)")
     demo.add_argument("--quiet", action="store_true", help="print nothing on success")
     demo.set_defaults(run=_cmd_demo)
 
-    bench = sub.add_parser("bench", help="time against error of every method", description="Run blur_equirect (the equirect engine and the old cube round trip) on equirects from 1024 x 512 to 8192 x 4096, and every cube method on cube maps at several face sizes (the paper's Table 1 among them); measure wall time and error against the continuous cap mean; write bench.md (tables) and bench.png (log time vs log error).")
+    bench = sub.add_parser("bench", help="time against error of every method",
+                           description="Run blur_equirect (the equirect engine and the old cube round trip) on "
+                                       "equirects from 1024 x 512 to 8192 x 4096, and every cube method on cube maps "
+                                       "at several face sizes (the paper's Table 1 among them); measure wall time "
+                                       "and error against the continuous cap mean; write bench.md (tables) and "
+                                       "bench.png (log time vs log error).")
     bench.add_argument("--quick", action="store_true", help="a small run (a few minutes)")
-    bench.add_argument("--goals", action="store_true", help="measure the equirect engine's speed goals instead (1024 x 512 against the cube round trip and cmft; 8192 x 4096 auto and exact)")
+    bench.add_argument("--goals", action="store_true",
+                       help="measure the equirect engine's speed goals instead (1024 x 512 against the cube round "
+                            "trip and cmft; 8192 x 4096 auto and exact)")
     bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
-    bench.add_argument("--only-example", action="store_true", help="use only the bundled forest HDRI (by default the full run adds Blender's city HDRI)")
-    bench.add_argument("--sizes", type=_size, nargs="+", default=None, help="cube face sizes instead of the default set")
-    bench.add_argument("--widths", type=_size, nargs="+", default=None, help="equirect widths (powers of two times the source's or halvings) instead of the default set")
-    bench.add_argument("--alphas", type=_alpha, nargs="+", default=None, help="cone angles in degrees instead of the default set")
-    bench.add_argument("--budget", type=float, default=60.0, help="seconds above which a per-texel method is timed on samples and extrapolated (default: 60)")
+    bench.add_argument("--only-example", action="store_true",
+                       help="use only the bundled forest HDRI (by default the full run adds Blender's city HDRI)")
+    bench.add_argument("--sizes", type=_size, nargs="+", default=None,
+                       help="cube face sizes instead of the default set")
+    bench.add_argument("--widths", type=_size, nargs="+", default=None,
+                       help="equirect widths (powers of two times the source's or halvings) instead of the "
+                            "default set")
+    bench.add_argument("--alphas", type=_alpha, nargs="+", default=None,
+                       help="cone angles in degrees instead of the default set")
+    bench.add_argument("--budget", type=float, default=60.0,
+                       help="seconds above which a per-texel method is timed on samples and extrapolated "
+                            "(default: 60)")
     bench.add_argument("--out", default="out/bench", help="output folder (default: out/bench)")
     bench.add_argument("--quiet", action="store_true", help="print nothing on success")
     bench.set_defaults(run=_cmd_bench)

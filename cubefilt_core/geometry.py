@@ -1,7 +1,7 @@
 """Cube-map and equirect geometry: the conventions every module relies on.
 
-Conventions (fixed; see SPEC.md)
---------------------------------
+Conventions (fixed: every module and test relies on them)
+---------------------------------------------------------
 Cube faces are stored as ``faces[f, row, col, channel]``, shape (6, N, N, C),
 in OpenGL order +X, -X, +Y, -Y, +Z, -Z (`Face`). Texel (row j, col i) has its
 centre at face coordinates
@@ -24,8 +24,26 @@ top. Blender's world mapping (Cycles' ``direction_to_equirectangular``):
 
     u = 0.5 - atan2(y, x) / (2 pi),     v = 0.5 + asin(z) / pi,
 
-with pixel centres at ``u = (col + 0.5) / W`` and ``v = 1 - (row + 0.5) / H``.
-Angles are radians unless a name ends in ``_deg``.
+with pixel centres at ``u = (col + 0.5) / W`` and ``v = 1 - (row + 0.5) / H``;
+W = 2 H. Row r spans the latitudes [pi/2 - (r+1) pi/H, pi/2 - r pi/H], so each
+of its pixels subtends ``(2 pi / W) (sin(lat_top) - sin(lat_bottom))``
+(`equirect_solid_angles`).
+
+What a blur computes
+--------------------
+A blur by the cone of full opening angle alpha (half-angle theta = alpha / 2)
+gives, at every output texel or pixel centre t, the mean of the radiance L over
+the spherical cap around t,
+
+    B(t) = (1 / |cap|) integral over {w : w . t >= cos theta} of L(w) dw,
+
+with L piecewise constant over the input's texels or pixels (the continuous cap
+mean: "exact" computes it; the paper's methods approximate it). Errors are the
+solid-angle weighted relative L1, ``sum omega |B - B_ref| / sum omega |B_ref|``
+over the channels (`cubefilt_core.metrics.relative_l1`).
+
+Angles are radians unless a name ends in ``_deg``; alpha is always the full
+opening angle in degrees.
 """
 
 from __future__ import annotations
@@ -44,6 +62,7 @@ __all__ = [
     "face_st_to_directions",
     "directions_to_face_st",
     "texel_solid_angles",
+    "face_rectangle_solid_angle",
     "cube_pixel_angle",
     "smallest_texel_angle",
     "equirect_directions",
@@ -169,8 +188,12 @@ def directions_to_face_st(dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return face.astype(np.int64), np.clip(s, -1.0, 1.0), np.clip(t, -1.0, 1.0)
 
 
-def _area_integral(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Solid angle of the face rectangle [0, x] x [0, y]: atan2(x y, sqrt(x^2+y^2+1))."""
+def face_rectangle_solid_angle(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Solid angle of the rectangle [0, x] x [0, y] of a face plane at distance 1 (signed; broadcasts).
+
+    ``atan2(x y, sqrt(x^2 + y^2 + 1))``; a rectangle [x0, x1] x [y0, y1] subtends
+    ``A(x0, y0) - A(x0, y1) - A(x1, y0) + A(x1, y1)``.
+    """
     return np.arctan2(x * y, np.sqrt(x * x + y * y + 1.0))
 
 
@@ -183,7 +206,7 @@ def texel_solid_angles(n: int) -> np.ndarray:
         Steradians; ``6 * texel_solid_angles(n).sum() == 4 pi`` to rounding.
     """
     e = texel_edges(n)
-    a = _area_integral(e[:, None], e[None, :])  # a[j, i] = A(e_j, e_i), symmetric
+    a = face_rectangle_solid_angle(e[:, None], e[None, :])  # a[j, i] = A(e_j, e_i), symmetric
     return a[:-1, :-1] - a[:-1, 1:] - a[1:, :-1] + a[1:, 1:]
 
 
@@ -221,7 +244,12 @@ def smallest_texel_angle(n: int) -> float:
         for m, tv in (("lo", lo_t), ("hi", hi_t))
     }
     least = np.full(s.shape, np.inf)
-    for a, b in ((("lo", "lo"), ("hi", "lo")), (("hi", "lo"), ("hi", "hi")), (("hi", "hi"), ("lo", "hi")), (("lo", "hi"), ("lo", "lo"))):
+    for a, b in (
+        (("lo", "lo"), ("hi", "lo")),
+        (("hi", "lo"), ("hi", "hi")),
+        (("hi", "hi"), ("lo", "hi")),
+        (("lo", "hi"), ("lo", "lo")),
+    ):
         normal = np.cross(corners[a], corners[b])
         normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
         least = np.minimum(least, np.arcsin(np.abs((centre * normal).sum(axis=-1))))

@@ -4,7 +4,7 @@ This is the only module of `cubefilt_core` that uses OpenImageIO, and it
 imports it lazily (`_oiio`), so the rest of the package works without it.
 
 Pixels in memory are always scene-linear float32 ``img[row, col, channel]``,
-row 0 at the top (SPEC.md). On reading, integer images (8/16 bit) and images
+row 0 at the top (`cubefilt_core.geometry`). On reading, integer images (8/16 bit) and images
 OpenImageIO tags as sRGB are decoded with the exact sRGB EOTF; alpha is never
 touched. On writing, float formats (EXR, HDR, float TIFF) get linear data and
 integer formats (PNG, JPEG, integer TIFF) get sRGB-encoded, clipped and rounded
@@ -30,11 +30,11 @@ from .errors import ImageIOError, InvalidCubeError
 from .layout import (
     CROSS_LAYOUTS,
     LAYOUTS,
-    _is_face_path,
     cross_to_cube,
     cube_to_cross,
     detect_layout,
     face_file_paths,
+    is_face_path,
 )
 
 __all__ = [
@@ -49,6 +49,7 @@ __all__ = [
     "read_environment",
     "write_environment",
     "image_info",
+    "tonemap_preview",
 ]
 
 #: Colour spaces a file can be in (pixels in memory are always linear).
@@ -550,7 +551,7 @@ def _resolve_layout(path: str, layout: str) -> str | None:
     """'faces' for six-file names, the explicit layout, or None (detect from the shape)."""
     check_choice("layout", layout, ("auto",) + LAYOUTS)
     if layout == "auto":
-        return "faces" if _is_face_path(path) else None
+        return "faces" if is_face_path(path) else None
     return layout
 
 
@@ -799,3 +800,24 @@ def image_info(path: str | os.PathLike, layout: str = "auto") -> dict[str, Any]:
         "first_nonfinite": first,
         "first_nonfinite_file": first_file,
     }
+
+
+def tonemap_preview(img: np.ndarray) -> np.ndarray:
+    """Display-referred preview of a linear HDR image (linear values in [0, 1]).
+
+    Exposure puts the median luminance at 0.18, then Reinhard x / (1 + x); the
+    PNG writer applies the sRGB encoding.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray of float, C >= 3 (the first three are RGB)
+
+    Returns
+    -------
+    (H, W, 3) ndarray of float32 in [0, 1]
+    """
+    rgb = np.maximum(np.nan_to_num(img[..., :3].astype(np.float64)), 0.0)
+    luminance = rgb @ np.array([0.2126, 0.7152, 0.0722])
+    median = float(np.median(luminance))
+    scaled = rgb * (0.18 / median if median > 0 else 1.0)
+    return (scaled / (1.0 + scaled)).astype(np.float32)

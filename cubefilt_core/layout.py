@@ -26,7 +26,7 @@ On disk an environment is one of `LAYOUTS`:
     six square files ``name_px.ext``, ``name_nx.ext``, ... (`face_file_paths`).
 
 Every other face is stored as-is (row 0 of the face is the top row of its cell).
-With the face directions of SPEC.md both crosses are seamless: pixels that touch
+With the face directions of `cubefilt_core.geometry` both crosses are seamless: pixels that touch
 in the cross are neighbours on the sphere. Empty cells ('.') hold 0.
 """
 
@@ -272,7 +272,7 @@ def face_file_paths(path: str | os.PathLike) -> list[str]:
     )
 
 
-def _is_face_path(path: str | os.PathLike) -> bool:
+def is_face_path(path: str | os.PathLike) -> bool:
     """True when `path` looks like a six-file cube name (see `face_file_paths`)."""
     try:
         face_file_paths(path)

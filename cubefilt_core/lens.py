@@ -155,10 +155,8 @@ def focus_distance_for_coc(alpha_deg: float, focal_length_mm: float, f_number: f
 
     Parameters
     ----------
-    alpha_deg : float
-        Full cone angle in degrees, in (0, 180).
-    focal_length_mm : float
-        Focal length f in millimetres, > 0.
+    alpha_deg, focal_length_mm : float
+        As for `f_number_for_coc`.
     f_number : float
         f-number N, > 0.
 

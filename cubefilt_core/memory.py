@@ -43,11 +43,24 @@ with a note in ``info.notes``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
+import numpy as np
+
 from . import _validate
+from ._resampling import cube_to_equirect_peak_bytes, equirect_halvings_bytes, equirect_to_cube_peak_bytes
 from .errors import InsufficientMemoryError
+from .filters import (
+    angular_peak_bytes,
+    block_peak_bytes,
+    equirect_peak_bytes,
+    exact_peak_bytes,
+    imitation_peak_bytes,
+)
+from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur
+from .selfcheck import CHECK_TEXELS
 
 __all__ = [
     "MEMORY_LIMIT_ENV",
@@ -61,23 +74,6 @@ __all__ = [
 #: Environment variable overriding `available_bytes`: a size ("8G", "512M",
 #: "1000000") to pretend that much is available, or "off" to switch the check off.
 MEMORY_LIMIT_ENV = "CUBEFILT_MEMORY_LIMIT"
-
-#: Bytes per output texel and tile texel of the angular filter's per-tile
-#: matrices (dot products, inclusion test, its float64 copy): measured 17.
-_ANGULAR_TILE_BYTES = 17
-
-#: Output texels the block filter classifies together (`filters._block._CHUNK`).
-_BLOCK_CHUNK = 1024
-
-#: Bytes per resampling sub-sample in a band (`resample._BAND_SAMPLES` of them):
-#: directions, uv, four bilinear fetches; measured ~270 at C = 3.
-_SAMPLE_BYTES = 150
-_SAMPLE_BYTES_PER_CHANNEL = 40
-
-#: The exact filter's per-thread tile working memory: at most ~30 MB
-#: (`filters._exact._CHUNK_ELEMENTS` line samples), less for tiny cubes.
-_EXACT_TILE_BYTES = 32 << 20
-_EXACT_TILE_BYTES_PER_TEXEL = 4000
 
 #: Margin on every estimate (allocator slack, small arrays not modelled).
 _MARGIN = 1.2
@@ -163,123 +159,90 @@ def available_bytes() -> int | None:
 
 
 # --------------------------------------------------------------------------
-# per-stage models (bytes on top of the stage's input)
+# the pipelines: each stage's own model (``peak_bytes`` beside its code), added up
 
 
-def _angular_box(n: int, theta: float, tile: int) -> int:
-    """Largest bounding texel box (per input face) one output tile of the angular filter visits.
-
-    Evaluated with the filter's own `cap_texel_ranges` on a grid of at most
-    33 x 33 tiles of one face, edges and corners included (the other faces
-    are the same by symmetry).
-    """
-    import numpy as np
-
-    from .filters._cap import cap_texel_ranges
-    from .geometry import face_st_to_directions, texel_centres
-
-    starts = np.arange(0, n, tile)
-    if starts.size > 33:
-        starts = np.unique(np.concatenate([starts[:2], starts[-2:], starts[:: max(1, starts.size // 29)]]))
-    c = texel_centres(n)
-    r0, c0 = np.meshgrid(starts, starts, indexing="ij")
-    r0, c0 = r0.reshape(-1), c0.reshape(-1)
-    r1, c1 = np.minimum(r0 + tile, n) - 1, np.minimum(c0 + tile, n) - 1
-    corners = [face_st_to_directions(0, c[cc], c[rr]) for rr in (r0, r1) for cc in (c0, c1)]
-    corners = [d / np.linalg.norm(d, axis=-1, keepdims=True) for d in corners]
-    centre = sum(corners)
-    centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
-    spread = np.arccos(np.clip(np.min([np.sum(d * centre, axis=-1) for d in corners], axis=0), -1.0, 1.0))
-    largest = 0
-    for g in range(6):
-        touches, k0, k1, j0, j1 = cap_texel_ranges(centre, theta + spread, g, n)
-        area = np.where(touches, (k1 - k0 + 1) * (j1 - j0 + 1), 0)
-        largest = max(largest, int(area.max()))
-    return largest
-
-
-def _cube_filter_bytes(n: int, channels: int, method: str, alpha: float, threads: int) -> float:
-    """The filter's own peak on top of its float64 input cube (`filters`)."""
+def _cube_auto_bytes(n: int, channels: int, threads: int, work: int) -> float:
+    """`blur_cube` "auto" at working size `work`: the self-check, or exact at `work` and the resampling."""
     texels = 6 * n * n
-    f64 = 8.0 * channels * texels
-    dirs = 56.0 * texels  # face_directions: the result and its temporaries
-    theta = math.radians(alpha) / 2.0
+    # the self-check: full-size tables, few texels
+    check = exact_peak_bytes(n, channels, threads, min(texels, CHECK_TEXELS))
+    if work == n:
+        return max(check, exact_peak_bytes(n, channels, threads, texels))
+    small = 6.0 * work * work * channels * 8
+    return max(check, 2 * small + exact_peak_bytes(work, channels, threads, 6 * work * work)
+               + 3 * 8.0 * channels * texels)
+
+
+def _cube_filter_bytes(n: int, channels: int, method: str, alpha: float, threads: int, work: int) -> float:
+    """The filter's own peak on top of its float64 input cube (`cubefilt_core.filters`)."""
     if method == "angular":
-        from .filters._angular import tile_size
-
-        radius = n / 2.0 * math.tan(min(theta, math.radians(89.0)))
-        tile = tile_size(n, radius)
-        box = _angular_box(n, theta, tile)
-        return 2 * f64 + dirs + _ANGULAR_TILE_BYTES * tile * tile * box + box * (32.0 + 8 * channels)
+        return angular_peak_bytes(n, channels, alpha)
     if method == "block":
-        # partial (H1) leaf blocks of 8 x 8 texels per output texel: those the cap's edge crosses
-        leaves = min(1.3 * math.pi * n * math.sin(min(theta, math.pi / 2)) / 8.0 + 1.0, 6 * math.ceil(n / 8) ** 2)
-        chunk = min(_BLOCK_CHUNK, texels) * leaves * 64 * (56.0 + 8 * channels)
-        return 5.4 * f64 + 91.0 * texels + dirs + chunk
+        return block_peak_bytes(n, channels, alpha)
     if method == "imitation":
-        from .filters._imitation import imitation_radius
-
-        half = max(0, math.ceil(imitation_radius(n, alpha) - 0.5))  # the disk kernel's half-width
-        padded = 6.0 * (n + 2 * half) ** 2 * channels * 8
-        size = n + 4 * half
-        fft = float(size) ** 2 * channels * 8
-        return 2 * f64 + 3.5 * (padded + fft)
+        return imitation_peak_bytes(n, channels, alpha)
     if method == "exact":
-        return _exact_bytes(n, channels, threads, texels)
-    if method == "auto":
-        from .blur import CHECK_TEXELS
-        from .planner import plan_blur
-
-        # the self-check: full-size tables, few texels; then exact at the working size, resampled
-        check = _exact_bytes(n, channels, threads, min(texels, CHECK_TEXELS))
-        work = plan_blur(n, alpha).work_size
-        if work == n:
-            return max(check, _exact_bytes(n, channels, threads, texels))
-        small = 6.0 * work * work * channels * 8
-        return max(check, 2 * small + _exact_bytes(work, channels, threads, 6 * work * work) + 3 * f64)
-    raise _validate.InvalidCubeError(f"unknown method {method!r}.")
+        return exact_peak_bytes(n, channels, threads, 6 * n * n)
+    return _cube_auto_bytes(n, channels, threads, work)
 
 
-def _exact_bytes(n: int, channels: int, threads: int, computed: int) -> float:
-    """`filters._exact.exact_filter` on a face-size-n cube computing `computed` output texels."""
-    texels = 6 * n * n
-    lines = 6.0 * n * (n + 1)
-    tables = 2 * (2 * 8.0 * (channels + 1) * lines + 8.0 * lines)  # prefix sums and weights, both orientations
-    build = 8.0 * (channels + 1) * texels + 3 * 8.0 * channels * lines  # x, the jump temporaries
-    tile = min(_EXACT_TILE_BYTES, _EXACT_TILE_BYTES_PER_TEXEL * computed) * max(1, threads)
-    return 8.0 * channels * texels + tables + build + 56.0 * texels + tile
-
-
-def _resample_bytes(samples_total: int, band_samples: int, channels: int) -> float:
-    return min(samples_total, band_samples) * (_SAMPLE_BYTES + _SAMPLE_BYTES_PER_CHANNEL * channels)
-
-
-def _equirect_to_cube_bytes(height: int, n: int, channels: int, itemsize: int) -> float:
-    """`resample.equirect_to_cube`: the cube (input dtype) and one band of sub-samples."""
-    from .resample import _BAND_SAMPLES, _supersampling
-
-    k = _supersampling(math.pi / height, 2.0 / n)
-    fine = n * k
-    band = min(n, max(1, _BAND_SAMPLES // (fine * k)))  # target rows per band, within one face
-    return 6.0 * n * n * channels * itemsize + _resample_bytes(6 * fine * fine, band * k * fine, channels)
-
-
-def _cube_to_equirect_bytes(n: int, width: int, height: int, channels: int, itemsize: int) -> float:
-    """`resample.cube_to_equirect`: the image, the padded cube and one band of sub-samples."""
-    from .resample import _BAND_SAMPLES, _supersampling
-
-    k = _supersampling(2.0 / n, math.pi / height)
-    fw, fh = width * k, height * k
-    band = min(height, max(1, _BAND_SAMPLES // (fw * k)))
-    padded = 6.0 * (n + 2) ** 2 * channels * itemsize * 3
-    return float(width) * height * channels * itemsize + padded + _resample_bytes(fw * fh, band * k * fw, channels)
-
-
-def _blur_cube_bytes(n: int, channels: int, itemsize: int, method: str, alpha: float, threads: int) -> float:
+def _blur_cube_bytes(n: int, channels: int, itemsize: int, method: str, alpha: float, threads: int,
+                     work: int) -> float:
     """`blur_cube`: the float64 copy, the filter, and the result cast back."""
     f64 = 8.0 * channels * 6 * n * n
     out = float(itemsize) * channels * 6 * n * n
-    return f64 + max(_cube_filter_bytes(n, channels, method, alpha, threads), out)
+    return f64 + max(_cube_filter_bytes(n, channels, method, alpha, threads, work), out)
+
+
+def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, work: int, alpha: float,
+                         threads: int) -> float:
+    """`blur_equirect` "auto" with working width `work`.
+
+    The larger of: the halvings (all kept, `equirect_halvings_bytes`), the
+    exact engine on the working image, and the enlargement (the filtered
+    working image, the output and the region's mask), each with what is
+    alive beside it.
+    """
+    if work >= width:
+        return equirect_peak_bytes(height, width, channels, alpha, itemsize, threads)
+    image = float(height) * width * channels * itemsize
+    levels, largest_temporary = equirect_halvings_bytes(width, work, channels, itemsize)
+    filt = levels + equirect_peak_bytes(work // 2, work, channels, alpha, itemsize, threads)
+    coarse = float(work // 2) * work * channels * itemsize  # the filtered working image
+    enlarge = levels + coarse + image + float(height) * width
+    return max(levels + largest_temporary, filt, enlarge)
+
+
+def _pipeline_bytes(shape: tuple[int, ...], itemsize: int, method: str, alpha: float, threads: int,
+                    face_size: int | None, plan: Plan | None) -> float:
+    """Peak bytes of `blur_cube` (4-D shape) or `blur_equirect` (3-D) given the auto `plan` (None otherwise)."""
+    if len(shape) == 4:
+        _, n, _, channels = shape
+        if plan is not None and plan.method == "copy":
+            return float(itemsize) * channels * 6 * n * n
+        return _blur_cube_bytes(n, channels, itemsize, method, alpha, threads, n if plan is None else plan.work_size)
+    height, width, channels = shape
+    if method == "exact":
+        return equirect_peak_bytes(height, width, channels, alpha, itemsize, threads)
+    if method == "auto":
+        if plan is None or plan.method == "copy":
+            return float(height) * width * channels * itemsize
+        return _equirect_auto_bytes(height, width, channels, itemsize, plan.work_size, alpha, threads)
+    n = max(1, width // 4) if face_size is None else face_size
+    cube = 6.0 * n * n * channels * itemsize
+    return max(
+        equirect_to_cube_peak_bytes(height, n, channels, itemsize),
+        cube + _blur_cube_bytes(n, channels, itemsize, method, alpha, threads, n),
+        2 * cube + cube_to_equirect_peak_bytes(n, width, height, channels, itemsize),
+    )
+
+
+def _threads(threads: object) -> int:
+    """The thread count a stage model assumes: the given one, or every core (an upper bound)."""
+    if isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads > 0:
+        return int(threads)
+    return os.cpu_count() or 1
 
 
 def estimate_peak_bytes(
@@ -306,14 +269,14 @@ def estimate_peak_bytes(
     dtype : dtype-like, optional
         The input's dtype (float16, float32 or float64); default float32.
     face_size : int, optional
-        For an equirect: the cube face size (default width / 4).
+        For an equirect and a cube method: the cube face size (default width / 4).
     threads : int, optional
         Threads of the exact filter (default: all cores).
     tolerance : float, optional
         For "auto": the tolerance (default `planner.DEFAULT_TOLERANCE`).
     work_size : int, optional
-        For "auto" on an equirect: the working face size (default: the
-        planner's first, `planner.plan_blur`; a refinement runs larger).
+        For "auto": the working size (cube: face size; equirect: width;
+        default: the planner's first; a refinement runs larger).
 
     Returns
     -------
@@ -327,76 +290,21 @@ def estimate_peak_bytes(
     >>> format_bytes(estimate_peak_bytes((16384, 32768, 3), "exact", 15.0))
     '176 GB'
     """
-    import numpy as np
-
-    from .planner import DEFAULT_TOLERANCE, plan_blur, plan_equirect_blur
-
     alpha = _validate.check_alpha(alpha_deg)
     method = _validate.check_choice("method", method, ("angular", "block", "imitation", "exact", "auto"))
-    itemsize = np.dtype(dtype).itemsize
-    threads = threads if isinstance(threads, int) and threads > 0 else (os.cpu_count() or 1)
-    tolerance = DEFAULT_TOLERANCE if tolerance is None else tolerance
     shape = tuple(int(s) for s in shape)
-    if len(shape) == 4:
-        _, n, _, channels = shape
-        total = _blur_cube_bytes(n, channels, itemsize, method, alpha, threads)
-        if method == "auto":
-            plan = plan_blur(n, alpha, tolerance)
-            if plan.method == "copy":
-                total = float(itemsize) * channels * 6 * n * n
-    elif len(shape) == 3:
-        height, width, channels = shape
-        n = max(1, width // 4) if face_size is None else int(face_size)
-        image = float(height) * width * channels * itemsize
-        if method == "exact":
-            total = _equirect_exact_bytes(height, width, channels, itemsize, alpha, threads)
-        elif method == "auto":
-            plan = plan_equirect_blur(width, alpha, tolerance)
-            if plan.method == "copy":
-                total = image
-            else:
-                work = plan.work_size if work_size is None else int(work_size)
-                total = _equirect_auto_bytes(height, width, channels, itemsize, work, alpha, threads)
-        else:
-            cube = 6.0 * n * n * channels * itemsize
-            total = max(
-                _equirect_to_cube_bytes(height, n, channels, itemsize),
-                cube + _blur_cube_bytes(n, channels, itemsize, method, alpha, threads),
-                2 * cube + _cube_to_equirect_bytes(n, width, height, channels, itemsize),
-            )
-    else:
+    if len(shape) not in (3, 4):
         raise _validate.InvalidCubeError(f"shape must be (6, N, N, C) or (H, W, C); got {shape}.")
-    return int(math.ceil(total * _MARGIN))
-
-
-def _equirect_exact_bytes(height: int, width: int, channels: int, itemsize: int, alpha: float,
-                          threads: int) -> float:
-    """`blur_equirect` "exact": the engine's own model (`filters._equirect.peak_bytes`)."""
-    from .filters._equirect import peak_bytes
-
-    return peak_bytes(height, width, channels, alpha, itemsize, threads)
-
-
-def _equirect_auto_bytes(height: int, width: int, channels: int, itemsize: int, work: int, alpha: float,
-                         threads: int) -> float:
-    """`blur._blur_equirect_auto` with working width `work`.
-
-    The larger of: the halvings (all kept, input dtype, plus the float32
-    temporaries of the largest), the exact engine on the working image, and
-    the enlargement (the output, its column-interpolated rows and the region
-    merge), each with what is alive beside it.
-    """
-    image = float(height) * width * channels * itemsize
-    levels, largest, w = 0.0, 0.0, width
-    while w > work:
-        w //= 2
-        levels += float(w // 2) * w * channels * itemsize
-        largest = max(largest, float(w // 2) * w * channels * 4 * 3)
-    halving = levels + largest
-    filt = levels + _equirect_exact_bytes(work // 2, work, channels, itemsize, alpha, threads)
-    small = float(work // 2) * work * channels * itemsize
-    enlarge = levels + small + image + float(height) * width  # the output and the region's mask
-    return max(halving, filt, enlarge) if work < width else filt
+    tolerance = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    plan = None
+    if method == "auto":
+        plan = plan_blur(shape[1], alpha, tolerance) if len(shape) == 4 else plan_equirect_blur(shape[1], alpha,
+                                                                                                  tolerance)
+        if work_size is not None and plan.method != "copy":
+            plan = dataclasses.replace(plan, work_size=int(work_size))
+    needed = _pipeline_bytes(shape, np.dtype(dtype).itemsize, method, alpha, _threads(threads),
+                             None if face_size is None else int(face_size), plan)
+    return int(math.ceil(needed * _MARGIN))
 
 
 def check_memory(needed: int, what: str, suggestion: str) -> None:
@@ -421,12 +329,15 @@ def check_memory(needed: int, what: str, suggestion: str) -> None:
     )
 
 
-def check_blur_memory(shape: tuple[int, ...], dtype: object, method: str, alpha: float, *,
-                      face_size: int | None = None, threads: object = None, tolerance: object = None) -> None:
-    """`check_memory` for a `blur_cube` (4-D shape) or `blur_equirect` (3-D shape) call."""
-    t = threads if isinstance(threads, int) and not isinstance(threads, bool) and threads > 0 else None
-    tol = tolerance if isinstance(tolerance, float) and 0.0 < tolerance < 1.0 else None
-    needed = estimate_peak_bytes(shape, method, alpha, dtype=dtype, face_size=face_size, threads=t, tolerance=tol)
+def check_blur_memory(shape: tuple[int, ...], dtype: np.dtype, method: str, alpha: float, *,
+                      plan: Plan | None = None, face_size: int | None = None, threads: int | None = None) -> None:
+    """`check_memory` for a validated `blur_cube` (4-D shape) or `blur_equirect` (3-D shape) call.
+
+    `plan` is the call's auto plan (None for the other methods); `face_size`
+    the cube of an equirect blurred by a cube method.
+    """
+    needed = int(math.ceil(_pipeline_bytes(shape, np.dtype(dtype).itemsize, method, alpha, _threads(threads),
+                                           face_size, plan) * _MARGIN))
     if len(shape) == 4:
         what = f"blur_cube of a cube of face size {shape[1]} with method {method!r}"
         smaller = "a smaller face size (cubefilt_core.downsample_cube first)"
@@ -441,8 +352,8 @@ def check_blur_memory(shape: tuple[int, ...], dtype: object, method: str, alpha:
     check_memory(needed, what, suggestion)
 
 
-def refinement_fits(shape: tuple[int, ...], dtype: object, work_size: int, alpha: float,
-                    threads: object = None) -> tuple[bool, str]:
+def refinement_fits(shape: tuple[int, ...], dtype: np.dtype, work_size: int, alpha: float,
+                    threads: int | None = None) -> tuple[bool, str]:
     """Whether ``method="auto"`` can refine to `work_size`, and if not, a note saying why.
 
     Parameters
@@ -464,18 +375,15 @@ def refinement_fits(shape: tuple[int, ...], dtype: object, work_size: int, alpha
     note : str
         Empty when it fits; otherwise a sentence for ``info.notes``.
     """
-    import numpy as np
-
-    t = threads if isinstance(threads, int) and not isinstance(threads, bool) and threads > 0 else (os.cpu_count() or 1)
-    itemsize = np.dtype(dtype).itemsize
+    t = _threads(threads)
     if len(shape) == 4:
         _, n, _, channels = shape
         small = 6.0 * work_size * work_size * channels * 8
-        needed = (2 * small + _exact_bytes(work_size, channels, t, 6 * work_size * work_size)
+        needed = (2 * small + exact_peak_bytes(work_size, channels, t, 6 * work_size * work_size)
                   + 3 * 8.0 * channels * 6 * n * n)
     else:
         height, width, channels = shape
-        needed = _equirect_auto_bytes(height, width, channels, itemsize, work_size, alpha, t)
+        needed = _equirect_auto_bytes(height, width, channels, np.dtype(dtype).itemsize, work_size, alpha, t)
     needed = int(math.ceil(needed * _MARGIN))
     available = available_bytes()
     if available is None or needed <= available:

@@ -1,4 +1,4 @@
-"""Error measures: solid-angle weighted relative L1 (SPEC.md), texel sampling.
+"""Error measures: solid-angle weighted relative L1 (`cubefilt_core.geometry`), texel sampling.
 
 The error of a blur is ``sum dOmega |B - B_ref| / sum dOmega |B_ref|`` over
 texels and channels, each texel weighted by its solid angle; B_ref is the

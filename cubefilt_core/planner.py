@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 from . import _validate
 from .geometry import smallest_texel_angle
@@ -171,13 +172,13 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     prof = check_profile(profile)
     texel_deg = math.degrees(smallest_texel_angle(n))
     if alpha <= texel_deg:
-        return Plan("copy", n, n, tol, f"alpha = {alpha:g} deg is within the smallest texel ({texel_deg:.3g} deg at N = {n}): "
+        return Plan("copy", n, n, tol,
+                    f"alpha = {alpha:g} deg is within the smallest texel ({texel_deg:.3g} deg at N = {n}): "
                     "every cap lies inside its own texel, so the blur is the input.")
     tan_r = effective_tan(alpha, prof)
     need = texels_per_radius(tol)
-    work = n
-    while work % 2 == 0 and work // 2 >= MIN_WORK_SIZE and (work // 2) / 2.0 * tan_r >= need:
-        work //= 2
+    # a face of size m keeps m / 2 tan(r) texels across the radius at its centre
+    work = _halved_while(n, lambda m: m >= MIN_WORK_SIZE and m / 2.0 * tan_r >= need)
     if work < n:
         radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
         reason = (f"{radius} spans {work / 2 * tan_r:.1f} texels at N = {work}, "
@@ -248,9 +249,10 @@ def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_
                     f"({pixel_deg:.3g} deg): nothing to blur.")
     theta = math.atan(effective_tan(alpha, prof))
     need = pixels_per_radius(tol)
-    work = w
-    while work % 4 == 0 and work // 4 >= MIN_WORK_HEIGHT and theta / (math.pi / (work // 4)) >= need:
-        work //= 2
+    # an equirect m wide keeps theta / (pi / (m / 2)) rows across the radius
+    work = _halved_while(
+        w, lambda m: m % 2 == 0 and m // 2 >= MIN_WORK_HEIGHT and theta / (math.pi / (m // 2)) >= need
+    )
     if work < w:
         radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
         reason = (f"{radius} spans {theta / (math.pi / (work // 2)):.1f} pixels at {work} x {work // 2}, "
@@ -258,6 +260,13 @@ def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_
     else:
         reason = f"computed at the full size {w} x {w // 2}."
     return Plan("exact", work, w, tol, reason)
+
+
+def _halved_while(size: int, enough: Callable[[int], bool]) -> int:
+    """`size` halved as long as it is even and `enough` holds for the half (sizes are face sizes or widths)."""
+    while size % 2 == 0 and enough(size // 2):
+        size //= 2
+    return size
 
 
 def refine(plan: Plan) -> Plan | None:

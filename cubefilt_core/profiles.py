@@ -188,7 +188,9 @@ def check_profile(profile: object) -> Profile:
         return _NAMED[profile]
     if isinstance(profile, np.ndarray):
         if profile.ndim != 1:
-            raise InvalidCubeError(f"profile must be a 1-D sequence of ring weights; got an array of shape {profile.shape}.")
+            raise InvalidCubeError(
+                f"profile must be a 1-D sequence of ring weights; got an array of shape {profile.shape}."
+            )
         values = list(profile.tolist())
     elif isinstance(profile, (list, tuple)):
         values = list(profile)

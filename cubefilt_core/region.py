@@ -21,7 +21,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import InvalidCubeError
-from .geometry import equirect_uv_to_directions, face_directions, texel_solid_angles
+from .geometry import (
+    FACE_FRAMES,
+    directions_to_face_st,
+    equirect_uv_to_directions,
+    face_directions,
+    texel_centres,
+    texel_solid_angles,
+)
 
 __all__ = [
     "Cone",
@@ -36,6 +43,7 @@ __all__ = [
     "region_to_list",
     "region_from_list",
     "cube_region_mask",
+    "upsampling_support_mask",
     "equirect_region_mask",
 ]
 
@@ -229,3 +237,30 @@ def region_to_list(region: object) -> list[list[float]]:
 def region_from_list(values: Sequence[Sequence[float]]) -> tuple[Cone, ...]:
     """Inverse of `region_to_list`."""
     return check_region([(np.asarray(v[:3], dtype=np.float64), float(v[3])) for v in values])
+
+
+def upsampling_support_mask(where: np.ndarray, size: int) -> np.ndarray:
+    """Texels of a face-size-`size` cube that bilinear upsampling of `where` reads.
+
+    Marks the coarse texels containing each masked fine texel's direction
+    offset by up to two coarse texels along both face axes, so the texels a
+    bilinear sample needs are all computed, across seams too (where the
+    padding it reads is itself interpolated).
+    """
+    n = where.shape[1]
+    f, j, i = np.nonzero(where)
+    c = texel_centres(n)
+    mask = np.zeros((6, size, size), dtype=bool)
+    step = 2.0 / size
+    # a bilinear sample next to a seam reads padding, itself a bilinear read one
+    # texel further into the neighbour face: two coarse texels either way
+    offsets = tuple(k * step for k in (-2, -1, 0, 1, 2))
+    for ds in offsets:
+        for dt in offsets:
+            frames = FACE_FRAMES[f]
+            d = frames[:, 0] + (c[i] + ds)[:, None] * frames[:, 1] + (c[j] + dt)[:, None] * frames[:, 2]
+            face, s, t = directions_to_face_st(d)
+            col = np.clip(np.floor((s + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
+            row = np.clip(np.floor((t + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
+            mask[face, row, col] = True
+    return mask

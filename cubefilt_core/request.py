@@ -3,10 +3,15 @@
 A request is the source pixels plus every parameter that changes the result.
 Its key decides whether an existing result can be reused; its names decide
 what the result is called in Blender and on disk. No Blender needed.
+
+`prepare_request` makes every decision about a request that needs no
+pixels and no Blender (validation, output size, nothing to blur, key, name)
+and returns them as a `BlurRequest`; the add-on only gathers the values.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -15,9 +20,16 @@ import re
 import numpy as np
 
 from . import _validate
+from .errors import InvalidCubeError
+from .profiles import PROFILES
+from .region import check_region, region_to_list
 from .resample import downsample_equirect
 
 __all__ = [
+    "BlurRequest",
+    "prepare_request",
+    "METHODS",
+    "SCOPES",
     "pixels_digest",
     "request_key",
     "result_image_name",
@@ -32,11 +44,187 @@ __all__ = [
     "resolution_widths",
 ]
 
-#: The add-on's Accuracy choices: the relative L1 error ``auto`` must meet (SPEC's measure).
+#: The add-on's Accuracy choices: the relative L1 error ``auto`` must meet (the measure of `cubefilt_core.geometry`).
 ACCURACY_TOLERANCES: dict[str, float] = {"DRAFT": 0.02, "FINAL": 0.005, "FINE": 0.001}
 
 #: Blender's limit on data-block names, in bytes (MAX_ID_NAME - 2).
 BLENDER_NAME_BYTES = 63
+
+#: The add-on's Method choices (`blur_equirect`'s methods, upper case).
+METHODS: tuple[str, ...] = ("AUTO", "EXACT", "ANGULAR", "BLOCK", "IMITATION")
+#: The methods that take a lens profile other than "uniform".
+PROFILE_METHODS: tuple[str, ...] = ("AUTO", "EXACT")
+#: The add-on's Scope choices: camera rays only, or the world texture itself.
+SCOPES: tuple[str, ...] = ("BACKGROUND", "ALL")
+
+
+@dataclasses.dataclass(frozen=True)
+class BlurRequest:
+    """A blur request's validated parameters and what follows from them; made by `prepare_request`.
+
+    Attributes
+    ----------
+    alpha_deg : float
+        Blur angle in degrees, rounded to 4 decimals (Blender's floats are
+        single precision: equal requests get equal keys).
+    from_lens : bool
+        The angle came from the camera's lens (changes only the wording).
+    profile : str
+        Lens profile, a name of `cubefilt_core.profiles.PROFILES` (lower case).
+    method : str
+        One of `METHODS` (upper case, as the add-on names it).
+    tolerance : float
+        Auto's relative L1 error, rounded to 6 decimals.
+    scope : str
+        One of `SCOPES`.
+    resolution : int
+        As asked: 0 (the source's width) or the output width.
+    width, height : int
+        Size of the blurred equirect (`output_shape`).
+    region : tuple of ((x, y, z), half_deg) or None
+        The cones to compute (scope BACKGROUND with a camera), unit axes as
+        tuples of floats (a `cubefilt_core.region` region; the request
+        compares and hashes); None: the whole sphere.
+    outside : str
+        `blur_equirect`'s ``outside=``: "coarse" with a region (the rest of
+        the sky blurred cheaply, for the viewport), else "source".
+    result_name : str
+        Name of the blurred image (`result_image_name`).
+    nothing_to_blur : str or None
+        Why the blur would change nothing visible (`nothing_to_blur`), or None.
+    key : str or None
+        `request_key` of the source digest and every parameter that changes
+        the result; None when made without a source digest.
+    """
+
+    alpha_deg: float
+    from_lens: bool
+    profile: str
+    method: str
+    tolerance: float
+    scope: str
+    resolution: int
+    width: int
+    height: int
+    region: tuple[tuple[tuple[float, float, float], float], ...] | None
+    outside: str
+    result_name: str
+    nothing_to_blur: str | None
+    key: str | None
+
+    @property
+    def core_method(self) -> str:
+        """The method as `blur_equirect` takes it ("auto", "exact", ...)."""
+        return self.method.lower()
+
+    @property
+    def region_list(self) -> list[list[float]] | None:
+        """The region as JSON-able [[x, y, z, half_deg], ...] (`region_to_list`), or None."""
+        return None if self.region is None else region_to_list(self.region)
+
+
+def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str = "UNIFORM", method: str = "AUTO",
+                    tolerance: float = ACCURACY_TOLERANCES["FINAL"], scope: str = "BACKGROUND", resolution: int = 0,
+                    source_name: str, source_size: tuple[int, int], source_digest: str | None = None,
+                    region: object = None) -> BlurRequest:
+    """Validate a blur request and decide everything about it that needs no pixels.
+
+    Made in two steps by the add-on: first from the source's size alone, to
+    learn `width` and `nothing_to_blur` before any pixel is read; then again
+    with the digest of the source reduced to `width` and the camera's region,
+    for the key.
+
+    Parameters
+    ----------
+    alpha_deg : float
+        Blur angle in degrees, in (0, 180].
+    from_lens : bool
+        The angle came from the camera's lens (the nothing-to-blur wording).
+    profile : str
+        A name of `cubefilt_core.profiles.PROFILES`, any case ("BRIGHT_RIM").
+    method : str
+        One of `METHODS`; a profile other than "uniform" needs one of `PROFILE_METHODS`.
+    tolerance : float
+        Auto's relative L1 error, > 0 (ignored by the other methods).
+    scope : str
+        One of `SCOPES`.
+    resolution : int
+        0 (the source's width) or the source width divided by a power of two (`output_shape`).
+    source_name : str
+        Name of the source image (for `result_name`).
+    source_size : (int, int)
+        The source equirect's (width, height) in pixels.
+    source_digest : str or None
+        `pixels_digest` of the source reduced to the output width (`reduce_to_width`); None: no key yet.
+    region : sequence of Cone or None
+        Scope BACKGROUND only: the cones the camera sees (`cubefilt_core.region`).
+        A cone of 180 degrees or more covers the sphere: no region.
+
+    Returns
+    -------
+    BlurRequest
+
+    Raises
+    ------
+    InvalidCubeError
+        (a ValueError) A value that is not allowed; the message names it.
+    TypeError
+        A value of the wrong type.
+
+    Examples
+    --------
+    >>> req = prepare_request(0.05, source_name="sky.exr", source_size=(256, 128))
+    >>> req.nothing_to_blur
+    'a blur of 0.05°, less than one pixel of this 256-px HDRI: nothing to blur'
+    """
+    raw_alpha = _validate.check_alpha(alpha_deg)
+    alpha = round(raw_alpha, 4)
+    method = _validate.check_choice("method", method, METHODS)
+    profile = _validate.check_choice("profile", str(profile).lower(), PROFILES)
+    if profile != "uniform" and method not in PROFILE_METHODS:
+        raise InvalidCubeError(
+            f"the {profile.replace('_', ' ')} bokeh needs the Auto or Exact method; got {method.title()}."
+        )
+    tolerance = round(_validate.check_positive("tolerance", tolerance, "relative L1 error (0.005 = 0.5 %)"), 6)
+    scope = _validate.check_choice("scope", scope, SCOPES)
+    source_width, source_height = (_validate.check_size(name, value) for name, value in
+                                   zip(("source width", "source height"), source_size))
+    width, height = output_shape(source_width, source_height, resolution)
+    if region is not None:
+        if scope != "BACKGROUND":
+            raise InvalidCubeError(f"region is for scope BACKGROUND only; got scope {scope!r} with a region.")
+        region = _unit_region(region)
+        if any(half >= 180.0 for _, half in region):
+            region = None
+    key = None
+    if source_digest is not None:
+        key = request_key(
+            source_digest, alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None,
+            scope=scope, profile=profile, region=None if region is None else np.round(region_to_list(region), 6),
+        )
+    return BlurRequest(
+        alpha_deg=alpha, from_lens=bool(from_lens), profile=profile, method=method, tolerance=tolerance,
+        scope=scope, resolution=int(resolution), width=width, height=height, region=region,
+        outside="coarse" if region is not None else "source",
+        result_name=result_image_name(source_name, alpha, profile),
+        nothing_to_blur=nothing_to_blur(alpha if alpha > 0 else raw_alpha, width, from_lens),
+        key=key,
+    )
+
+
+def _unit_region(region: object) -> tuple[tuple[tuple[float, float, float], float], ...]:
+    """`check_region` for a sequence of cones, keeping axes that are unit vectors already bit for bit.
+
+    (`check_region` divides by the norm again, which moves the last bit of
+    about a third of unit vectors: the key and the result would differ from
+    those of the same region made by `cubefilt_core.region`.)
+    """
+    if not (isinstance(region, (list, tuple)) and all(isinstance(c, (list, tuple)) and len(c) == 2 for c in region)):
+        raise TypeError(f"region must be a sequence of (axis, half_deg) cones; got {type(region).__name__}.")
+    checked = check_region(region)
+    given = [np.asarray(axis, dtype=np.float64) for axis, _ in region]
+    return tuple((tuple(float(v) for v in (raw if abs(float(np.linalg.norm(raw)) - 1.0) < 1e-12 else axis)), half)
+                 for (axis, half), raw in zip(checked, given))
 
 
 def pixels_digest(pixels: np.ndarray) -> str:

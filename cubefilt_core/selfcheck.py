@@ -1,6 +1,8 @@
-"""The self-check of ``method="auto"`` on an equirect: where to look, and the error estimate.
+"""The self-check of ``method="auto"``: how many texels it compares, and for an equirect where to look.
 
-Auto blurs the image halved k times and enlarges the result; its error lives
+On a cube, auto compares `CHECK_TEXELS` uniformly drawn texels with the
+full-resolution exact filter. On an equirect, auto blurs the image halved k
+times and enlarges the result; its error lives
 where the blurred image changes fast at the working resolution: along the rim
 of each bright source's bokeh disk (a uniform disk kernel has a sharp edge),
 which bilinear enlargement softens over a working pixel. That rim is a thin
@@ -8,10 +10,10 @@ band, a few thousandths of the sphere, so uniformly random pixels mostly miss
 it and a sun's error goes unseen. The check therefore draws its pixels from a
 mixture: half uniformly over the pixels, half in proportion to the working
 result's local variation (times the pixel's solid angle), and weights each by
-its solid angle over its probability (a Horvitz-Thompson estimate of SPEC's
+its solid angle over its probability (a Horvitz-Thompson estimate of the
 solid-angle-weighted relative L1). The reference values at those pixels are
 the exact continuous cap mean of the full-resolution source
-(`filters._equirect.equirect_exact_values`).
+(`cubefilt_core.filters.equirect_exact_values`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,13 @@ import numpy as np
 
 from .geometry import equirect_solid_angles
 
-__all__ = ["CheckSample", "equirect_check_sample", "weighted_relative_l1"]
+__all__ = ["CHECK_TEXELS", "EQUIRECT_CHECK_PIXELS", "CheckSample", "equirect_check_sample", "weighted_relative_l1"]
+
+#: Texels the cube ``auto`` self-check evaluates with the full-resolution exact filter.
+CHECK_TEXELS = 300
+
+#: Pixels the equirect ``auto`` self-check evaluates against the source.
+EQUIRECT_CHECK_PIXELS = 400
 
 
 class CheckSample(NamedTuple):
@@ -111,7 +119,7 @@ def weighted_relative_l1(values: np.ndarray, reference: np.ndarray, weights: np.
     """``sum w |values - reference| / sum w |reference|`` over the sample (0 for an empty one).
 
     With `CheckSample` weights, an estimate of the solid-angle weighted
-    relative L1 of the whole (region of the) image (SPEC's error measure).
+    relative L1 of the whole (region of the) image (the error measure of `cubefilt_core.geometry`).
     """
     if weights.size == 0:
         return 0.0

@@ -37,8 +37,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import cubefilt_core as cf  # noqa: E402
-from cubefilt_core.bench import EXAMPLE_HDRI, machine_description  # noqa: E402
-from cubefilt_core.filters import _equirect  # noqa: E402
+from cubefilt_core.bench import machine_description
+from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
+from cubefilt_core.filters import _equirect, _equirect_kernel  # noqa: E402
 from cubefilt_core.imageio import read_image  # noqa: E402
 from cubefilt_core.metrics import relative_l1  # noqa: E402
 from cubefilt_core.resample import downsample_equirect, upsample_equirect  # noqa: E402
@@ -148,23 +149,23 @@ def quadrature() -> None:
     print(f"forest halved twice ({width} x {height}); error against 12 points x 128 azimuth steps, whole image\n")
     print("| α | " + " | ".join(f"{p} pts x {s} steps" for p, s in rules) + " | prototype: 4 midpoint sub-bands |")
     print("|---|" + "---|" * (len(rules) + 1))
-    saved = (_equirect._GL_NODES, _equirect._GL_WEIGHTS, _equirect._AZIMUTH_STEPS)
+    saved = (_equirect_kernel._GL_NODES, _equirect_kernel._GL_WEIGHTS, _equirect_kernel._AZIMUTH_STEPS)
     try:
         for alpha in (2.0, 8.0, 30.0, 90.0):
-            _equirect._GL_NODES, _equirect._GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
-            _equirect._AZIMUTH_STEPS = 128
+            _equirect_kernel._GL_NODES, _equirect_kernel._GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
+            _equirect_kernel._AZIMUTH_STEPS = 128
             best = _equirect.equirect_exact_filter(img, alpha)
             cells = []
             for points, steps in rules:
-                _equirect._GL_NODES, _equirect._GL_WEIGHTS = np.polynomial.legendre.leggauss(points)
-                _equirect._AZIMUTH_STEPS = steps
+                _equirect_kernel._GL_NODES, _equirect_kernel._GL_WEIGHTS = np.polynomial.legendre.leggauss(points)
+                _equirect_kernel._AZIMUTH_STEPS = steps
                 out, seconds = timed(lambda: _equirect.equirect_exact_filter(img, alpha, threads=1))
                 cells.append(f"{relative_l1(out, best, omega):.1e} ({seconds:.2f} s)")
             proto, seconds = timed(lambda: prototype_midpoint(img, alpha))
             cells.append(f"{relative_l1(proto, best, omega):.1e} ({seconds:.1f} s)")
             print(f"| {alpha:g} | " + " | ".join(cells) + " |", flush=True)
     finally:
-        _equirect._GL_NODES, _equirect._GL_WEIGHTS, _equirect._AZIMUTH_STEPS = saved
+        _equirect_kernel._GL_NODES, _equirect_kernel._GL_WEIGHTS, _equirect_kernel._AZIMUTH_STEPS = saved
     print(f"\nMachine: {machine_description()}.")
 
 

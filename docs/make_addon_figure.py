@@ -23,8 +23,9 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [REPO, os.path.join(REPO, "blend_examples")]
 
-import addon  # noqa: E402
 import build_scenes  # noqa: E402
+
+import addon  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, write_image  # noqa: E402
 
 

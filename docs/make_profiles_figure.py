@@ -13,7 +13,6 @@ Run: ``.venv/bin/python docs/make_profiles_figure.py`` (a few seconds).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -61,7 +60,8 @@ def main() -> None:
     ax = axes[3]
     for name in PROFILES:
         cut = panels[name][128 - CROP.start, cols - CROP.start, 1]
-        ax.plot(angle, cut / panels["uniform"][128 - CROP.start, 128 - CROP.start, 1], drawstyle="steps-mid", label=name)
+        ax.plot(angle, cut / panels["uniform"][128 - CROP.start, 128 - CROP.start, 1], drawstyle="steps-mid",
+                label=name)
     ax.axvline(ALPHA / 2, color="0.6", lw=0.8, ls=":")
     ax.set_xlabel("angle from the light (degrees)")
     ax.set_ylabel("blur / uniform blur at the centre")

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 import cubefilt_core as cf
-from cubefilt_core.bench import EXAMPLE_HDRI
+from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.filters._exact import exact_filter
 from cubefilt_core.filters._profile import profile_filter
 from cubefilt_core.imageio import read_image

@@ -15,7 +15,6 @@ import json
 import os
 import sys
 import tempfile
-import time
 
 import bpy
 
@@ -39,7 +38,7 @@ def override():
 def setup():
     addon.register()
     if "thread" in ARGS[1:]:
-        addon.operators.cf_worker.python_interpreter = lambda: None  # noqa: E731 (the in-process thread)
+        addon.interactive.cf_worker.python_interpreter = lambda: None  # noqa: E731 (the in-process thread)
     scene = bpy.context.scene
     world = scene.world = bpy.data.worlds.new("World")
     world.use_nodes = True
@@ -55,16 +54,16 @@ def start_blur():
     with override():
         bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=10.0 + len(log["blurs"]), scope="ALL",
                                     method="ANGULAR")
-    log["job"] = type(addon.operators._RUNNING.job).__name__
+    log["job"] = type(addon.interactive.InteractiveBlur.current.job).__name__
     log["blurs"].append(None)
 
 
 def shoot():
-    running = addon.operators.blur_running()
+    running = addon.interactive.blur_running()
     with override():
         bpy.ops.screen.screenshot(filepath=SHOT)
     log["shots_while_blurring"] += running
-    if not addon.operators.blur_running():
+    if not addon.interactive.blur_running():
         record = json.loads(bpy.context.scene.world["cubefilt_record"])
         log["blurs"][-1] = [record["alpha"], record["method"]]
         if len(log["blurs"]) >= 3:

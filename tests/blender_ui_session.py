@@ -1,6 +1,7 @@
 """Drive the add-on through Blender's real UI (run by tests/test_blender_ui.py, not by pytest).
 
-    xvfb-run blender --factory-startup --enable-event-simulate SCENE.blend --python tests/blender_ui_session.py -- OUT_DIR
+    xvfb-run blender --factory-startup --enable-event-simulate SCENE.blend \\
+        --python tests/blender_ui_session.py -- OUT_DIR
 
 SCENE.blend is blend_examples/build_scenes.py's example (Suzanne, the forest
 HDRI, a 35 mm camera at f/2.8 focused on Suzanne: 0.12° of blur on the sky).

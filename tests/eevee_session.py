@@ -17,8 +17,9 @@ import bpy
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-import addon  # noqa: E402
 import numpy as np  # noqa: E402
+
+import addon  # noqa: E402
 
 OUT = (sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:])[0]
 

@@ -6,24 +6,23 @@ Each test starts from Blender's empty factory file with a world showing a
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
 
+import bpy
 import numpy as np
 import pytest
-
-import bpy
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 import addon  # noqa: E402
 import cubefilt_core as cf  # noqa: E402
-from addon import image_pixels, operators, panels  # noqa: E402
-from cubefilt_core.bench import EXAMPLE_HDRI  # noqa: E402
+from addon import blurring, image_pixels, interactive, operators, panels  # noqa: E402
+from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, srgb_to_linear, write_image  # noqa: E402
+from cubefilt_core.record import BlurRecord  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
 
 ALPHA = 20.0
@@ -99,8 +98,8 @@ def result_pixels(image) -> np.ndarray:
     return image_pixels.read_equirect(image)
 
 
-def record_of(world) -> dict:
-    return json.loads(world["cubefilt_record"])
+def record_of(world) -> BlurRecord:
+    return BlurRecord.from_json(world["cubefilt_record"])
 
 
 def test_register_unregister_cleanly():
@@ -146,19 +145,19 @@ def test_background_scope_wiring_and_region(small_hdri):
     assert blurred_node.bl_idname == "ShaderNodeTexEnvironment" and blurred_node.image != env.image
     assert tree.nodes["Background"].inputs["Color"].links[0].from_node == mix
     record = record_of(world)
-    assert 0.0 < record["computed_fraction"] < 0.5, "a 39.6 degree camera sees well under half the sky"
+    assert 0.0 < record.computed_fraction < 0.5, "a 39.6 degree camera sees well under half the sky"
     # inside the camera's view the result is the full blur; outside it, a cheap coarse blur (the viewport
     # around the camera's frame looks blurred, not sharp with a hard edge)
     blurred = result_pixels(blurred_node.image)
     full = cf.blur_equirect(source, ALPHA)
-    region = cf.region.region_from_list(record["region"])
+    region = cf.region.region_from_list(record.region)
     inside = cf.region.equirect_region_mask(region, 256, 128)
     assert inside.any() and not inside.all()
     np.testing.assert_allclose(blurred[inside], full[inside], rtol=1e-5, atol=1e-6 * float(full.max()))
     coarse = cf.blur_equirect(source, ALPHA, where=region, outside="coarse")
     np.testing.assert_allclose(blurred[~inside], coarse[~inside], rtol=1e-5, atol=1e-6 * float(full.max()))
     assert not np.allclose(blurred[~inside], source[~inside], rtol=1e-2)
-    assert any(note.startswith("outside the region: blurred at") for note in record["notes"])
+    assert any(note.startswith("outside the region: blurred at") for note in record.notes)
     # the camera's forward direction (+Y) is inside
     assert cf.region.region_contains(region, np.array([0.0, 1.0, 0.0]))
     assert not panels.camera_outside_region(bpy.context.scene, record)
@@ -188,7 +187,7 @@ def test_rerun_with_other_parameters_starts_from_the_original(small_hdri):
     bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
     bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL")
     record = record_of(world)
-    assert record["original"] == os.path.basename(small_hdri) and record["alpha"] == 30.0
+    assert record.original == os.path.basename(small_hdri) and record.alpha == 30.0
     assert "cubefilt camera mix" not in world.node_tree.nodes
     bpy.ops.world.cubefilt_revert()
     assert tree_snapshot(world.node_tree) == before
@@ -203,7 +202,7 @@ def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError("recomputed an unchanged request")
 
-    monkeypatch.setattr(operators, "compute", fail)
+    monkeypatch.setattr(blurring, "compute", fail)
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
     assert env.image == first and len(bpy.data.images) == count
     # after a revert, the same request is still answered from the kept image
@@ -312,7 +311,7 @@ def test_errors_say_what_is_wrong(small_hdri, tmp_path):
     assert "Film > Transparent" in run_op(alpha=ALPHA, scope="BACKGROUND")
     assert tree_snapshot(world.node_tree) == before and "cubefilt" not in world
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
-    assert any("Only the lighting changes" in n for n in record_of(world)["notes"])
+    assert any("Only the lighting changes" in n for n in record_of(world).notes)
 
 
 def test_alpha_within_a_texel_changes_nothing(small_hdri):
@@ -374,7 +373,8 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
         return float(np.abs(a[mask] - b[mask]).sum() / np.abs(b[mask]).sum())
 
     print(f"sky: background vs sharp {rel(background, sharp, sky):.3g}, vs all {rel(background, everything, sky):.3g}; "
-          f"sphere: background vs sharp {rel(background, sharp, sphere):.3g}, all vs sharp {rel(everything, sharp, sphere):.3g}")
+          f"sphere: background vs sharp {rel(background, sharp, sphere):.3g}, "
+          f"all vs sharp {rel(everything, sharp, sphere):.3g}")
     # the sky is blurred with BACKGROUND, and the same as a full blur of everything
     assert rel(background, sharp, sky) > 0.05
     assert rel(background, everything, sky) < 1e-3
@@ -384,8 +384,8 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
 
 
 def _interactive(alpha: float, scope: str):
-    req = operators.gather(bpy.context, alpha, "AUTO", 0.005, scope, 0)
-    return operators.InteractiveBlur(req).start()
+    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope=scope, resolution=0)
+    return interactive.InteractiveBlur(req).start()
 
 
 @pytest.mark.slow
@@ -402,13 +402,13 @@ def test_interactive_blur_shows_a_preview_then_the_final_result():
         state = blur.poll()
         if blur.preview is not None:
             previews.append(env.image.name)
-            assert tuple(env.image.size) == (operators.PREVIEW_WIDTH, operators.PREVIEW_WIDTH // 2)
+            assert tuple(env.image.size) == (interactive.PREVIEW_WIDTH, interactive.PREVIEW_WIDTH // 2)
         time.sleep(0.01)
     assert state == "done"
     assert previews and set(previews) == {"cubefilt preview"}
     assert "cubefilt preview" not in bpy.data.images
     np.testing.assert_allclose(result_pixels(env.image), cf.blur_equirect(source, 40.0), rtol=1e-6, atol=1e-5)
-    assert record_of(world)["result"] == env.image.name
+    assert record_of(world).result == env.image.name
 
 
 def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
@@ -425,12 +425,12 @@ def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
         time.sleep(0.01)
     assert env.image.name == "cubefilt preview"
     blur.cancel()
-    assert not operators.blur_running()
+    assert not interactive.blur_running()
     # restored at once, before the worker has even stopped
     assert tree_snapshot(world.node_tree) == before_tree
     assert blur.job.wait(30) and blur.job.error is None and blur.job.take_results() == []
     assert tree_snapshot(world.node_tree) == before_tree
-    assert json.loads(world["cubefilt_record"]) == json.loads(before_record)
+    assert BlurRecord.from_json(world["cubefilt_record"]) == BlurRecord.from_json(before_record)
     assert sorted(i.name for i in bpy.data.images) == images
 
 
@@ -442,7 +442,7 @@ def test_alpha_from_the_camera_lens(small_hdri):
     bpy.context.view_layer.update()
     assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, alpha=99.0, scope="ALL") == {"FINISHED"}
     expected = 2 * math.degrees(math.atan(50e-3 / 1.4 / 2 / 0.5))  # D = f / N, alpha = 2 atan(D / 2s)
-    assert record_of(world)["alpha"] == pytest.approx(expected, abs=1e-4)
+    assert record_of(world).alpha == pytest.approx(expected, abs=1e-4)
     # a focus object counts by its depth along the view axis (+Y here), not its straight distance
     target = bpy.data.objects.new("Target", None)
     scene.collection.objects.link(target)
@@ -504,7 +504,8 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
     def draw():
         log = []
         panel = SimpleNamespace(layout=_Layout(log))
-        panels.WORLD_PT_cubefilt.draw(panel, SimpleNamespace(world=world, scene=scene, region=SimpleNamespace(width=2000),
+        panels.WORLD_PT_cubefilt.draw(panel, SimpleNamespace(world=world, scene=scene,
+                                                             region=SimpleNamespace(width=2000),
                                                              preferences=bpy.context.preferences))
         return log
 
@@ -538,7 +539,7 @@ def test_bokeh_profile_reaches_the_core(small_hdri):
     expected = cf.blur_equirect(small, 30.0, "exact", profile="bright_rim")
     np.testing.assert_allclose(result_pixels(env.image), expected, rtol=1e-6, atol=1e-6 * float(expected.max()))
     assert not np.allclose(expected, cf.blur_equirect(small, 30.0, "exact"), rtol=1e-3)
-    assert record_of(world)["profile"] == "bright_rim"
+    assert record_of(world).profile == "bright_rim"
     assert "needs the Auto or Exact method" in run_op(alpha=30.0, profile="BRIGHT_CENTER", method="ANGULAR")
 
 
@@ -554,7 +555,7 @@ def test_animated_camera_region_is_the_union_over_the_frame_range(small_hdri):
     scene.frame_set(7)
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
     assert scene.frame_current == 7, "the current frame is restored"
-    region = cf.region.region_from_list(record_of(world)["region"])
+    region = cf.region.region_from_list(record_of(world).region)
     assert len(region) > 1
     for forward in ([0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [-0.7071, 0.7071, 0.0]):
         assert cf.region.region_contains(region, np.array(forward)), forward
@@ -575,8 +576,8 @@ def test_a_new_image_on_the_node_replaces_a_stale_blur(small_hdri, tmp_path):
         env.image = other  # the artist picks another HDRI after blurring
         assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope=scope) == {"FINISHED"}
         record = record_of(world)
-        assert record["original"] == other.name, scope
-        assert any("had changed" in n for n in record["notes"])
+        assert record.original == other.name, scope
+        assert any("had changed" in n for n in record.notes)
         assert world.node_tree.nodes.get("cubefilt camera mix.001") is None
         bpy.ops.world.cubefilt_revert()
         assert env.image == other, scope
@@ -620,7 +621,7 @@ def test_texture_mapping_and_muted_mapping(small_hdri):
     env.texture_mapping.rotation[2] = math.radians(90)
     assert world_nodes.texture_rotation(env) is None, "Cycles applies the node's own texture mapping"
     bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND")
-    assert record_of(world)["region"] is None
+    assert record_of(world).region is None
     blurred = tree.nodes["cubefilt blurred background"]
     assert tuple(blurred.texture_mapping.rotation) == tuple(env.texture_mapping.rotation)
     bpy.ops.world.cubefilt_revert()
@@ -647,7 +648,7 @@ def test_interactive_failure_to_store_leaves_the_world_as_it_was(monkeypatch):
     def full_disk(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(operators, "store", full_disk)
+    monkeypatch.setattr(blurring, "store", full_disk)
     blur = _interactive(30.0, "ALL")
     # one interactive blur at a time: a second call says so and changes nothing
     assert bpy.ops.world.cubefilt_blur(alpha=10.0, scope="ALL") == {"CANCELLED"}
@@ -685,6 +686,6 @@ def test_region_covers_marker_cameras_and_short_held_shots(small_hdri):
             point.interpolation = "CONSTANT"
     scene.timeline_markers.new("back", frame=600).camera = first
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
-    region = cf.region.region_from_list(record_of(world)["region"])
+    region = cf.region.region_from_list(record_of(world).region)
     for forward in ([0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]):
         assert cf.region.region_contains(region, np.array(forward)), forward

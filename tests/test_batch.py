@@ -161,7 +161,8 @@ def _check_blurred(info: dict, out_dir: Path) -> None:
     assert ["Environment Texture", "Color", "Background", "Color"] not in links
 
 
-@pytest.mark.parametrize(("runner", "built_by"), [("bpy", "bpy"), pytest.param("blender", "blender", marks=pytest.mark.blender),
+@pytest.mark.parametrize(("runner", "built_by"), [("bpy", "bpy"),
+                                                  pytest.param("blender", "blender", marks=pytest.mark.blender),
                                                   pytest.param("bpy", "blender", marks=pytest.mark.blender)])
 def test_batch_blur_writes_output(scenes, runner, built_by, tmp_path):
     scene = scenes[built_by]
@@ -179,6 +180,19 @@ def test_batch_blur_writes_output(scenes, runner, built_by, tmp_path):
     _check_blurred(inspect(runner, output, tmp_path), out_dir)
 
 
+def test_batch_blur_animated_bakes_the_frames(scenes, tmp_path):
+    focus_pull = scenes["bpy"].parent / "focus_pull.blend"
+    output = tmp_path / "out" / "shot.blend"
+    proc = run("bpy", BATCH, ["--animated", "--frames", "20-23", "--output", str(output)], tmp_path,
+               blend=focus_pull)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "blurred per frame, frames 20-23 (4 distinct blurs" in proc.stdout, proc.stdout[-2000:]
+    record = inspect("bpy", output, tmp_path)["record"]
+    assert record["sequence"] == [20, 23, 4] and record["scope"] == "BACKGROUND"
+    (folder,) = (tmp_path / "out" / "cubefilt" / "forest").iterdir()
+    assert sorted(p.name for p in folder.iterdir()) == [f"forest_blur_{f:04d}.exr" for f in range(20, 24)]
+
+
 FAILURES = {
     # case: (arguments, whether to pass the scene, expected exit status, text in the message)
     "missing_input": (["--blend", "{tmp}/missing.blend", "--alpha", ALPHA, "--output", "{out}"], False, 1,
@@ -189,6 +203,12 @@ FAILURES = {
     "output_is_input": (["--alpha", ALPHA, "--output", "{scene}"], True, 2, "--output is the input .blend"),
     "alpha_twice": (["--alpha", ALPHA, "--alpha-from-camera", "--output", "{out}"], True, 2, "exactly one of"),
     "no_alpha": (["--output", "{out}"], True, 2, "exactly one of"),
+    "animated_and_alpha": (["--animated", "--alpha", ALPHA, "--output", "{out}"], True, 2, "exactly one of"),
+    "frames_without_animated": (["--alpha", ALPHA, "--frames", "1-3", "--output", "{out}"], True, 2,
+                                "--frames is for --animated"),
+    "animated_packed": (["--animated", "--storage", "packed", "--output", "{out}"], True, 2,
+                        "--storage packed cannot hold it"),
+    "bad_frames": (["--animated", "--frames", "3-1", "--output", "{out}"], True, 1, "ends before it starts"),
     # the scene's 35 mm camera at f/2.8 focused on Suzanne, 6.09 m away, blurs the sky by 0.12 degrees
     "camera_alpha_below_a_pixel": (["--alpha-from-camera", "--output", "{out}"], True, 1,
                                    "The lens blurs the sky by 0.12°, less than one pixel of this 1024-px HDRI: "

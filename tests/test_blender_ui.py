@@ -46,7 +46,9 @@ def test_the_world_panel_through_its_buttons(tmp_path):
         capture_output=True, text=True, timeout=600, env=env,
     )
     out = tmp_path / "ui.json"
-    assert out.exists(), f"the UI session wrote nothing; rc {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    assert out.exists(), (
+        f"the UI session wrote nothing; rc {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    )
     log = json.loads(out.read_text())
     assert log["error"] is None, log["error"]
     sharp = log["sharp"]

@@ -115,7 +115,7 @@ def test_blur_cube_auto_skips_alpha_within_the_smallest_texel():
     assert out is not faces
     # the skip is right: every such cap lies inside its own texel, so the
     # continuous cap mean (brute force) is the texel's own value
-    from cubefilt_core.reference import continuous_cap_mean
+    from cubefilt_core.brute_force import continuous_cap_mean
 
     dirs = cf.face_directions(16).reshape(-1, 3)[::7]
     np.testing.assert_allclose(continuous_cap_mean(faces, alpha, dirs, 16), faces.reshape(-1, 3)[::7], rtol=1e-12)

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
-from cubefilt_core.bench import EXAMPLE_HDRI
+from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.geometry import equirect_uv_to_directions
 from cubefilt_core.imageio import read_image
 from cubefilt_core.metrics import relative_l1

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre
 
+import cubefilt_core as cf
 from cubefilt_core.errors import Cancelled, InvalidCubeError
 from cubefilt_core.filters import _exact
 from cubefilt_core.filters._exact import exact_filter
@@ -434,6 +435,7 @@ def test_exact_filter_progress_and_cancel():
     ],
 )
 def test_exact_filter_invalid(kwargs, message):
+    """The exact filter's arguments, refused where they enter: `blur_cube` (the filter itself checks nothing)."""
     faces = np.ones((6, 4, 4, 1))
     with pytest.raises(InvalidCubeError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
-        exact_filter(faces, **kwargs)
+        cf.blur_cube(faces, method="exact", **kwargs)

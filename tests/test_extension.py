@@ -14,12 +14,12 @@ import re
 import shutil
 import subprocess
 import sys
-import tomllib
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
 REPO = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)  # the venv running the tests (make test: .venv)

@@ -468,7 +468,8 @@ def test_write_image_output_folder_is_a_file(tmp_path, sky):
 def test_write_image_output_folder_not_writable(tmp_path, sky, monkeypatch):
     # chmod does not stop root (the tests may run as root): simulate the answer
     real_access = os.access
-    monkeypatch.setattr(imageio.os, "access", lambda p, mode: False if os.path.samefile(p, tmp_path) else real_access(p, mode))
+    monkeypatch.setattr(imageio.os, "access",
+                        lambda p, mode: False if os.path.samefile(p, tmp_path) else real_access(p, mode))
     with pytest.raises(ImageIOError, match=r"output folder .* is not writable"):
         write_image(tmp_path / "a.exr", sky)
     assert os.listdir(tmp_path) == []
@@ -655,7 +656,8 @@ def test_write_environment_invalid_shape(tmp_path, sky, cube):
 
 
 def test_write_environment_invalid_layout(tmp_path, sky):
-    with pytest.raises(InvalidCubeError, match=r"layout must be one of 'equirect', 'hcross', 'vcross', 'faces'; got 'auto'"):
+    with pytest.raises(InvalidCubeError,
+                       match=r"layout must be one of 'equirect', 'hcross', 'vcross', 'faces'; got 'auto'"):
         write_environment(tmp_path / "c.exr", sky, None, "auto")
 
 
@@ -680,7 +682,8 @@ def test_read_environment_explicit_layout(tmp_path, cube):
 
 def test_read_environment_explicit_layout_mismatch(tmp_path, sky):
     write_image(tmp_path / "e.exr", sky)
-    with pytest.raises(InvalidCubeError, match=r"given as layout 'hcross'.*W = 4N, H = 3N.*got 128x64 pixels.*'equirect'"):
+    with pytest.raises(InvalidCubeError,
+                       match=r"given as layout 'hcross'.*W = 4N, H = 3N.*got 128x64 pixels.*'equirect'"):
         read_environment(tmp_path / "e.exr", layout="hcross")
 
 

@@ -10,7 +10,6 @@ from cubefilt_core.cli import main
 from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.imageio import read_image, write_image
 
-
 # --------------------------------------------------------------------------- #
 # coc_angle_deg and its inverses
 
@@ -50,7 +49,8 @@ def test_focus_distance_for_coc_is_the_inverse(f_mm, n, s):
 @pytest.mark.parametrize(
     "args, error, match",
     [
-        ((0, 1.4, 0.5), InvalidCubeError, r"^focal_length_mm must be a positive finite number of millimetres; got 0\.$"),
+        ((0, 1.4, 0.5), InvalidCubeError,
+         r"^focal_length_mm must be a positive finite number of millimetres; got 0\.$"),
         ((-50, 1.4, 0.5), InvalidCubeError, r"focal_length_mm .*; got -50\.$"),
         ((float("inf"), 1.4, 0.5), InvalidCubeError, r"focal_length_mm .*; got inf\.$"),
         (("50", 1.4, 0.5), TypeError, r"^focal_length_mm must be a real number of millimetres; got str\.$"),
@@ -59,7 +59,8 @@ def test_focus_distance_for_coc_is_the_inverse(f_mm, n, s):
         ((50, float("nan"), 0.5), InvalidCubeError, r"f_number .*; got nan\.$"),
         ((50, None, 0.5), TypeError, r"f_number must be a real number .*; got NoneType\.$"),
         ((50, 1.4, -1), InvalidCubeError, r"^focus_distance_m must be a positive finite number of metres; got -1\.$"),
-        ((50, 1.4, 0.05), InvalidCubeError, r"^focus_distance_m must exceed the focal length \(0\.05 m\): a thin lens cannot focus closer"),
+        ((50, 1.4, 0.05), InvalidCubeError,
+         r"^focus_distance_m must exceed the focal length \(0\.05 m\): a thin lens cannot focus closer"),
         ((50, 1.4, 0.03), InvalidCubeError, r"got 0\.03\.$"),
     ],
 )
@@ -75,7 +76,8 @@ def test_errors_are_value_errors_and_cubefilt_errors():
         cf.f_number_for_coc(10.0, 50, 0.01)
 
 
-@pytest.mark.parametrize("alpha, match", [(0.0, r"alpha_deg must be in \(0, 180\]"), (180.0, r"alpha_deg must be below 180 degrees"),
+@pytest.mark.parametrize("alpha, match", [(0.0, r"alpha_deg must be in \(0, 180\]"),
+                                          (180.0, r"alpha_deg must be below 180 degrees"),
                                           (200, r"got 200"), ("5", r"alpha_deg must be a real number")])
 def test_inverses_alpha_invalid(alpha, match):
     error = TypeError if isinstance(alpha, str) else InvalidCubeError
@@ -88,7 +90,10 @@ def test_inverses_alpha_invalid(alpha, match):
 def test_focus_distance_for_coc_beyond_the_lens_invalid():
     widest = math.degrees(2 * math.atan(1 / 2.8))  # f/1.4 focused at f
     assert cf.focus_distance_for_coc(widest * 0.999, 50, 1.4) > 0.05
-    with pytest.raises(InvalidCubeError, match=r"^alpha_deg must be below 39\.3076 degrees at f/1\.4: .* as close as a lens can focus; got 40\.$"):
+    with pytest.raises(
+        InvalidCubeError,
+        match=r"^alpha_deg must be below 39\.3076 degrees at f/1\.4: .* as close as a lens can focus; got 40\.$",
+    ):
         cf.focus_distance_for_coc(40, 50, 1.4)
 
 
@@ -115,13 +120,19 @@ def test_camera_coc_angle_deg_physical_uses_metres():
         cf.coc_angle_deg(50, 1.4, 0.5), rel=1e-14
     )
     # Cycles itself would blur 50 cm-units by the aperture of 50e-3 units: 100x less
-    assert cf.camera_coc_angle_deg(50, 1.4, 50.0, 0.01) < cf.camera_coc_angle_deg(50, 1.4, 50.0, 0.01, model="physical") / 90
+    assert (
+        cf.camera_coc_angle_deg(50, 1.4, 50.0, 0.01)
+        < cf.camera_coc_angle_deg(50, 1.4, 50.0, 0.01, model="physical") / 90
+    )
 
 
 def test_camera_coc_angle_deg_cycles_allows_focus_within_the_lens():
     # Cycles renders a 50 mm camera focused at 3 cm; only the physical model refuses it
-    assert cf.camera_coc_angle_deg(50, 1.4, 0.03) == pytest.approx(math.degrees(2 * math.atan(50e-3 / (2 * 1.4 * 0.03))))
-    with pytest.raises(InvalidCubeError, match=r"^focus_distance \* unit_scale must exceed the focal length \(0\.05 m\)"):
+    assert cf.camera_coc_angle_deg(50, 1.4, 0.03) == pytest.approx(
+        math.degrees(2 * math.atan(50e-3 / (2 * 1.4 * 0.03)))
+    )
+    with pytest.raises(InvalidCubeError,
+                       match=r"^focus_distance \* unit_scale must exceed the focal length \(0\.05 m\)"):
         cf.camera_coc_angle_deg(50, 1.4, 0.03, model="physical")
 
 
@@ -130,8 +141,10 @@ def test_camera_coc_angle_deg_cycles_allows_focus_within_the_lens():
     [
         ({"lens_mm": 0}, InvalidCubeError, r"^lens_mm must be a positive finite number of millimetres; got 0\.$"),
         ({"fstop": -2}, InvalidCubeError, r"^fstop must be a positive finite number of f-stops .*; got -2\.$"),
-        ({"focus_distance": 0.0}, InvalidCubeError, r"^focus_distance must be a positive finite number of scene units; got 0\.0\.$"),
-        ({"unit_scale": 0}, InvalidCubeError, r"^unit_scale must be a positive finite number of metres per scene unit; got 0\.$"),
+        ({"focus_distance": 0.0}, InvalidCubeError,
+         r"^focus_distance must be a positive finite number of scene units; got 0\.0\.$"),
+        ({"unit_scale": 0}, InvalidCubeError,
+         r"^unit_scale must be a positive finite number of metres per scene unit; got 0\.$"),
         ({"unit_scale": "1"}, TypeError, r"^unit_scale must be a real number of metres per scene unit; got str\.$"),
         ({"model": "eevee"}, InvalidCubeError, r"^model must be one of 'cycles', 'physical'; got 'eevee'\.$"),
     ],
@@ -168,7 +181,8 @@ def small_equirect(tmp_path):
 def test_blur_with_lens_flags_equals_alpha(small_equirect, tmp_path, capsys):
     path, img = small_equirect
     out = tmp_path / "lens.exr"
-    assert main(["blur", str(path), str(out), "--lens", "50", "--fstop", "1.4", "--focus", "0.1", "--method", "angular"]) == 0
+    assert main(["blur", str(path), str(out), "--lens", "50", "--fstop", "1.4", "--focus", "0.1",
+                 "--method", "angular"]) == 0
     alpha = cf.coc_angle_deg(50, 1.4, 0.1)
     result, _ = read_image(out)
     np.testing.assert_allclose(result, cf.blur_equirect(img, alpha, "angular"), rtol=1e-6)
@@ -179,7 +193,8 @@ def test_blur_with_lens_flags_equals_alpha(small_equirect, tmp_path, capsys):
 
 def test_blur_with_lens_flags_quiet(small_equirect, tmp_path, capsys):
     path, _ = small_equirect
-    args = ["blur", str(path), str(tmp_path / "o.exr"), "--lens", "35", "--fstop", "2", "--focus", "0.3", "--method", "imitation", "--quiet"]
+    args = ["blur", str(path), str(tmp_path / "o.exr"), "--lens", "35", "--fstop", "2", "--focus", "0.3",
+            "--method", "imitation", "--quiet"]
     assert main(args) == 0
     assert capsys.readouterr().out == ""
 
@@ -188,14 +203,20 @@ def test_blur_with_lens_flags_quiet(small_equirect, tmp_path, capsys):
     "flags, text",
     [
         ([], "the following arguments are required: --alpha (or --lens, --fstop and --focus together)"),
-        (["--alpha", "5", "--lens", "50"], "give either --alpha or --lens/--fstop/--focus, not both; got --alpha and --lens"),
-        (["--alpha", "5", "--lens", "50", "--fstop", "2", "--focus", "1"], "not both; got --alpha and --lens, --fstop, --focus"),
+        (["--alpha", "5", "--lens", "50"],
+         "give either --alpha or --lens/--fstop/--focus, not both; got --alpha and --lens"),
+        (["--alpha", "5", "--lens", "50", "--fstop", "2", "--focus", "1"],
+         "not both; got --alpha and --lens, --fstop, --focus"),
         (["--lens", "50"], "--lens, --fstop and --focus go together; missing --fstop, --focus"),
         (["--fstop", "2", "--focus", "1"], "go together; missing --lens"),
-        (["--lens", "50", "--fstop", "1.4", "--focus", "0.05"], "--focus must exceed the focal length (0.05 m): a lens cannot focus closer than its focal length; got 0.05"),
-        (["--lens", "0", "--fstop", "1.4", "--focus", "1"], "argument --lens: must be a positive number of millimetres; got 0"),
-        (["--lens", "50", "--fstop", "f/2", "--focus", "1"], "argument --fstop: must be a positive number of f-stops; got 'f/2'"),
-        (["--lens", "50", "--fstop", "2", "--focus", "inf"], "argument --focus: must be a positive number of metres; got inf"),
+        (["--lens", "50", "--fstop", "1.4", "--focus", "0.05"],
+         "--focus must exceed the focal length (0.05 m): a lens cannot focus closer than its focal length; got 0.05"),
+        (["--lens", "0", "--fstop", "1.4", "--focus", "1"],
+         "argument --lens: must be a positive number of millimetres; got 0"),
+        (["--lens", "50", "--fstop", "f/2", "--focus", "1"],
+         "argument --fstop: must be a positive number of f-stops; got 'f/2'"),
+        (["--lens", "50", "--fstop", "2", "--focus", "inf"],
+         "argument --focus: must be a positive number of metres; got inf"),
     ],
 )
 def test_blur_lens_usage_errors_exit_2(flags, text, tmp_path, capsys):

@@ -25,8 +25,6 @@ import functools
 import numpy as np
 import pytest
 from numpy.polynomial import legendre as npleg
-
-import cubefilt_core as cf
 from reference import (
     ref_angular,
     ref_angular_tie_candidates,
@@ -39,6 +37,8 @@ from reference import (
     ref_texel_radii,
     ref_weighted_rel_l1,
 )
+
+import cubefilt_core as cf
 
 _METHODS = tuple(getattr(cf, "METHODS", ()))
 HAS_EXACT = "exact" in _METHODS
@@ -388,7 +388,9 @@ def test_blur_cube_delta_support_exact(delta):
     assert np.all(out[must] > 0), f"{int((out[must] <= 0).sum())} texels with centre in cone are 0"
     # rounding of prefix-sum differences may leave ~1e-14 where the cap
     # cannot reach (measured 2.5e-14 against ~10 inside): far below anything real
-    assert np.all(out[never] <= 1e-12 * out.max()), f"{int((out[never] > 1e-12 * out.max()).sum())} texels out of reach are nonzero"
+    assert np.all(out[never] <= 1e-12 * out.max()), (
+        f"{int((out[never] > 1e-12 * out.max()).sum())} texels out of reach are nonzero"
+    )
 
 
 # --------------------------------------------------------------------------

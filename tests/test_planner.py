@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
+from cubefilt_core.brute_force import continuous_cap_mean, equirect_cap_mean
 from cubefilt_core.metrics import relative_l1, sample_texels
-from cubefilt_core.planner import Plan, plan_blur, refine, texels_per_radius
-from cubefilt_core.reference import continuous_cap_mean, equirect_cap_mean
+from cubefilt_core.planner import plan_blur, refine, texels_per_radius
 
 
 def test_plan_blur_copies_below_one_texel():

@@ -13,16 +13,16 @@ import math
 import numpy as np
 import pytest
 from numpy.polynomial import legendre
+from reference import ref_equirect_cap_mean
 
 import cubefilt_core as cf
 from cubefilt_core.blur import CHECK_TEXELS
+from cubefilt_core.brute_force import equirect_cap_mean, equirect_profile_mean
 from cubefilt_core.cli import main
 from cubefilt_core.filters._exact import exact_filter, exact_multi_filter
 from cubefilt_core.filters._profile import profile_filter
 from cubefilt_core.metrics import relative_l1, sample_texels
 from cubefilt_core.planner import effective_tan, plan_blur
-from cubefilt_core.reference import equirect_cap_mean, equirect_profile_mean
-from reference import ref_equirect_cap_mean
 
 
 def _legendre(l, x):
@@ -200,7 +200,7 @@ def test_profile_where_equals_full_run():
 
 @pytest.fixture(scope="module")
 def forest32():
-    from cubefilt_core.bench import EXAMPLE_HDRI
+    from cubefilt_core.data import EXAMPLE_HDRI
     from cubefilt_core.imageio import read_image
 
     img = np.maximum(read_image(EXAMPLE_HDRI)[0], 0.0)
@@ -269,13 +269,16 @@ def test_blur_equirect_profile_auto_and_exact():
 @pytest.mark.parametrize(
     "profile, error, message",
     [
-        ("bokeh", ValueError, r"profile must be one of 'uniform', 'bright_rim', 'bright_center' or a sequence of ring weights; got 'bokeh'"),
+        ("bokeh", ValueError,
+         r"profile must be one of 'uniform', 'bright_rim', 'bright_center' or a sequence of ring weights; got 'bokeh'"),
         ([1.0, -0.5], ValueError, r"profile must have finite ring weights >= 0, not all zero; got \[1.0, -0.5\]"),
-        ([1.0, float("nan")], ValueError, r"profile must have finite ring weights >= 0, not all zero; got \[1.0, nan\]"),
+        ([1.0, float("nan")], ValueError,
+         r"profile must have finite ring weights >= 0, not all zero; got \[1.0, nan\]"),
         ([0.0, 0.0], ValueError, r"profile must have finite ring weights >= 0, not all zero; got \[0.0, 0.0\]"),
         ([], ValueError, r"profile must have 1 to 64 ring weights; got 0"),
         ([1.0] * 65, ValueError, r"profile must have 1 to 64 ring weights; got 65"),
-        (np.ones((2, 2)), ValueError, r"profile must be a 1-D sequence of ring weights; got an array of shape \(2, 2\)"),
+        (np.ones((2, 2)), ValueError,
+         r"profile must be a 1-D sequence of ring weights; got an array of shape \(2, 2\)"),
         (3, TypeError, r"profile must be one of .* or a sequence of ring weights; got int"),
         (["a"], TypeError, r"profile must be a sequence of real ring weights; got \['a'\]"),
     ],

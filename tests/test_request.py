@@ -55,3 +55,103 @@ def test_output_shape_and_reduction():
     reduced = rq.reduce_to_width(img, 8)
     np.testing.assert_array_equal(reduced, downsample_equirect(downsample_equirect(img)))
     assert rq.reduce_to_width(img, 32) is img
+
+
+# -- prepare_request: every decision about a request that needs no pixels ---------------------------------------
+
+SKY = dict(source_name="forest.exr", source_size=(256, 128))
+CONE = (np.array([0.0, 1.0, 0.0]), 30.0)
+
+
+def test_prepare_request_nothing_to_blur_below_a_texel():
+    # a texel of a 256-px equirect is 360 / 256 = 1.41 degrees at the equator
+    assert rq.prepare_request(1.0, **SKY).nothing_to_blur == (
+        "a blur of 1°, less than one pixel of this 256-px HDRI: nothing to blur")
+    assert rq.prepare_request(2.0, **SKY).nothing_to_blur is None
+    # the output's width decides: at 128 px a texel is 2.8 degrees
+    assert "of this 128-px HDRI" in rq.prepare_request(2.0, resolution=128, **SKY).nothing_to_blur
+    assert rq.prepare_request(0.05, from_lens=True, **SKY).nothing_to_blur.startswith(
+        "the lens blurs the sky by 0.05°")
+
+
+def test_prepare_request_shape_name_and_parameters():
+    req = rq.prepare_request(15.000001, profile="BRIGHT_RIM", method="EXACT", tolerance=0.0050000001,
+                             scope="ALL", resolution=128, **SKY)
+    assert (req.width, req.height) == (128, 64)
+    assert req.alpha_deg == 15.0 and req.tolerance == 0.005, "rounded: Blender's floats are single precision"
+    assert req.profile == "bright_rim" and req.method == "EXACT" and req.core_method == "exact"
+    assert req.result_name == "forest blur 15deg bright rim"
+    assert req.key is None and req.region is None and req.outside == "source"
+
+
+def test_prepare_request_same_key_for_the_same_request():
+    base = dict(alpha_deg=15.0, method="AUTO", tolerance=0.005, scope="BACKGROUND", profile="UNIFORM")
+    key = rq.prepare_request(**base, **SKY, source_digest="d", region=[CONE]).key
+    assert key is not None and len(key) == 20
+    assert rq.prepare_request(**base, **SKY, source_digest="d", region=[(np.array([0.0, 1.0, 0.0]), 30.0)]).key == key
+    # what a key has always been made of: results saved in .blend files are found again
+    assert key == rq.request_key("d", alpha=15.0, method="AUTO", tolerance=0.005, scope="BACKGROUND",
+                                 profile="uniform", region=np.round([[0.0, 1.0, 0.0, 30.0]], 6))
+    # what does not change the result does not change the key
+    assert rq.prepare_request(**base, **SKY, source_digest="d", region=[CONE], from_lens=True).key == key
+    assert rq.prepare_request(**dict(base, alpha_deg=15.00001), **SKY, source_digest="d", region=[CONE]).key == key
+    exact = dict(base, method="EXACT")
+    assert (rq.prepare_request(**exact, **SKY, source_digest="d").key
+            == rq.prepare_request(**dict(exact, tolerance=0.02), **SKY, source_digest="d").key)
+
+
+def test_prepare_request_key_changes_with_every_parameter_and_the_region():
+    base = dict(alpha_deg=15.0, method="AUTO", tolerance=0.005, scope="BACKGROUND", profile="UNIFORM")
+    key = rq.prepare_request(**base, **SKY, source_digest="d", region=[CONE]).key
+    others = [("alpha_deg", 15.001), ("method", "EXACT"), ("tolerance", 0.001), ("profile", "BRIGHT_CENTER")]
+    for name, value in others:
+        assert (
+            rq.prepare_request(**dict(base, **{name: value}), **SKY, source_digest="d", region=[CONE]).key != key
+        ), name
+    assert rq.prepare_request(**base, **SKY, source_digest="e", region=[CONE]).key != key
+    assert rq.prepare_request(**dict(base, scope="ALL"), **SKY, source_digest="d").key != key
+    assert rq.prepare_request(**base, **SKY, source_digest="d").key != key  # no region: the whole sky
+    for region in ([(np.array([0.0, 1.0, 0.0]), 31.0)], [(np.array([1.0, 0.0, 0.0]), 30.0)],
+                   [CONE, (np.array([1.0, 0.0, 0.0]), 30.0)]):
+        assert rq.prepare_request(**base, **SKY, source_digest="d", region=region).key != key
+
+
+def test_prepare_request_region():
+    req = rq.prepare_request(15.0, **SKY, source_digest="d", region=[CONE])
+    assert req.outside == "coarse" and req.region_list == [[0.0, 1.0, 0.0, 30.0]]
+    # a cone of 180 degrees covers the sphere: no region, the whole sky computed
+    whole = rq.prepare_request(15.0, **SKY, source_digest="d", region=[CONE, (np.array([1.0, 0.0, 0.0]), 180.0)])
+    assert whole.region is None and whole.outside == "source"
+    assert whole.key == rq.prepare_request(15.0, **SKY, source_digest="d").key
+    # unit axes are kept bit for bit (normalising again would move their last bit: other keys, other results)
+    axis = np.array([0.3, 0.4, 0.5]) / np.linalg.norm([0.3, 0.4, 0.5])
+    assert rq.prepare_request(15.0, **SKY, region=[(axis, 20.0)]).region == ((tuple(axis), 20.0),)
+    assert rq.prepare_request(15.0, **SKY, region=[([0.0, 0.0, 2.0], 20.0)]).region == (((0.0, 0.0, 1.0), 20.0),)
+
+
+def test_prepare_request_is_plain_data():
+    made = [rq.prepare_request(15.0, **SKY, source_digest="d", region=[CONE]) for _ in range(2)]
+    assert made[0] == made[1] and hash(made[0]) == hash(made[1])
+    assert made[0] != rq.prepare_request(16.0, **SKY, source_digest="d", region=[CONE])
+
+
+@pytest.mark.parametrize("changes, error, message", [
+    (dict(method="FAST"), ValueError, "method must be one of 'AUTO', 'EXACT', 'ANGULAR', 'BLOCK', 'IMITATION'"),
+    (dict(scope="SKY"), ValueError, "scope must be one of 'BACKGROUND', 'ALL'; got 'SKY'"),
+    (dict(profile="SQUARE"), ValueError, "profile must be one of 'uniform', 'bright_rim', 'bright_center'"),
+    (dict(profile="BRIGHT_RIM", method="ANGULAR"), ValueError,
+     "the bright rim bokeh needs the Auto or Exact method; got Angular."),
+    (dict(resolution=100), ValueError, "resolution must be 0 (the source's) or the source width divided"),
+    (dict(alpha_deg=0.0), ValueError, "alpha_deg must be in (0, 180]"),
+    (dict(alpha_deg=200.0), ValueError, "alpha_deg must be in (0, 180]"),
+    (dict(tolerance=0.0), ValueError, "tolerance must be a positive finite number"),
+    (dict(source_size=(0, 0)), ValueError, "source width must be an integer >= 1; got 0"),
+    (dict(scope="ALL", region=[CONE]), ValueError, "region is for scope BACKGROUND only"),
+    (dict(region=CONE), TypeError, "region must be a sequence of (axis, half_deg) cones"),
+    (dict(region=[(np.array([0.0, 0.0, 0.0]), 30.0)]), ValueError, "axis must be a non-zero finite 3-vector"),
+])
+def test_prepare_request_invalid(changes, error, message):
+    kwargs = dict(dict(alpha_deg=15.0, **SKY), **changes)
+    with pytest.raises(error) as caught:
+        rq.prepare_request(**kwargs)
+    assert message in str(caught.value)

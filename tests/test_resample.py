@@ -148,7 +148,8 @@ def test_resize_cube_matches_closed_form_and_energy(size):
     faces = zonal(cf.face_directions(16), degree=1)
     out = resize_cube(faces, size)
     assert out.shape == (6, size, size, 1)
-    energy = lambda f: (f * cf.texel_solid_angles(f.shape[1])[None, :, :, None]).sum()
+    def energy(f):
+        return (f * cf.texel_solid_angles(f.shape[1])[None, :, :, None]).sum()
     assert energy(out) == pytest.approx(energy(faces), rel=2e-3)
     np.testing.assert_allclose(out, zonal(cf.face_directions(size), degree=1), atol=0.03)
 
@@ -159,7 +160,8 @@ def test_downsample_equirect_keeps_energy():
     img = np.random.default_rng(4).random((32, 64, 2))
     half = downsample_equirect(img)
     assert half.shape == (16, 32, 2)
-    e = lambda i: (i * cf.equirect_solid_angles(i.shape[1], i.shape[0])[:, None, None]).sum(axis=(0, 1))
+    def e(i):
+        return (i * cf.equirect_solid_angles(i.shape[1], i.shape[0])[:, None, None]).sum(axis=(0, 1))
     np.testing.assert_allclose(e(half), e(img), rtol=1e-12)
 
 

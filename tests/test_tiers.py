@@ -1,4 +1,5 @@
-"""The test tiers (tests/conftest.py): a test needing the blender binary skips without it, unless CUBEFILT_REQUIRE_ALL."""
+"""The test tiers (tests/conftest.py): a test needing the blender binary skips without it, unless
+CUBEFILT_REQUIRE_ALL."""
 
 from __future__ import annotations
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ..geometry import face_directions, texel_solid_angles
+from ..geometry import face_directions, face_st_to_directions, texel_centres, texel_solid_angles
 from ..progress import ProgressCallback, report
 from ._cap import INCLUSION_TOLERANCE, cap_texel_ranges
 
@@ -41,20 +41,8 @@ def angular_filter(
 ) -> np.ndarray:
     """Discrete angular-extent (ФУМ) filter of a cube map.
 
-    Parameters
-    ----------
-    faces : (6, N, N, C) ndarray of float64
-        Validated input cube.
-    alpha_deg : float
-        Full cone opening angle in degrees, in (0, 180].
-    where : (6, N, N) ndarray of bool, optional
-        Output texels to compute; the others keep the input's value.
-    progress : callable, optional
-        See `cubefilt_core.progress`.
-
-    Returns
-    -------
-    (6, N, N, C) ndarray of float64
+    The cube filter interface of `cubefilt_core.filters` (faces, alpha_deg,
+    where, progress; a new float64 cube), nothing more.
     """
     n = faces.shape[1]
     theta = math.radians(alpha_deg) / 2.0
@@ -96,3 +84,51 @@ def angular_filter(
             report(progress, (index + 1) / len(tiles))
     report(progress, 1.0)
     return out
+
+
+#: Bytes per output texel and tile texel of the per-tile matrices (dot
+#: products, inclusion test, its float64 copy): measured 17.
+_TILE_BYTES = 17
+
+
+def _largest_box(n: int, theta: float, tile: int) -> int:
+    """Largest bounding texel box (per input face) one output tile visits.
+
+    Evaluated with the filter's own `cap_texel_ranges` on a grid of at most
+    33 x 33 tiles of one face, edges and corners included (the other faces
+    are the same by symmetry).
+    """
+    starts = np.arange(0, n, tile)
+    if starts.size > 33:
+        starts = np.unique(np.concatenate([starts[:2], starts[-2:], starts[:: max(1, starts.size // 29)]]))
+    c = texel_centres(n)
+    r0, c0 = np.meshgrid(starts, starts, indexing="ij")
+    r0, c0 = r0.reshape(-1), c0.reshape(-1)
+    r1, c1 = np.minimum(r0 + tile, n) - 1, np.minimum(c0 + tile, n) - 1
+    corners = [face_st_to_directions(0, c[cc], c[rr]) for rr in (r0, r1) for cc in (c0, c1)]
+    corners = [d / np.linalg.norm(d, axis=-1, keepdims=True) for d in corners]
+    centre = sum(corners)
+    centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
+    spread = np.arccos(np.clip(np.min([np.sum(d * centre, axis=-1) for d in corners], axis=0), -1.0, 1.0))
+    largest = 0
+    for g in range(6):
+        touches, k0, k1, j0, j1 = cap_texel_ranges(centre, theta + spread, g, n)
+        area = np.where(touches, (k1 - k0 + 1) * (j1 - j0 + 1), 0)
+        largest = max(largest, int(area.max()))
+    return largest
+
+
+def peak_bytes(n: int, channels: int, alpha_deg: float) -> float:
+    """Peak bytes `angular_filter` allocates on top of its float64 input, face size n.
+
+    Its output and a float64 copy, the texel directions, and one tile's
+    matrices over the largest box of texels a tile's caps reach.
+    """
+    texels = 6 * n * n
+    f64 = 8.0 * channels * texels
+    directions = 56.0 * texels  # face_directions: the result and its temporaries
+    theta = math.radians(alpha_deg) / 2.0
+    radius = n / 2.0 * math.tan(min(theta, math.radians(89.0)))
+    tile = tile_size(n, radius)
+    box = _largest_box(n, theta, tile)
+    return 2 * f64 + directions + _TILE_BYTES * tile * tile * box + box * (32.0 + 8 * channels)

@@ -17,7 +17,7 @@ The H0 test is exact, not the paper's. The paper projects t onto the block
 with the 1-D optimum along each axis from the block centre c,
 ``u* = (<c,t><c,a> - <a,t>) / (<a,t><c,a> - <c,t>)``, clamped; that point is not
 always the block point nearest to t, and about 1 in 1400 blocks near the
-kernel's edge it calls H0 still holds texel centres in D (SPEC.md). Here the
+kernel's edge it calls H0 still holds texel centres in D (`cubefilt_core.geometry`). Here the
 greatest cosine between t and the block is found exactly: the cosine of the
 angle between t and a point P of the face plane has, on the plane, its only
 maximum at P parallel to t, so over the block it is either 1 (t projects into
@@ -141,28 +141,17 @@ def block_filter(
 ) -> np.ndarray:
     """Adaptive block-method (БМ) filter; equals `angular_filter` to rounding.
 
-    Parameters
-    ----------
-    faces : (6, N, N, C) ndarray of float64
-        Validated input cube.
-    alpha_deg : float
-        Full cone opening angle in degrees, in (0, 180].
+    The cube filter interface of `cubefilt_core.filters` (faces, alpha_deg,
+    where, progress; a new float64 cube), and:
+
     lower, upper : int, optional
         Lowest and highest quadtree level (block edge 2^level texels); default
         from `default_levels`.
-    where : (6, N, N) ndarray of bool, optional
-        Output texels to compute; the others keep the input's value.
     stats : dict, optional
         Filled with the block counts: ``levels`` (lower, upper), ``h0``, ``h1``,
         ``h2`` (lists, one count per level from upper down) and ``h1_share``,
         the share of classified blocks that were partial (the paper's figure of
         merit).
-    progress : callable, optional
-        See `cubefilt_core.progress`.
-
-    Returns
-    -------
-    (6, N, N, C) ndarray of float64
     """
     n, channels = faces.shape[1], faces.shape[3]
     theta = math.radians(alpha_deg) / 2.0
@@ -276,3 +265,19 @@ def block_filter(
         stats["levels"] = (lower, upper)
         stats["h1_share"] = sum(counts["h1"]) / total if total else 0.0
     return out
+
+
+def peak_bytes(n: int, channels: int, alpha_deg: float) -> float:
+    """Peak bytes `block_filter` allocates on top of its float64 input, face size n.
+
+    The level tables and prefix sums (~5.4 float64 cubes and 91 bytes a texel,
+    measured), the texel directions, and one chunk of `_CHUNK` output texels
+    with the partial (H1) leaf blocks of 8 x 8 texels the cap's edge crosses.
+    """
+    texels = 6 * n * n
+    f64 = 8.0 * channels * texels
+    directions = 56.0 * texels
+    theta = math.radians(alpha_deg) / 2.0
+    leaves = min(1.3 * math.pi * n * math.sin(min(theta, math.pi / 2)) / 8.0 + 1.0, 6 * math.ceil(n / 8) ** 2)
+    chunk = min(_CHUNK, texels) * leaves * 64 * (56.0 + 8 * channels)
+    return 5.4 * f64 + 91.0 * texels + directions + chunk

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from ..geometry import FACE_FRAMES
+from ._exact_geometry import axis_extent
 
 #: A texel centre is in the cone when ``t . d >= cos(theta) - INCLUSION_TOLERANCE``.
 #: Centres exactly on the cone's edge occur (at alpha = 90 or 180 degrees texel
@@ -30,10 +31,10 @@ def _axis_range(cn: np.ndarray, ca: np.ndarray, sin_phi: np.ndarray) -> tuple[np
 
     The directions with face coordinate s form the plane through the origin
     with normal ``a - s n``; the cap (centre c, half-angle phi) meets it iff
-    ``(c.a - s c.n)^2 <= sin^2(phi) (1 + s^2)``, a quadratic in s. When the cap
-    lies in front of the face (c.n > sin phi) the solutions are the interval
-    between the roots; otherwise the cap reaches the face's horizon and the
-    range is conservatively the whole face.
+    ``(c.a - s c.n)^2 <= sin^2(phi) (1 + s^2)``, a quadratic in s
+    (`axis_extent`). When the cap lies in front of the face (c.n > sin phi)
+    the solutions are the interval between the roots; otherwise the cap
+    reaches the face's horizon and the range is conservatively the whole face.
 
     Parameters
     ----------
@@ -47,12 +48,10 @@ def _axis_range(cn: np.ndarray, ca: np.ndarray, sin_phi: np.ndarray) -> tuple[np
     lo, hi : (M,) ndarray of float64 in [-1, 1]; lo > hi where no s qualifies.
     """
     s2 = sin_phi * sin_phi
-    a = cn * cn - s2
-    front = (a > 0) & (cn > 0)
-    disc = np.sqrt(np.maximum(s2 * (cn * cn + ca * ca - s2), 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lo = np.where(front, (ca * cn - disc) / a, -1.0)
-        hi = np.where(front, (ca * cn + disc) / a, 1.0)
+    front = (cn * cn - s2 > 0) & (cn > 0)
+    lo, hi = axis_extent(cn, ca, s2)
+    lo = np.where(front, lo, -1.0)
+    hi = np.where(front, hi, 1.0)
     return np.maximum(lo, -1.0), np.minimum(hi, 1.0)
 
 

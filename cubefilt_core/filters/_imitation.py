@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
+from .._resampling import pad_faces
 from ..progress import ProgressCallback, report
-from ..resample import pad_faces
 
 _KERNEL_SUBSAMPLES = 8
 
@@ -86,20 +86,9 @@ def imitation_filter(
 ) -> np.ndarray:
     """Blur-imitation (ИР) filter of a cube map.
 
-    Parameters
-    ----------
-    faces : (6, N, N, C) ndarray of float64
-        Validated input cube.
-    alpha_deg : float
-        Full cone opening angle in degrees, in (0, 180].
-    where : (6, N, N) ndarray of bool, optional
-        Output texels to keep; the others keep the input's value.
-    progress : callable, optional
-        See `cubefilt_core.progress`.
-
-    Returns
-    -------
-    (6, N, N, C) ndarray of float64
+    The cube filter interface of `cubefilt_core.filters` (faces, alpha_deg,
+    where, progress; a new float64 cube): `where` selects the texels kept
+    from the convolution, which runs over whole faces.
     """
     n = faces.shape[1]
     kernel = disk_kernel(imitation_radius(n, alpha_deg))
@@ -116,3 +105,16 @@ def imitation_filter(
     if where is not None:
         out = np.where(where[..., None], out, faces)
     return out
+
+
+def peak_bytes(n: int, channels: int, alpha_deg: float) -> float:
+    """Peak bytes `imitation_filter` allocates on top of its float64 input, face size n.
+
+    The output, the padded faces and the FFT buffers of the disk convolution.
+    """
+    f64 = 8.0 * channels * 6 * n * n
+    half = max(0, math.ceil(imitation_radius(n, alpha_deg) - 0.5))  # the disk kernel's half-width
+    padded = 6.0 * (n + 2 * half) ** 2 * channels * 8
+    size = n + 4 * half
+    fft = float(size) ** 2 * channels * 8
+    return 2 * f64 + 3.5 * (padded + fft)

@@ -13,19 +13,17 @@ to have to clean up.
 
 from __future__ import annotations
 
-import json
 import time
 
+import bpy
 import numpy as np
 import pytest
-
-import bpy
-
 from test_addon import make_world, registered, small_hdri, tree_snapshot  # noqa: F401  (fixtures)
 
-from addon import operators  # noqa: E402
-from cubefilt_core.bench import EXAMPLE_HDRI  # noqa: E402
+from addon import blurring, interactive, operators, world_record  # noqa: E402
+from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, write_image  # noqa: E402
+from cubefilt_core.record import BlurRecord  # noqa: E402
 
 
 def scene_state(world) -> dict:
@@ -106,8 +104,8 @@ def test_a_blur_too_big_for_memory_is_refused_with_the_scene_unchanged(small_hdr
 
 
 def _interactive(alpha: float):
-    req = operators.gather(bpy.context, alpha, "AUTO", 0.005, "ALL", 0)
-    return operators.InteractiveBlur(req).start()
+    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope="ALL", resolution=0)
+    return interactive.InteractiveBlur(req).start()
 
 
 def test_cancel_before_the_preview_changes_nothing():
@@ -117,7 +115,7 @@ def test_cancel_before_the_preview_changes_nothing():
     blur.cancel()  # at once: the worker stops at its next progress report
     assert blur.job.finished and blur.job.error is None
     assert blur.poll() == "failed"  # nothing to wire in; the world is restored (it never changed)
-    assert scene_state(world) == before and operators.RECORD_KEY not in world
+    assert scene_state(world) == before and world_record.RECORD_KEY not in world
 
 
 def test_cancel_after_the_preview_without_an_earlier_blur_restores_the_original():
@@ -128,9 +126,9 @@ def test_cancel_after_the_preview_without_an_earlier_blur_restores_the_original(
     while blur.preview is None and time.monotonic() < deadline:
         assert blur.poll() == "running"
         time.sleep(0.01)
-    assert env.image.name == "cubefilt preview" and operators.RECORD_KEY in world
+    assert env.image.name == "cubefilt preview" and world_record.RECORD_KEY in world
     blur.cancel()
-    assert scene_state(world) == before and operators.RECORD_KEY not in world
+    assert scene_state(world) == before and world_record.RECORD_KEY not in world
     assert env.image.name == "forest.exr"
 
 
@@ -143,15 +141,15 @@ def test_a_final_stage_that_fails_leaves_the_world_as_it_was(monkeypatch, worker
         # the child's memory estimate refuses the full-size final stage (its preview fits)
         monkeypatch.setenv("CUBEFILT_MEMORY_LIMIT", "20M")
     else:
-        real = operators.compute
+        real = blurring.compute
 
         def broken(req, progress=None, preview_width=None):
             if preview_width is None:
                 raise MemoryError("simulated: out of memory in the final stage")
             return real(req, progress, preview_width)
 
-        monkeypatch.setattr(operators.cf_worker, "python_interpreter", lambda: None)
-        monkeypatch.setattr(operators, "compute", broken)
+        monkeypatch.setattr(interactive.cf_worker, "python_interpreter", lambda: None)
+        monkeypatch.setattr(blurring, "compute", broken)
     blur = _interactive(7.0)
     assert type(blur.job).__name__ == ("ProcessBlurJob" if worker == "process" else "BlurJob")
     deadline = time.monotonic() + 60
@@ -161,4 +159,4 @@ def test_a_final_stage_that_fails_leaves_the_world_as_it_was(monkeypatch, worker
         time.sleep(0.01)
     assert state == "failed" and ("simulated" if worker == "thread" else "needs about") in str(blur.job.error)
     assert scene_state(world) == before
-    assert json.loads(world[operators.RECORD_KEY])["alpha"] == 40.0
+    assert BlurRecord.from_json(world[world_record.RECORD_KEY]).alpha == 40.0

@@ -147,9 +147,8 @@ def test_parabola_and_corner_caps_exact_matches_the_continuous_integral():
 def test_exact_output_directions_on_face_edges_and_corners(alpha):
     # white box: the exact filter evaluated at directions exactly on an edge or
     # a corner of the cube (texel centres never are)
-    from test_exact import filter_directions
-
     import reference
+    from test_exact import filter_directions
 
     faces = np.random.default_rng(11).random((6, 16, 16, 1)) + 0.5
     dirs = np.array([[1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]])

@@ -1,14 +1,16 @@
-"""Brute-force continuous cap integral: the accuracy reference of the benchmark.
+"""Brute-force cap means by sub-texel counting: the accuracy reference of the benchmark.
 
-For an output direction t and half-angle theta this computes SPEC.md's
-ground truth, ``B(t) = (1 / |cap|) * integral over the cap of L``, with L
-piecewise constant over the input texels, in float64. Every texel the cap may
-reach is classified exactly (`block_max_cosine` on the texel's rectangle):
-wholly inside (all corners in the cap; the cap meets the face plane in a convex
-set) counts whole, wholly outside is skipped, and a texel the cap's edge cuts
-is split into ``subsamples x subsamples`` sub-texels with exact solid angles,
-each counted by its centre. It is slow (O(cap area) per direction) and meant
-for a few hundred directions; it shares no code with the "exact" filter.
+For an output direction t and half-angle theta these compute the continuous
+cap mean of `cubefilt_core.geometry`, ``B(t) = (1 / |cap|) * integral over the
+cap of L``, with L piecewise constant over the input texels (pixels), in
+float64, by the plainest rule: every texel the cap may reach is classified by
+the angle from t to its centre and its angular radius (the largest angle from
+its centre to a corner; a texel lies within that angle of its centre): wholly
+inside counts whole, wholly outside is skipped, and a texel the cap's edge may
+cut is split into ``subsamples x subsamples`` sub-texels with exact solid
+angles, each counted by its centre. Slow (O(cap area) per direction), for a few
+hundred directions; it shares no code with any filter, and nothing in the
+blur's runtime path uses it.
 """
 
 from __future__ import annotations
@@ -17,11 +19,45 @@ import math
 
 import numpy as np
 
-from .filters._block import block_max_cosine
-from .filters._cap import cap_texel_ranges
-from .geometry import _area_integral, directions_to_face_st, face_st_to_directions, texel_edges, texel_solid_angles
+from .geometry import (
+    directions_to_face_st,
+    face_rectangle_solid_angle,
+    face_st_to_directions,
+    texel_edges,
+    texel_solid_angles,
+)
 
 __all__ = ["continuous_cap_mean", "equirect_cap_mean", "equirect_profile_mean"]
+
+#: Angle (radians) added to the band of texels that are split: the angles
+#: compared are rounded (arccos near 0), and splitting a texel that needs no
+#: split changes nothing.
+_CLASSIFY_MARGIN = 1e-9
+
+#: Texels split into sub-texels at once (memory: about 100 bytes per sub-texel).
+_SPLIT_TEXELS = 4096
+
+
+def _unit(d: np.ndarray) -> np.ndarray:
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _rect_centre_and_radius(face: int, s0: np.ndarray, s1: np.ndarray, t0: np.ndarray,
+                            t1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit centre direction (..., 3) and angular radius (..., radians) of face rectangles [s0, s1] x [t0, t1].
+
+    The radius is the largest angle from the centre to a corner. For a
+    rectangle no larger than a quarter of a face the cone of that half-angle
+    around the centre meets the face plane in an ellipse (a convex set), so
+    it holds the whole rectangle.
+    """
+    centre = _unit(face_st_to_directions(face, (s0 + s1) / 2.0, (t0 + t1) / 2.0))
+    radius = np.zeros(centre.shape[:-1])
+    for s in (s0, s1):
+        for t in (t0, t1):
+            corner = _unit(face_st_to_directions(face, s, t))
+            radius = np.maximum(radius, np.arccos(np.clip(np.sum(corner * centre, axis=-1), -1.0, 1.0)))
+    return centre, radius
 
 
 def continuous_cap_mean(
@@ -37,7 +73,7 @@ def continuous_cap_mean(
     dirs : (M, 3) ndarray of float
         Unit output directions.
     subsamples : int
-        Sub-texels per axis in texels the cap's edge cuts.
+        Sub-texels per axis in texels the cap's edge may cut.
 
     Returns
     -------
@@ -51,35 +87,45 @@ def continuous_cap_mean(
     data = faces.astype(np.float64)
     k = subsamples
     sub = (np.arange(k) + 0.5) / k
+    # tiles of up to 16 x 16 texels, at most a quarter of a face across (see _rect_centre_and_radius)
+    tile = max(1, min(16, n // 4))
+    starts = np.arange(0, n, tile)
+    stops = np.minimum(starts + tile, n)
+    tj, ti = np.meshgrid(np.arange(starts.size), np.arange(starts.size), indexing="ij")
+    tiles = [_rect_centre_and_radius(g, edges[starts[ti]], edges[stops[ti]], edges[starts[tj]], edges[stops[tj]])
+             for g in range(6)]
     out = np.empty((dirs.shape[0], channels))
     for m, t in enumerate(np.asarray(dirs, dtype=np.float64)):
         num = np.zeros(channels)
         den = 0.0
         for g in range(6):
-            # widened by a texel's half-diagonal (< 1.5 / n rad) to reach partly covered texels
-            touches, c0, c1, r0, r1 = cap_texel_ranges(t[None], theta + 1.5 / n, g, n)
-            if not touches[0]:
-                continue
-            rows, cols = np.meshgrid(np.arange(r0[0], r1[0] + 1), np.arange(c0[0], c1[0] + 1), indexing="ij")
-            rows, cols = rows.reshape(-1), cols.reshape(-1)
+            tile_centre, tile_radius = tiles[g]
+            tile_angle = np.arccos(np.clip(tile_centre @ t, -1.0, 1.0))
+            a, b = np.nonzero(tile_angle - tile_radius <= theta + _CLASSIFY_MARGIN)
+            offsets = np.arange(tile)
+            rows = np.broadcast_to(starts[a][:, None, None] + offsets[None, :, None], (a.size, tile, tile))
+            cols = np.broadcast_to(starts[b][:, None, None] + offsets[None, None, :], (a.size, tile, tile))
+            keep = (rows < n) & (cols < n)
+            rows, cols = rows[keep], cols[keep]
             s0, s1, v0, v1 = edges[cols], edges[cols + 1], edges[rows], edges[rows + 1]
-            face = np.full(rows.size, g)
-            max_cos, min_corner = block_max_cosine(np.broadcast_to(t, (rows.size, 3)), face, s0, s1, v0, v1)
-            whole = min_corner >= cos_theta
-            cut = ~whole & (max_cos >= cos_theta)
+            centre, radius = _rect_centre_and_radius(g, s0, s1, v0, v1)
+            angle = np.arccos(np.clip(centre @ t, -1.0, 1.0))
+            whole = angle + radius < theta - _CLASSIFY_MARGIN
+            cut = ~whole & (angle - radius <= theta + _CLASSIFY_MARGIN)
             num += (omega[rows[whole], cols[whole], None] * data[g, rows[whole], cols[whole]]).sum(axis=0)
             den += omega[rows[whole], cols[whole]].sum()
-            if cut.any():
-                ss = s0[cut, None] + (s1 - s0)[cut, None] * sub[None, :]  # (P, k) sub-texel centres
-                vv = v0[cut, None] + (v1 - v0)[cut, None] * sub[None, :]
-                se = s0[cut, None] + (s1 - s0)[cut, None] * np.linspace(0, 1, k + 1)[None, :]
-                ve = v0[cut, None] + (v1 - v0)[cut, None] * np.linspace(0, 1, k + 1)[None, :]
-                a = _area_integral(ve[:, :, None], se[:, None, :])  # (P, k+1, k+1), [row edge, col edge]
-                sub_omega = a[:, :-1, :-1] - a[:, :-1, 1:] - a[:, 1:, :-1] + a[:, 1:, 1:]
+            for c0 in range(0, int(cut.sum()), _SPLIT_TEXELS):  # bounded temporaries: P x k x k sub-texels
+                part = np.flatnonzero(cut)[c0 : c0 + _SPLIT_TEXELS]
+                ss = s0[part, None] + (s1 - s0)[part, None] * sub[None, :]  # (P, k) sub-texel centres
+                vv = v0[part, None] + (v1 - v0)[part, None] * sub[None, :]
+                se = s0[part, None] + (s1 - s0)[part, None] * np.linspace(0, 1, k + 1)[None, :]
+                ve = v0[part, None] + (v1 - v0)[part, None] * np.linspace(0, 1, k + 1)[None, :]
+                area = face_rectangle_solid_angle(ve[:, :, None], se[:, None, :])  # (P, k+1, k+1)
+                sub_omega = area[:, :-1, :-1] - area[:, :-1, 1:] - area[:, 1:, :-1] + area[:, 1:, 1:]
                 d = face_st_to_directions(g, ss[:, None, :], vv[:, :, None])
                 inside = (d @ t) >= cos_theta * np.linalg.norm(d, axis=-1)
                 covered = (sub_omega * inside).sum(axis=(1, 2))
-                num += (covered[:, None] * data[g, rows[cut], cols[cut]]).sum(axis=0)
+                num += (covered[:, None] * data[g, rows[part], cols[part]]).sum(axis=0)
                 den += covered.sum()
         if den > 0:
             out[m] = num / den

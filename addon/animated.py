@@ -1,0 +1,292 @@
+"""An animated lens in Blender: read every frame's camera, bake one image per distinct blur into a sequence.
+
+With Lens = Animated, Blur bakes the frame range: `prepare_bake` reads each
+frame's lens and view (`frame_lenses`), and `cubefilt_core.animation` groups
+the frames by alpha and gives each group its region; each group's image is
+computed once (`compute_group`: blocking from scripts, in the worker process
+from the UI, `InteractiveBake`) and written as the EXR of each of its frames
+(`write_group`: one file, the other frames hard links to it) into a new
+folder ``cubefilt/<world>/<key>.part`` beside the saved .blend. Only when
+every frame is written is the folder renamed into place and wired in
+(`finish`): an image sequence (``source='SEQUENCE'``) on the node that shows
+the result, its image user playing frame f's file on frame f. The .blend
+then renders correctly anywhere, a render farm's nodes included, with no
+add-on installed there: the blur is files, not a handler. Esc or an error
+removes the part folder; the world is untouched until `finish`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import shutil
+import time
+
+import bpy
+import numpy as np
+
+from cubefilt_core import animation as cf_animation
+from cubefilt_core import region as cf_region
+from cubefilt_core import request as cf_request
+from cubefilt_core import worker as cf_worker
+from cubefilt_core.errors import CubefiltError
+from cubefilt_core.job import BlurJob
+from cubefilt_core.record import BlurRecord
+
+from . import blurring, camera_view, image_pixels, world_nodes
+from .interactive import InteractiveJob
+from .storage import IMAGE_KEY
+from .world_record import RECORD_KEY, apply
+
+
+class BakeError(CubefiltError):
+    """The shot cannot be baked as it is; the message says why and what to do."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Bake:
+    """An animated blur, prepared: the source, the frames' groups, each group's request, where the files go."""
+
+    req: blurring.Request  # the source and the first group's request (what the record keeps)
+    frames: tuple[int, ...]
+    groups: tuple[cf_animation.FrameGroup, ...]
+    requests: tuple[cf_request.BlurRequest, ...]  # one per group
+    key: str  # the whole bake's request key
+    folder: str  # absolute: cubefilt/<world>/<key[:8]>
+    stem: str  # file names: <stem>_0001.exr ...
+
+
+def frame_lenses(scene: bpy.types.Scene, frames: list[int]) -> list[cf_animation.FrameLens]:
+    """Each frame's lens and view (frame-corner directions), read with the scene at that frame; restored after."""
+    current, subframe = scene.frame_current, scene.frame_subframe
+    lenses = []
+    try:
+        for frame in frames:
+            scene.frame_set(frame)
+            camera = scene.camera  # a marker may switch it
+            if camera is None:
+                raise BakeError(f"frame {frame} has no camera: an animated blur follows the scene camera.")
+            if camera.data.type != "PERSP":
+                raise BakeError(f"frame {frame}: the camera is {camera.data.type.lower()}; an animated blur "
+                                "needs a perspective camera (its lens gives the blur).")
+            lenses.append(cf_animation.FrameLens(frame, camera.data.lens, camera.data.dof.aperture_fstop,
+                                                 camera_view.focus_distance(scene),
+                                                 camera_view.frame_corners(scene, camera)))
+    finally:
+        scene.frame_set(current, subframe=subframe)
+    return lenses
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "world"
+
+
+def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, **settings) -> Bake:
+    """Read the shot and decide the bake; raises CubefiltError (BakeError, NothingToDo) with a message.
+
+    `settings`: `cubefilt_core.request.prepare_request`'s keywords but
+    alpha_deg and from_lens (profile, method, tolerance, scope, resolution).
+    `frames`: default the scene's frame range.
+    """
+    scene = context.scene
+    if not bpy.data.filepath:
+        raise BakeError("save the .blend first: an animated blur is an image sequence in a cubefilt folder "
+                        "beside it.")
+    frames = list(range(scene.frame_start, scene.frame_end + 1)) if frames is None else sorted(set(frames))
+    if not frames or frames[0] < 0:
+        raise BakeError(f"the frames to bake must be 0 or more; got {frames[:3]}.")
+    lenses = frame_lenses(scene, frames)
+    alphas = cf_animation.frame_alphas(lenses)
+    req = blurring.gather(context, alpha_deg=max(alphas.values()), from_lens=True, **settings)
+    width = req.blur.width
+    groups = cf_animation.group_frames(alphas, req.blur.tolerance, smallest_deg=360.0 / width)
+    margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))
+    rotation = world_nodes.texture_rotation(req.env_node)
+    digest = cf_request.pixels_digest(req.pixels)
+    requests = []
+    for group in groups:
+        region = None
+        if req.blur.scope == "BACKGROUND" and rotation is not None:
+            region = cf_animation.group_region(group, lenses, margin)
+            region = None if region is None else cf_region.rotate_region(region, np.array(rotation))
+        alpha = group.alpha_deg if group.alpha_deg > 0 else max(alphas.values())  # a sharp group: not blurred
+        requests.append(cf_request.prepare_request(alpha, from_lens=True, **settings, source_name=req.source.name,
+                                                   source_size=tuple(req.source.size), source_digest=digest,
+                                                   region=region))
+    key = cf_request.request_key(digest, animated=[[g.alpha_deg, list(g.frames)] for g in groups],
+                                 groups=[r.key for r in requests])
+    stem = _safe(re.sub(r"\.[A-Za-z]+$", "", req.source.name)) + "_blur"
+    folder = os.path.join(os.path.dirname(os.path.abspath(bpy.path.abspath(bpy.data.filepath))), "cubefilt",
+                          _safe(req.world.name), key[:8])
+    return Bake(dataclasses.replace(req, blur=requests[0]), tuple(frames), tuple(groups), tuple(requests), key,
+                folder, stem)
+
+
+def group_pixels_are_source(bake: Bake, index: int) -> bool:
+    """Whether group `index` is the frames whose blur is within a pixel: its image is the sharp source."""
+    return bake.groups[index].alpha_deg == 0.0
+
+
+def compute_group(bake: Bake, index: int, progress=None) -> np.ndarray:
+    """Group `index`'s blurred pixels (H, W, 3), on this thread."""
+    if group_pixels_are_source(bake, index):
+        return bake.req.pixels
+    req = dataclasses.replace(bake.req, blur=dataclasses.replace(bake.requests[index], outside="source"))
+    pixels, _ = blurring.compute(req, progress)
+    return pixels
+
+
+def write_group(bake: Bake, index: int, pixels: np.ndarray) -> int:
+    """Write group `index`'s frames into the part folder: one EXR, the other frames links to it. Returns bytes."""
+    part = bake.folder + ".part"
+    frames = bake.groups[index].frames
+    paths = [cf_animation.sequence_path(part, bake.stem, f) for f in frames]
+    image = image_pixels.new_float_image("cubefilt (writing)", pixels)
+    try:
+        image_pixels.save_exr(image, paths[0])
+    finally:
+        bpy.data.images.remove(image)
+    return os.path.getsize(paths[0]) + cf_animation.place_frames(paths[0], paths[1:])
+
+
+def begin(bake: Bake) -> None:
+    """An empty part folder for the bake (an earlier interrupted one is removed)."""
+    part = bake.folder + ".part"
+    shutil.rmtree(part, ignore_errors=True)
+    os.makedirs(part)
+
+
+def abandon(bake: Bake) -> None:
+    """Cancelled or failed: remove what was written; the world and any earlier bake stay as they were."""
+    shutil.rmtree(bake.folder + ".part", ignore_errors=True)
+
+
+def _sequence_image(bake: Bake) -> bpy.types.Image | None:
+    """The bake's image sequence already in the file with its files on disk (an unchanged request), or None."""
+    first = cf_animation.sequence_path(bake.folder, bake.stem, bake.frames[0])
+    for image in bpy.data.images:
+        if image.get(IMAGE_KEY) == bake.key and image.source == "SEQUENCE" and os.path.isfile(first):
+            return image
+    return None
+
+
+def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
+    """Move the written frames into place and wire the sequence into the world; returns the world's record."""
+    image = _sequence_image(bake)
+    if image is None:
+        if os.path.isdir(bake.folder):
+            shutil.rmtree(bake.folder)
+        os.replace(bake.folder + ".part", bake.folder)
+        first = cf_animation.sequence_path(bake.folder, bake.stem, bake.frames[0])
+        image = bpy.data.images.load(first, check_existing=False)
+        image.source = "SEQUENCE"
+        image.name = f"{bake.req.source.name.rsplit('.', 1)[0]} blur animated"[:63]
+        image.colorspace_settings.name = image_pixels.linear_colorspace()
+        image.filepath = bpy.path.relpath(first)
+        image[IMAGE_KEY] = bake.key
+    else:
+        abandon(bake)
+    record = apply(bake.req, image)
+    tree = bake.req.tree
+    node = world_nodes.result_node(tree, record)
+    before = world_nodes.image_user_settings(node) if record.scope == "ALL" else None
+    first, last = bake.frames[0], bake.frames[-1]
+    # image number = clamp(frame - first + 1, 0, count) + first - 1: frame f plays the file of frame f
+    world_nodes.set_image_user(node, first, last - first + 1, first - 1, True)
+    where = os.path.relpath(bake.folder, os.path.dirname(os.path.abspath(bpy.data.filepath)))
+    notes = record.notes + (f"{len(bake.frames)} frames, {len(bake.groups)} distinct blurs, "
+                            f"{disk_bytes / 1e6:.1f} MB written to {where}.",)
+    record = dataclasses.replace(record, key=bake.key, sequence=(first, last, len(bake.groups)),
+                                 image_user_before=before, seconds=round(seconds, 3), method="exact",
+                                 grid="equirect", notes=notes)
+    bake.req.world[RECORD_KEY] = record.to_json()
+    _drop_older_bakes(bake)
+    return record
+
+
+def _drop_older_bakes(bake: Bake) -> None:
+    """Remove this world's other bake folders that no image in the file plays any more."""
+    parent = os.path.dirname(bake.folder)
+    used = {os.path.dirname(os.path.abspath(bpy.path.abspath(i.filepath))) for i in bpy.data.images
+            if i.source == "SEQUENCE" and i.filepath and i.users > 0}
+    for name in os.listdir(parent):
+        path = os.path.join(parent, name)
+        if path != bake.folder and os.path.isdir(path) and path not in used and re.fullmatch(r"[0-9a-f]{8}", name):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def bake_blocking(bake: Bake, progress=None) -> BlurRecord:
+    """Compute and write every group on this thread, then wire the sequence in (scripts, batch, background)."""
+    start = time.perf_counter()
+    if _sequence_image(bake) is not None:
+        return finish(bake, 0.0, 0)
+    begin(bake)
+    written = 0
+    try:
+        for index in range(len(bake.groups)):
+            if progress is not None:
+                progress(index / len(bake.groups))
+            written += write_group(bake, index, compute_group(bake, index))
+    except BaseException:
+        abandon(bake)
+        raise
+    return finish(bake, time.perf_counter() - start, written)
+
+
+class InteractiveBake(InteractiveJob):
+    """A bake for the UI, with the interface of `interactive.InteractiveBlur` (start, poll, cancel, job).
+
+    The groups are the stages of one worker job (a child process where a
+    Python with NumPy is found, else a thread); `poll()` writes each group's
+    frames as its result arrives and wires the sequence in at the end.
+    """
+
+    def __init__(self, bake: Bake) -> None:
+        self.bake = bake
+        self._written = 0
+        self._done: set[int] = set()
+        self._start = 0.0
+        todo = [i for i in range(len(bake.groups)) if not group_pixels_are_source(bake, i)]
+        self._sharp = [i for i in range(len(bake.groups)) if i not in todo]
+        if cf_worker.python_interpreter() is not None and todo:
+            stages = [cf_worker.Stage(f"group {i + 1} of {len(bake.groups)}", bake.requests[i].width,
+                                      dict(alpha_deg=bake.requests[i].alpha_deg, profile=bake.requests[i].profile,
+                                           where=bake.requests[i].region_list, outside="source",
+                                           method=bake.requests[i].core_method,
+                                           tolerance=bake.requests[i].tolerance)) for i in todo]
+            self.job = cf_worker.ProcessBlurJob(bake.req.pixels, stages)
+        else:
+            self.job = BlurJob([(f"group {i + 1} of {len(bake.groups)}",
+                                 lambda progress, i=i: (compute_group(bake, i, progress), None)) for i in todo]
+                               or [("writing", lambda progress: (None, None))])
+        self._stage_group = {f"group {i + 1} of {len(bake.groups)}": i for i in todo}
+
+    def _starting(self) -> None:
+        self._start = time.perf_counter()
+        begin(self.bake)
+        for index in self._sharp:
+            self._written += write_group(self.bake, index, self.bake.req.pixels)
+
+    def _poll(self) -> str:
+        finished = self.job.finished
+        try:
+            for stage, (pixels, _) in self.job.take_results():
+                if stage in self._stage_group:
+                    index = self._stage_group[stage]
+                    self._written += write_group(self.bake, index, pixels)
+                    self._done.add(index)
+            if len(self._done) == len(self._stage_group):
+                self.record = finish(self.bake, time.perf_counter() - self._start, self._written)
+                return "done"
+        except (OSError, RuntimeError, MemoryError) as exc:
+            self.job.error = exc
+            abandon(self.bake)
+            return "failed"
+        if finished:
+            abandon(self.bake)
+            return "failed"
+        return "running"
+
+    def _undo(self) -> None:
+        abandon(self.bake)

@@ -1,0 +1,199 @@
+"""A blur of the world's HDRI, from the scene to the result: gather, blur or reuse, store, apply.
+
+`gather` collects what Blender holds (the source node and image, its pixels,
+the camera's region) and has `cubefilt_core.request.prepare_request` decide
+the rest; `run_blocking` then reuses a result answering the same request key
+or computes one (`compute`), stores it (`store`) and wires it in
+(`world_record.apply`). The interactive blur (`interactive`) runs the same
+steps with the computation in a worker.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import bpy
+import numpy as np
+
+import cubefilt_core as cf
+from cubefilt_core import region as cf_region
+from cubefilt_core import request as cf_request
+from cubefilt_core.blur import BlurInfo
+from cubefilt_core.errors import CubefiltError
+from cubefilt_core.progress import ProgressCallback
+from cubefilt_core.record import BlurRecord
+
+from . import camera_view, image_pixels, properties, world_nodes
+from .storage import IMAGE_KEY  # the ID property on a blurred image: the request key it answers
+from .world_record import apply, forget, load_record, record_tree, stamp
+
+
+class NothingToDo(CubefiltError):
+    """The request needs no work (the blur is less than a pixel); the world stays as it is."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Request:
+    """A blur request gathered from Blender (on the main thread): the data-blocks, the pixels, the core's request."""
+
+    world: bpy.types.World
+    tree: bpy.types.NodeTree  # holding env_node: the world's tree or a node group's
+    env_node: bpy.types.ShaderNodeTexEnvironment
+    source: bpy.types.Image  # the original image
+    pixels: np.ndarray  # (H, W, 3) float32 linear, reduced to blur.width
+    blur: cf_request.BlurRequest
+    notes: tuple[str, ...]  # for the artist, about what was gathered
+
+
+def _sentence(text: str) -> str:
+    return text[0].upper() + text[1:] + "."
+
+
+def gather(context: bpy.types.Context, **settings: Any) -> Request:
+    """Find the source and everything the result depends on; raises CubefiltError with a user message.
+
+    `settings`: the settings keywords of `cubefilt_core.request.prepare_request`
+    (alpha_deg, from_lens, profile, method, tolerance, scope, resolution).
+    Raises `NothingToDo` before reading any pixels when the blur is less than one.
+    """
+    scene = context.scene
+    world = scene.world
+    notes = []
+    env_node, tree, source = _source(world, notes)
+    size = image_pixels.check_pixels(source)
+    sized = cf_request.prepare_request(**settings, source_name=source.name, source_size=size)
+    if sized.nothing_to_blur:
+        raise NothingToDo(_sentence(sized.nothing_to_blur))
+    pixels = cf_request.reduce_to_width(image_pixels.read_equirect(source), sized.width)
+    region = None
+    visible, why = camera_view.world_visible_to_camera(scene)
+    if sized.scope == "BACKGROUND":
+        if not visible:
+            raise world_nodes.WorldSetupError(
+                f"the camera cannot see the background: {why} Use Scope All to blur the lighting instead."
+            )
+        if scene.camera is None:
+            notes.append("the scene has no camera: the whole sky is blurred (what any camera would see).")
+        else:
+            region, note = _camera_region(scene, env_node, sized.width)
+            if note:
+                notes.append(note)
+    elif not visible:
+        notes.append(f"{why} Only the lighting changes.")
+    blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
+                                      source_digest=cf_request.pixels_digest(pixels), region=region)
+    return Request(world, tree, env_node, source, pixels, blur, tuple(notes))
+
+
+def _source(world: bpy.types.World, notes: list[str]) -> tuple:
+    """(env_node, tree, original image) to blur: the recorded ones, or what the world shows now (a note why)."""
+    record = load_record(world)
+    if record is not None:
+        tree = record_tree(world, record)
+        env_node = world_nodes.recorded_source_node(tree, record) if tree is not None else None
+        source = bpy.data.images.get(record.original)
+        if env_node is not None and source is not None and world_nodes.record_is_current(tree, record):
+            return env_node, tree, source
+        # the user has changed the world since (another image on the node, nodes deleted): drop the old
+        # blur's wiring, keep what the world shows now, and blur that
+        forget(world, record)
+        notes.append("the world had changed since the last blur: blurred what it shows now.")
+    env_node, tree = world_nodes.find_environment_texture(world)
+    source = env_node.image
+    if IMAGE_KEY in source:
+        raise world_nodes.WorldSetupError(
+            f"the Environment Texture shows {source.name!r}, itself a cubefilt result, not an original HDRI: "
+            "Revert the world that made it (is its node group shared by two worlds?) or open the original."
+        )
+    return env_node, tree, source
+
+
+def nothing_to_blur(context: bpy.types.Context) -> str | None:
+    """Why the panel's settings would blur nothing (less than a pixel), for the panel and the button; or None.
+
+    Reads the HDRI's size only (no pixels) and the camera's lens when From
+    Camera is on; the decision is `cubefilt_core.request.nothing_to_blur`.
+    """
+    world = context.scene.world
+    settings = getattr(world, "cubefilt", None)
+    if settings is None or settings.lens == "ANIMATED":  # a bake decides per frame
+        return None
+    if settings.alpha_from_camera:
+        alpha, _ = camera_view.camera_alpha_deg(context.scene)
+        if alpha is None:
+            return None  # the panel says why there is no angle
+    else:
+        alpha = settings.alpha_deg()
+    width = properties.source_width(context)
+    if not width:
+        return None
+    width = settings.width(context) or width
+    return cf_request.nothing_to_blur(alpha, width, from_lens=settings.alpha_from_camera)
+
+
+def _camera_region(scene: bpy.types.Scene, env_node, width: int) -> tuple[tuple | None, str]:
+    """The texture-space region the camera sees over the frame range, or None (compute everything) and why."""
+    corners = camera_view.camera_corner_directions(scene)
+    if corners is None:
+        return None, "the panoramic camera sees the whole sky: all of it is blurred."
+    rotation = world_nodes.texture_rotation(env_node)
+    if rotation is None:
+        return None, "the Environment Texture's Vector input is not a plain rotation: all of the sky is blurred."
+    margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))
+    region = cf_region.camera_region(corners, margin)
+    return cf_region.rotate_region(region, np.array(rotation)), ""
+
+
+def compute(req: Request, progress: ProgressCallback | None = None,
+            preview_width: int | None = None) -> tuple[np.ndarray, BlurInfo]:
+    """Blur the request's pixels; returns (pixels, BlurInfo).
+
+    With `preview_width`: a quick look, the pixels reduced to that width and
+    blurred by "exact" on the equirect grid, without auto's self-check.
+    """
+    blur = req.blur
+    if preview_width is not None:
+        if blur.profile != "uniform":
+            preview_width //= 2  # a profile costs several disks
+        pixels = cf_request.reduce_to_width(req.pixels, preview_width)
+        return cf.blur_equirect(pixels, blur.alpha_deg, "exact", profile=blur.profile, where=blur.region,
+                                outside=blur.outside, progress=progress, return_info=True)
+    return cf.blur_equirect(
+        req.pixels, blur.alpha_deg, blur.core_method, profile=blur.profile, tolerance=blur.tolerance,
+        where=blur.region, outside=blur.outside, progress=progress, return_info=True,
+    )
+
+
+def _has_pixels(image: bpy.types.Image) -> bool:
+    """Packed, loaded, or its file still exists (a .blend copied without its cubefilt/ folder has lost it)."""
+    if image.packed_file is not None or image.has_data:
+        return True
+    return bool(image.filepath) and os.path.isfile(bpy.path.abspath(image.filepath))
+
+
+def find_cached(key: str) -> bpy.types.Image | None:
+    """A blurred image already answering this request key (with pixels), or None."""
+    for image in bpy.data.images:
+        if image.get(IMAGE_KEY) == key and _has_pixels(image):
+            return image
+    return None
+
+
+def store(req: Request, pixels: np.ndarray) -> bpy.types.Image:
+    """The blurred pixels as a packed image tagged with the request key (written to disk only on save: `storage`)."""
+    image = image_pixels.store_result(req.blur.result_name, pixels)
+    image[IMAGE_KEY] = req.blur.key
+    return image
+
+
+def run_blocking(req: Request) -> tuple[BlurRecord, bool]:
+    """Blur (or reuse) and apply; returns (record, reused)."""
+    cached = find_cached(req.blur.key)
+    if cached is not None:
+        return apply(req, cached), True
+    pixels, info = compute(req)
+    image = store(req, pixels)
+    stamp(image, info)
+    return apply(req, image, info), False

@@ -1,0 +1,189 @@
+"""The interactive blur: computed in a worker, a quick preview wired in first, then the final result.
+
+The Blur operator's modal loop (`operators`) drives an `InteractiveBlur`:
+`start()`, then `poll()` on each timer tick until it says "done" or
+"failed", or `cancel()` on Esc. The computation never runs on Blender's
+main thread: a child process (`cubefilt_core.worker`) where a Python with
+NumPy can be found, else a worker thread (`cubefilt_core.job.BlurJob`). Only
+`poll()` and `cancel()` touch Blender data, from the main thread.
+
+One runs at a time (a second would take the first's preview for the world's
+earlier blur): `InteractiveJob.current` is the one running (a blur, or an
+animated bake: `animated.InteractiveBake`), and `blur_running()` tells the
+other operators to wait.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import bpy
+
+from cubefilt_core import worker as cf_worker
+from cubefilt_core.job import BlurJob
+from cubefilt_core.record import BlurRecord
+
+from . import blurring, image_pixels
+from .world_record import RECORD_KEY, apply, rewire, stamp, unapply
+
+#: The interactive preview is computed on an equirect at most this wide.
+PREVIEW_WIDTH = 256
+
+#: The worker behind an interactive blur.
+Job = cf_worker.ProcessBlurJob | BlurJob
+
+
+def blur_running() -> bool:
+    """Whether an interactive blur is running (Blur, Revert and the DOF setups wait for it)."""
+    return InteractiveJob.current is not None and InteractiveJob.current.active
+
+
+def make_job(req: blurring.Request) -> Job:
+    """The interactive blur's job: a preview stage (when the image is wider than it) and the final one.
+
+    In a child process (`cubefilt_core.worker`) wherever a Python with NumPy
+    is found to run it: a Python thread computing beside Blender's main thread
+    crashes Blender when a script runs certain operators meanwhile. Else, a
+    worker thread (`cubefilt_core.job.BlurJob`).
+    """
+    blur = req.blur
+    preview_width = PREVIEW_WIDTH // 2 if blur.profile != "uniform" else PREVIEW_WIDTH  # a profile costs more
+    width = int(req.pixels.shape[1])
+    has_preview = width > PREVIEW_WIDTH
+    if cf_worker.python_interpreter() is not None:
+        common = dict(alpha_deg=blur.alpha_deg, profile=blur.profile, where=blur.region_list, outside=blur.outside)
+        stages = [cf_worker.Stage("final", width, dict(common, method=blur.core_method, tolerance=blur.tolerance))]
+        if has_preview:
+            stages.insert(0, cf_worker.Stage("preview", preview_width, dict(common, method="exact")))
+        return cf_worker.ProcessBlurJob(req.pixels, stages)
+    stages = []
+    if has_preview:
+        stages.append(("preview", lambda progress: blurring.compute(req, progress, PREVIEW_WIDTH)))
+    stages.append(("final", lambda progress: blurring.compute(req, progress)))
+    return BlurJob(stages)
+
+
+class InteractiveJob:
+    """What the Blur operator's modal loop drives: `start()`, `poll()` on each timer tick, `cancel()`.
+
+    One runs at a time: `InteractiveJob.current`. Subclasses give the worker
+    (`job`) and `_poll()` (wire in what it finished; "running", "done" or
+    "failed"), and may set `preview` and `record`.
+    """
+
+    #: The job started last (running while its `active` is true); set by `start`.
+    current: ClassVar[InteractiveJob | None] = None
+
+    job: Job
+    preview: bpy.types.Image | None = None
+    record: BlurRecord | None = None
+    active = False
+
+    def _starting(self) -> None:
+        """Called on the main thread just before the worker starts."""
+
+    def start(self) -> InteractiveJob:
+        """Start the worker; this is now `InteractiveJob.current`."""
+        InteractiveJob.current = self
+        self.active = True
+        self._starting()
+        self.job.start()
+        return self
+
+    def end(self) -> None:
+        """No longer running (done, failed, cancelled, or its operator ended): others may start."""
+        self.active = False
+        if InteractiveJob.current is self:
+            InteractiveJob.current = None
+
+    def poll(self) -> str:
+        """Wire in what the worker finished; "running", "done" or "failed"."""
+        state = self._poll()
+        if state != "running":
+            self.end()
+        return state
+
+    def _poll(self) -> str:
+        raise NotImplementedError
+
+    def cancel(self) -> None:
+        """Stop the worker and undo at once what it changed (the worker touches only NumPy; it ends on its own)."""
+        self.end()
+        self.job.cancel()
+        self.job.wait(0.2)
+        self._undo()
+
+    def _undo(self) -> None:
+        """Cancelled: leave the world (and the disk) as they were before `start`."""
+        raise NotImplementedError
+
+
+class InteractiveBlur(InteractiveJob):
+    """A blur for the UI: the worker computes, a quick preview is wired in first, then the final result.
+
+    `poll()` (from the main thread, e.g. a modal operator's timer) wires in
+    whatever the worker finished and returns "running", "done" or "failed";
+    `cancel()` stops the worker and leaves the world as it was.
+
+    Attributes
+    ----------
+    req : blurring.Request
+    job : ProcessBlurJob or BlurJob
+        Its progress (`fraction`, `stage`) and `error` once failed.
+    preview : bpy.types.Image or None
+        The preview wired in now.
+    record : BlurRecord or None
+        The world's record once done.
+    active : bool
+        Started and not yet done, failed or cancelled.
+    """
+
+    def __init__(self, req: blurring.Request) -> None:
+        self.req = req
+        self.job = make_job(req)
+        self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
+        self.preview: bpy.types.Image | None = None
+        self.record: BlurRecord | None = None
+        self.active = False
+
+    def _poll(self) -> str:
+        finished = self.job.finished  # before taking results: a result that lands in between is not lost
+        results = self.job.take_results()
+        if any(stage == "final" for stage, _ in results):
+            results = [r for r in results if r[0] == "final"]  # the final is here already: no preview flicker
+        for stage, (pixels, info) in results:
+            if stage == "preview":
+                self._drop_preview()
+                self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
+                apply(self.req, self.preview)
+                continue
+            try:
+                image = blurring.store(self.req, pixels)  # first: if writing fails, the world is as it was
+            except (OSError, RuntimeError, MemoryError) as exc:
+                self.job.error = exc
+                self._restore()
+                return "failed"
+            self._drop_preview()
+            stamp(image, info)
+            self.record = apply(self.req, image, info)
+            return "done"
+        if finished:
+            self._restore()
+            return "failed"
+        return "running"
+
+    def _undo(self) -> None:
+        self._restore()
+
+    def _drop_preview(self) -> None:
+        if self.preview is not None:
+            unapply(self.req.world)
+            bpy.data.images.remove(self.preview)
+            self.preview = None
+
+    def _restore(self) -> None:
+        """Cancelled or failed: the world as it was before (the preview had replaced its earlier blur)."""
+        had_preview = self.preview is not None
+        self._drop_preview()
+        if self.previous is not None and had_preview:
+            rewire(self.req, BlurRecord.from_json(self.previous))

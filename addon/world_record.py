@@ -1,0 +1,107 @@
+"""The world's record of its last blur: wire a result in, revert it, drop a stale one.
+
+The record is a `cubefilt_core.record.BlurRecord`, kept as JSON in the ID
+property ``world["cubefilt_record"]`` (the .blend carries it). While a world
+has one, its original image keeps a fake user, so Revert can restore it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import bpy
+
+from cubefilt_core.record import STAMPED_FIGURES, BlurRecord, run_figures
+
+from . import world_nodes
+
+if TYPE_CHECKING:
+    from cubefilt_core.blur import BlurInfo
+
+    from .blurring import Request
+
+#: ID property holding the JSON record of the last blur on a world.
+RECORD_KEY = "cubefilt_record"  # not "cubefilt": before 5.0 that ID property holds World.cubefilt (the settings)
+
+
+def load_record(world: bpy.types.World | None) -> BlurRecord | None:
+    """The world's record of the last blur, or None; raises `RecordError` for a record that cannot be read."""
+    text = world.get(RECORD_KEY) if world is not None else None
+    return BlurRecord.from_json(text) if isinstance(text, str) and text else None
+
+
+def record_tree(world: bpy.types.World, record: BlurRecord) -> bpy.types.NodeTree | None:
+    """The node tree the record changed: the world's, or its node group (None if the group is gone)."""
+    return world.node_tree if not record.group else bpy.data.node_groups.get(record.group)
+
+
+def apply(req: Request, image: bpy.types.Image, info: BlurInfo | None = None) -> BlurRecord:
+    """Wire `image` into the world for the request's scope (after reverting any earlier blur); record it.
+
+    `info`: the run that made the image; without it (a preview, a reused
+    result) the figures stamped on the image are recorded, if any.
+    """
+    previous = load_record(req.world)
+    fake_user_before = previous.fake_user_before if previous else req.source.use_fake_user
+    unapply(req.world)
+    wiring = world_nodes.wire(req.blur.scope, req.tree, req.env_node, req.source, image)
+    req.source.use_fake_user = True
+    if info is not None:
+        figures, notes = run_figures(info), req.notes + tuple(info.notes)
+    else:
+        figures = {name: image.get("cubefilt_" + name) for name in STAMPED_FIGURES}
+        figures, notes = {k: v for k, v in figures.items() if v is not None}, req.notes
+    record = BlurRecord.for_request(
+        req.blur, wiring, group="" if req.tree == req.world.node_tree else req.tree.name,
+        fake_user_before=fake_user_before, result=image.name, notes=notes, figures=figures,
+    )
+    req.world[RECORD_KEY] = record.to_json()
+    return record
+
+
+def stamp(image: bpy.types.Image, info: BlurInfo) -> None:
+    """Keep the run's figures on the result image, so a reuse of it can still show them."""
+    figures = run_figures(info)
+    for name in STAMPED_FIGURES:
+        image["cubefilt_" + name] = figures[name]
+
+
+def rewire(req: Request, record: BlurRecord) -> bool:
+    """Wire an earlier record's result in again, as it was (a cancelled blur's preview had replaced it).
+
+    Returns False (and changes nothing) when its image is gone.
+    """
+    image = bpy.data.images.get(record.result)
+    if image is None:
+        return False
+    wiring = world_nodes.wire(record.scope, req.tree, req.env_node, req.source, image)
+    req.source.use_fake_user = True
+    req.world[RECORD_KEY] = record.with_wiring(wiring).to_json()
+    return True
+
+
+def unapply(world: bpy.types.World) -> None:
+    """Revert the world's recorded blur (wiring and the original's fake user); no-op without a record."""
+    record = load_record(world)
+    if record is None:
+        return
+    tree = record_tree(world, record)
+    if tree is None:
+        raise world_nodes.WorldSetupError(f"the node group {record.group!r} that cubefilt changed is gone.")
+    world_nodes.revert(tree, record)
+    _drop_record(world, record)
+
+
+def forget(world: bpy.types.World, record: BlurRecord) -> None:
+    """Drop a stale record: undo the nodes and links it added, leave the image the node shows now."""
+    tree = record_tree(world, record)
+    if tree is not None and world_nodes.recorded_source_node(tree, record) is not None:
+        world_nodes.revert(tree, record, restore_image=False)
+    _drop_record(world, record)
+
+
+def _drop_record(world: bpy.types.World, record: BlurRecord) -> None:
+    original = bpy.data.images.get(record.original)
+    if original is not None:
+        original.use_fake_user = record.fake_user_before
+    del world[RECORD_KEY]
