@@ -195,7 +195,7 @@ def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
     # image number = clamp(frame - first + 1, 0, count) + first - 1: frame f plays the file of frame f
     world_nodes.set_image_user(node, first, last - first + 1, first - 1, True)
     where = os.path.relpath(bake.folder, os.path.dirname(os.path.abspath(bpy.data.filepath)))
-    notes = record.notes + (f"{len(bake.frames)} frames, {len(bake.groups)} distinct blurs, "
+    notes = record.notes + (f"{cf_animation.bake_summary(len(bake.frames), len(bake.groups))}, "
                             f"{disk_bytes / 1e6:.1f} MB written to {where}.",)
     record = dataclasses.replace(record, key=bake.key, sequence=(first, last, len(bake.groups)),
                                  image_user_before=before, seconds=round(seconds, 3), method="exact",

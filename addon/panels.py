@@ -5,6 +5,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from cubefilt_core import animation as cf_animation
 from cubefilt_core import region as cf_region
 from cubefilt_core import request as cf_request
 from cubefilt_core.record import BlurRecord, RecordError
@@ -132,7 +133,8 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
             _label(box, context, note[0].upper() + note[1:], icon="INFO")
         if record.sequence is not None:
             first, last, images = record.sequence
-            _label(box, context, f"Animated: frames {first}-{last}, {images} distinct blurs", icon="RENDER_ANIMATION")
+            summary = cf_animation.bake_summary(last - first + 1, images)
+            _label(box, context, f"Animated, frames {first}-{last}: {summary}", icon="RENDER_ANIMATION")
         elif camera_outside_region(scene, record):
             _label(box, context, "The camera now sees sky the blur did not compute: Blur again", icon="ERROR")
         if (settings.alpha_from_camera and record.sequence is None and camera_alpha is not None

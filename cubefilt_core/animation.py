@@ -42,6 +42,7 @@ from .region import Cone, camera_region
 __all__ = [
     "FrameGroup",
     "FrameLens",
+    "bake_summary",
     "frame_alphas",
     "group_frames",
     "group_region",
@@ -223,3 +224,10 @@ def relative_alpha_spread(group: FrameGroup) -> float:
         return 0.0
     return max(group.highest_deg / group.alpha_deg - 1.0, 1.0 - group.lowest_deg / group.alpha_deg)
 
+
+
+def bake_summary(frame_count: int, image_count: int) -> str:
+    """What a bake made, in words: ``"24 frames, 21 distinct blurs"``, ``"1 frame, 1 distinct blur"``."""
+    frames = "frame" if frame_count == 1 else "frames"
+    blurs = "blur" if image_count == 1 else "blurs"
+    return f"{frame_count} {frames}, {image_count} distinct {blurs}"

@@ -11,7 +11,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -239,49 +239,35 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _alpha(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of degrees; got {text!r}") from None
-    if not math.isfinite(value) or not 0.0 < value <= 180.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 180] degrees; got {text}")
-    return value
+def _argument_type(convert: Callable[[str], float], kind: str, allowed: str, accepts: Callable[[float], bool]):
+    """An argparse type: `convert` (float or int) of the text, which `accepts` must hold.
 
-
-def _positive(unit: str):
-    """An argparse type: a positive finite number of `unit`."""
+    The errors say what the value must be: `kind` when the text is not a
+    number at all, `allowed` when it is one outside the range. NaN fails every
+    comparison, so a range written as comparisons refuses it.
+    """
 
     def parse(text: str) -> float:
         try:
-            value = float(text)
+            value = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}; got {text!r}") from None
-        if not math.isfinite(value) or not value > 0.0:
-            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}; got {text}")
+            raise argparse.ArgumentTypeError(f"must be {kind}; got {text!r}") from None
+        if not accepts(value):
+            raise argparse.ArgumentTypeError(f"must be {allowed}; got {text}")
         return value
 
     return parse
 
 
-def _tolerance(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in (0, 1); got {text!r}") from None
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1) (relative L1 error); got {text}")
-    return value
+_alpha = _argument_type(float, "a number of degrees", "in (0, 180] degrees", lambda v: 0.0 < v <= 180.0)
+_tolerance = _argument_type(float, "a number in (0, 1)", "in (0, 1) (relative L1 error)", lambda v: 0.0 < v < 1.0)
+_size = _argument_type(int, "a positive integer", "a positive integer", lambda v: v >= 1)
 
 
-def _size(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text}")
-    return value
+def _positive(unit: str):
+    """An argparse type: a positive finite number of `unit`."""
+    kind = f"a positive number of {unit}"
+    return _argument_type(float, kind, kind, lambda value: math.isfinite(value) and value > 0.0)
 
 
 def _profile(text: str):

@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 from . import _validate
 from .geometry import smallest_texel_angle
-from .profiles import ProfileLike, check_profile
+from .profiles import Profile, ProfileLike, check_profile
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -179,13 +179,7 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     need = texels_per_radius(tol)
     # a face of size m keeps m / 2 tan(r) texels across the radius at its centre
     work = _halved_while(n, lambda m: m >= MIN_WORK_SIZE and m / 2.0 * tan_r >= need)
-    if work < n:
-        radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
-        reason = (f"{radius} spans {work / 2 * tan_r:.1f} texels at N = {work}, "
-                  f"enough for a relative L1 of {tol:g}; computed there and upsampled to {n}.")
-    else:
-        reason = f"computed at the full face size {n}."
-    return Plan("exact", work, n, tol, reason)
+    return _exact_plan(work, n, tol, prof, work / 2 * tan_r, lambda m: f"face size {m}")
 
 
 def pixels_per_radius(tolerance: float) -> float:
@@ -253,13 +247,18 @@ def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_
     work = _halved_while(
         w, lambda m: m % 2 == 0 and m // 2 >= MIN_WORK_HEIGHT and theta / (math.pi / (m // 2)) >= need
     )
-    if work < w:
+    return _exact_plan(work, w, tol, prof, theta / (math.pi / (work // 2)), lambda m: f"size {m} x {m // 2}")
+
+
+def _exact_plan(work: int, full: int, tol: float, prof: Profile, span: float, size: Callable[[int], str]) -> Plan:
+    """The plan "exact" at `work` for an output of `full`, with its reason; `span` is the radius in working texels."""
+    if work < full:
         radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
-        reason = (f"{radius} spans {theta / (math.pi / (work // 2)):.1f} pixels at {work} x {work // 2}, "
-                  f"enough for a relative L1 of {tol:g}; computed there and enlarged to {w} x {w // 2}.")
+        reason = (f"{radius} spans {span:.1f} texels at {size(work)}, enough for a relative L1 of {tol:g}; "
+                  f"computed there and upsampled to {size(full)}.")
     else:
-        reason = f"computed at the full size {w} x {w // 2}."
-    return Plan("exact", work, w, tol, reason)
+        reason = f"computed at the full {size(full)}."
+    return Plan("exact", work, full, tol, reason)
 
 
 def _halved_while(size: int, enough: Callable[[int], bool]) -> int:

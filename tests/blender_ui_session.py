@@ -239,9 +239,34 @@ def steps():
     yield 0.5
     start = time.monotonic()
     yield from click(blur)
-    yield from until(lambda: result_alpha() == 20.0 and not running(), 60, "the whole-sky blur")
+    preview_s = None
+    while not (result_alpha() == 20.0 and not running()):
+        if preview_s is None and any(i.name.startswith("cubefilt preview") for i in bpy.data.images):
+            preview_s = round(time.monotonic() - start, 2)  # the preview is wired in (the viewport shows it)
+        if time.monotonic() - start > 60:
+            raise RuntimeError("timed out waiting for the whole-sky blur")
+        yield 0.02
     log["whole_sky_s"] = round(time.monotonic() - start, 2)
+    log["whole_sky_preview_s"] = preview_s
     log["whole_sky"] = world_state()["record"]
+
+    # Lens Animated: the shot (one frame here) baked through the worker into an image sequence; the lens
+    # opened up and focused near (35 mm f/1 at 1 m: 2.0 degrees), the scene's own gives less than a pixel
+    lens = bpy.context.scene.camera.data.dof
+    lens.focus_object, lens.focus_distance, lens.aperture_fstop = None, 1.0, 1.0
+    settings.lens = "ANIMATED"
+    redraw()
+    yield 0.5
+    blur = yield from find_button("bpy.ops.world.cubefilt_blur(")  # the panel's rows changed
+    yield from click(blur)
+    yield from until(lambda: (world_state()["record"] or {}).get("sequence") is not None and not running(), 60,
+                     "the animated bake")
+    log["animated"] = world_state()["record"]
+    screenshot("panel_animated.png")
+    settings.lens = "STATIC"
+    redraw()
+    yield 0.5
+    blur = yield from find_button("bpy.ops.world.cubefilt_blur(")
 
     # no camera (a world asset file): scope Background blurs the whole sky, with a note
     settings.scope = "BACKGROUND"

@@ -10,6 +10,7 @@ import pytest
 import cubefilt_core as cf
 from cubefilt_core.animation import (
     FrameLens,
+    bake_summary,
     frame_alphas,
     group_frames,
     group_region,
@@ -122,3 +123,8 @@ def test_parse_frames(text, frames):
 def test_parse_frames_refuses_with_what_is_allowed(text):
     with pytest.raises(InvalidCubeError, match="1-48|ends before"):
         parse_frames(text)
+
+
+def test_bake_summary_counts_in_words():
+    assert bake_summary(24, 21) == "24 frames, 21 distinct blurs"
+    assert bake_summary(1, 1) == "1 frame, 1 distinct blur"

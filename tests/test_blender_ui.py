@@ -26,7 +26,7 @@ from conftest import blender_path
 REPO = Path(__file__).resolve().parents[1]
 SESSION = Path(__file__).with_name("blender_ui_session.py")
 SCREENSHOTS = ("panel_before.png", "panel_nothing_to_blur.png", "panel_during.png", "panel_after_first.png",
-               "panel_after.png", "viewport_after.png", "panel_no_camera.png")
+               "panel_after.png", "viewport_after.png", "panel_no_camera.png", "panel_animated.png")
 
 pytestmark = [pytest.mark.blender, pytest.mark.ui, pytest.mark.slow]
 
@@ -68,13 +68,17 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     # the default method on the whole sky, on the equirect grid
     whole = log["whole_sky"]
     assert whole["method"] == "exact" and whole["grid"] == "equirect" and whole["computed_fraction"] == 1.0
+    # Lens Animated: the frame range baked into an image sequence, through the worker, from the real button
+    animated = log["animated"]
+    assert animated["sequence"] == [1, 1, 1] and animated["scope"] == "ALL", animated
     # no camera: the whole sky, with a note
     no_camera = log["no_camera"]
     assert no_camera["scope"] == "BACKGROUND" and no_camera["computed_fraction"] == 1.0
     assert any("the scene has no camera" in n for n in no_camera["notes"])
     for name in SCREENSHOTS:
         assert (tmp_path / name).is_file(), name
-    print(f"\nUI: whole sky, alpha 20, auto: final image {log['whole_sky_s']} s after the click "
+    print(f"\nUI: whole sky, alpha 20, auto: preview {log['whole_sky_preview_s']} s, final image "
+          f"{log['whole_sky_s']} s after the click "
           f"(blur {whole['seconds']} s); buttons found at {log['buttons']}")
     if os.environ.get("CUBEFILT_UPDATE_SCREENSHOTS", "") not in ("", "0"):
         for name in SCREENSHOTS:
