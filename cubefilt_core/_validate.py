@@ -99,6 +99,13 @@ def check_size(name: str, value: object, minimum: int = 1) -> int:
     return int(value)
 
 
+def check_threads(threads: object) -> int | None:
+    """Check a worker-thread count: None (the engine's default) or an integer >= 1."""
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1):
+        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    return None if threads is None else int(threads)
+
+
 def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     """Check that `value` is one of the allowed strings."""
     if not isinstance(value, str) or value not in choices:

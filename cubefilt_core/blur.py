@@ -547,9 +547,7 @@ def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None
             f"method {method!r} takes no option(s) {', '.join(unknown)}; "
             f"allowed: {', '.join(allowed) if allowed else 'none'}."
         )
-    threads = options.get("threads")
-    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
-        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    _validate.check_threads(options.get("threads"))
     subrows = options.get("subrows", 1)
     if isinstance(subrows, bool) or not isinstance(subrows, (int, np.integer)) or subrows < 1:
         raise InvalidCubeError(f"subrows must be an integer >= 1; got {subrows!r}.")

@@ -180,6 +180,5 @@ def upsample_equirect(img: np.ndarray, width: int, height: int, *, threads: int 
             f"width x height must be an equirect (width == 2 * height) at least as tall as img ({img.shape[0]} rows); "
             f"got {width}x{height}."
         )
-    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
-        raise _validate.InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
+    threads = _validate.check_threads(threads)
     return _resampling.upsample_equirect(img, width, height, threads=threads)

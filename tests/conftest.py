@@ -58,7 +58,7 @@ def pytest_terminal_summary(terminalreporter) -> None:
     for why, where in _SKIPPED.items():
         files = ", ".join(sorted(set(where)))
         terminalreporter.write_line(
-            f"cubefilt: skipped {len(where)} test(s) that {why}, in {files}; to run them: {INSTALL}", yellow=True
+            f"cubefilt: skipped {len(where)} test(s) in {files}: {why}; to run them: {INSTALL}", yellow=True
         )
 
 

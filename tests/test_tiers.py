@@ -36,8 +36,8 @@ def _run(pytester, monkeypatch, require_all: str | None):
 def test_without_the_binary_the_test_skips_and_the_summary_says_what_to_install(pytester, monkeypatch):
     result = _run(pytester, monkeypatch, None)
     result.assert_outcomes(passed=1, skipped=1)
-    result.stdout.fnmatch_lines(["*cubefilt: skipped 1 test(s) that needs the blender binary (/nonexistent/blender "
-                                 "not found), in test_tier.py; to run them: apt-get install*blender*"])
+    result.stdout.fnmatch_lines(["*cubefilt: skipped 1 test(s) in test_tier.py: needs the blender binary "
+                                 "(/nonexistent/blender not found); to run them: apt-get install*blender*"])
 
 
 def test_require_all_turns_the_skip_into_a_failure(pytester, monkeypatch):

@@ -33,7 +33,6 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import InvalidCubeError
 from ..profiles import UNIFORM, Profile
 from ..progress import ProgressCallback, report
 from ._equirect_kernel import RowKernel, dirichlet, profile_kernel, row_kernel, unchanged_rows
@@ -240,7 +239,7 @@ def equirect_exact_filter(
     """
     height, width = img.shape[:2]
     theta = math.radians(alpha_deg) / 2.0
-    threads = _check_threads(threads, width)
+    threads = _thread_count(threads, width)
     out = np.array(img, copy=True, order="C")
     report(progress, 0.0)
     wanted = np.ones(height, dtype=bool) if where is None else where.any(axis=1)
@@ -303,11 +302,10 @@ def _run(work: Callable, store: Callable, chunks: list, threads: int, progress: 
 _THREADS_FROM_WIDTH = 2048
 
 
-def _check_threads(threads: object, width: int) -> int:
+def _thread_count(threads: int | None, width: int) -> int:
+    """The worker threads for an image `width` pixels wide (`threads` validated by the caller; None: the default)."""
     if threads is None:
         return 1 if width < _THREADS_FROM_WIDTH else (os.cpu_count() or 1)
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
     return int(threads)
 
 
