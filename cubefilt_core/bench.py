@@ -137,16 +137,8 @@ def run_benchmark(
             for label, method, options in settings:
                 extrapolated = False
                 if method in _SAMPLEABLE:
-                    # cost = setup + per-texel work: time two sets of whole 16 x 16 blocks
-                    t_small = _timed(faces, alpha, method, options, where=_random_blocks(n, 4, seed=3))[1]
-                    t_big = _timed(faces, alpha, method, options, where=_random_blocks(n, 36, seed=4))[1]
-                    small, big = _random_blocks(n, 4, seed=3).sum(), _random_blocks(n, 36, seed=4).sum()
-                    per_texel = max(t_big - t_small, 0.0) / max(int(big - small), 1)
-                    predicted = t_small + per_texel * (6 * n * n - int(small))
-                    # small samples stay in cache: the full run was measured up to
-                    # 5x slower than predicted (angular, N = 1024), so run whole
-                    # only what is well inside the budget
-                    if 3.0 * predicted > budget_s:
+                    predicted, too_slow = _predicted_seconds(faces, alpha, method, options, budget_s)
+                    if too_slow:
                         # angular's tiles make a sparse sample cost nearly a full run;
                         # block gives the same values (equal to rounding, tested)
                         value_method = "block" if method == "angular" else method
@@ -163,6 +155,29 @@ def run_benchmark(
                                  seconds=seconds, extrapolated=extrapolated, error=error))
                 log(f"  {label:16s} {seconds:9.2f} s{' (extrapolated)' if extrapolated else ''}  rel L1 {error:.2e}")
     return rows
+
+
+def _predicted_seconds(faces: np.ndarray, alpha: float, method: str, options: dict, budget_s: float,
+                       ) -> tuple[float, bool]:
+    """A per-texel method's predicted seconds on the whole cube, and whether that is too slow to run whole.
+
+    cost = setup + per-texel work: two sets of whole 16 x 16 blocks (4 and 36)
+    are timed and the line through them extended to all 6 N^2 texels. Small
+    samples stay in cache (a full run was measured up to 5x slower than
+    predicted: angular, N = 1024), and where the setup dominates both samples
+    the slope drowns in noise (a prediction near the setup time alone sent a
+    full angular run at N = 2048, hours, past a 60 s budget). So a run is whole
+    only when both the prediction and the bound that charges the big sample's
+    whole time per texel are well inside the budget.
+    """
+    n = faces.shape[1]
+    small_blocks, big_blocks = _random_blocks(n, 4, seed=3), _random_blocks(n, 36, seed=4)
+    t_small = _timed(faces, alpha, method, options, where=small_blocks)[1]
+    t_big = _timed(faces, alpha, method, options, where=big_blocks)[1]
+    small, big, total = int(small_blocks.sum()), int(big_blocks.sum()), 6 * n * n
+    predicted = t_small + max(t_big - t_small, 0.0) / max(big - small, 1) * (total - small)
+    bound = t_big * total / big
+    return predicted, 3.0 * predicted > budget_s or bound > budget_s
 
 
 def _random_blocks(n: int, count: int, seed: int, size: int = 16) -> np.ndarray:
@@ -234,11 +249,8 @@ def _cube_round_trip(img: np.ndarray, alpha: float, rows: np.ndarray, cols: np.n
     start = time.perf_counter()
     faces = equirect_to_cube(img, n)
     t_to_cube = time.perf_counter() - start
-    t_small = _timed(faces, alpha, "exact", {}, where=_random_blocks(n, 4, seed=3))[1]
-    t_big = _timed(faces, alpha, "exact", {}, where=_random_blocks(n, 36, seed=4))[1]
-    small, big = _random_blocks(n, 4, seed=3).sum(), _random_blocks(n, 36, seed=4).sum()
-    predicted = t_small + max(t_big - t_small, 0.0) / max(int(big - small), 1) * (6 * n * n - int(small))
-    if 3.0 * predicted <= budget_s:
+    predicted, too_slow = _predicted_seconds(faces, alpha, "exact", {}, budget_s)
+    if not too_slow:
         blurred, t_filter = _timed(faces, alpha, "exact", {})
         start = time.perf_counter()
         values = cube_to_equirect(blurred, width, height)[rows, cols]
