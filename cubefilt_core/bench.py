@@ -166,14 +166,20 @@ def _predicted_seconds(faces: np.ndarray, alpha: float, method: str, options: di
     samples stay in cache (a full run was measured up to 5x slower than
     predicted: angular, N = 1024), and where the setup dominates both samples
     the slope drowns in noise (a prediction near the setup time alone sent a
-    full angular run at N = 2048, hours, past a 60 s budget). So a run is whole
-    only when both the prediction and the bound that charges the big sample's
-    whole time per texel are well inside the budget.
+    full angular run at N = 2048, hours, past a 60 s budget). So the big
+    sample grows ninefold when it takes less than 1.5x the small one, and a
+    run is whole only when both the prediction and the bound that charges the
+    big sample's whole time per texel are well inside the budget.
     """
     n = faces.shape[1]
     small_blocks, big_blocks = _random_blocks(n, 4, seed=3), _random_blocks(n, 36, seed=4)
     t_small = _timed(faces, alpha, method, options, where=small_blocks)[1]
     t_big = _timed(faces, alpha, method, options, where=big_blocks)[1]
+    if t_big - t_small < 0.5 * t_small:
+        # the slope is lost in the setup's noise: a sample nine times larger resolves it (N = 2048: the
+        # 36 blocks gave angular 9 s for a run that takes over 10 minutes at N = 1024)
+        big_blocks = _random_blocks(n, 324, seed=4)
+        t_big = _timed(faces, alpha, method, options, where=big_blocks)[1]
     small, big, total = int(small_blocks.sum()), int(big_blocks.sum()), 6 * n * n
     predicted = t_small + max(t_big - t_small, 0.0) / max(big - small, 1) * (total - small)
     bound = t_big * total / big

@@ -23,10 +23,26 @@ def test_a_per_texel_cost_is_extrapolated_linearly(monkeypatch):
 
 
 def test_a_setup_dominated_sample_does_not_send_a_huge_cube_whole(monkeypatch):
-    # both samples take the setup time alone: the slope is lost in it, and the line says "10 s, run it whole";
+    # every sample takes the setup time alone: the slope is lost in it, and the line says "10 s, run it whole";
     # charged per texel, the big sample bounds a 2048 cube at hours, so it is extrapolated instead
     monkeypatch.setattr(bench, "_timed", lambda faces, alpha, method, options, where=None: (None, 10.0))
     predicted, too_slow = bench._predicted_seconds(_cube(2048), 10.0, "angular", {}, budget_s=60.0)
     assert predicted == 10.0 and too_slow
-    # a 64 cube with the same samples: bounded by 10 s x 24576 / 9216 texels = 27 s, inside the budget: whole
+    # a 64 cube with the same samples (the larger one is the whole cube): 10 s, inside the budget: whole
     assert not bench._predicted_seconds(_cube(64), 10.0, "angular", {}, budget_s=60.0)[1]
+
+
+def test_a_slope_lost_in_the_setup_is_measured_on_a_larger_sample(monkeypatch):
+    # 30 s of setup with noise that makes the 36-block sample no slower than the 4-block one; 1e-4 s per texel
+    times = []
+
+    def timed(faces, alpha, method, options, where=None):
+        texels = int(where.sum())
+        times.append(texels)
+        return None, 30.0 + (1e-4 * texels if texels > 36 * 256 else 0.0)
+
+    monkeypatch.setattr(bench, "_timed", timed)
+    predicted, too_slow = bench._predicted_seconds(_cube(2048), 10.0, "angular", {}, budget_s=60.0)
+    assert times == [4 * 256, 36 * 256, 324 * 256]
+    per_texel = 1e-4 * 324 * 256 / (324 * 256 - 4 * 256)
+    assert np.isclose(predicted, 30.0 + per_texel * (6 * 2048 * 2048 - 4 * 256)) and too_slow
