@@ -225,7 +225,6 @@ def relative_alpha_spread(group: FrameGroup) -> float:
     return max(group.highest_deg / group.alpha_deg - 1.0, 1.0 - group.lowest_deg / group.alpha_deg)
 
 
-
 def bake_summary(frame_count: int, image_count: int) -> str:
     """What a bake made, in words: ``"24 frames, 21 distinct blurs"``, ``"1 frame, 1 distinct blur"``."""
     frames = "frame" if frame_count == 1 else "frames"

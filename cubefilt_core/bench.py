@@ -165,8 +165,9 @@ def _predicted_seconds(faces: np.ndarray, alpha: float, method: str, options: di
     are timed and the line through them extended to all 6 N^2 texels. Small
     samples stay in cache (a full run was measured up to 5x slower than
     predicted: angular, N = 1024), and where the setup dominates both samples
-    the slope drowns in noise (a prediction near the setup time alone sent a
-    full angular run at N = 2048, hours, past a 60 s budget). So the big
+    the slope drowns in noise (a prediction near the setup time alone kept
+    angular at N = 2048 running for over 22 minutes past a 60 s budget,
+    seemingly a whole run; it had extrapolated 9 s). So the big
     sample grows ninefold when it takes less than 1.5x the small one, and a
     run is whole only when both the prediction and the bound that charges the
     big sample's whole time per texel are well inside the budget.

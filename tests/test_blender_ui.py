@@ -23,6 +23,8 @@ from pathlib import Path
 import pytest
 from conftest import blender_path
 
+from cubefilt_core.lens import coc_angle_deg
+
 REPO = Path(__file__).resolve().parents[1]
 SESSION = Path(__file__).with_name("blender_ui_session.py")
 SCREENSHOTS = ("panel_before.png", "panel_nothing_to_blur.png", "panel_during.png", "panel_after_first.png",
@@ -71,6 +73,8 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     # Lens Animated: the frame range baked into an image sequence, through the worker, from the real button
     animated = log["animated"]
     assert animated["sequence"] == [1, 1, 1] and animated["scope"] == "ALL", animated
+    # the frame's own lens (35 mm, f/1, focused at 1 m), by the thin-lens formula of docs/lens.md
+    assert abs(animated["alpha"] - coc_angle_deg(35.0, 1.0, 1.0)) < 1e-3, animated
     # no camera: the whole sky, with a note
     no_camera = log["no_camera"]
     assert no_camera["scope"] == "BACKGROUND" and no_camera["computed_fraction"] == 1.0
