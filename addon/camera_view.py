@@ -5,6 +5,7 @@ Feeds `cubefilt_core.region.camera_region`; all geometry decisions are there.
 
 from __future__ import annotations
 
+import bpy
 import numpy as np
 
 from cubefilt_core.lens import camera_coc_angle_deg
@@ -17,14 +18,22 @@ def world_visible_to_camera(scene) -> tuple[bool, str]:
     """Whether camera rays can see the world background, and why not if they cannot."""
     if scene.render.film_transparent:
         return False, "Film > Transparent is on: the camera sees no background."
-    world = scene.world
-    for attr in ("visibility", "cycles_visibility"):
-        visibility = getattr(world, attr, None)
-        if visibility is not None and hasattr(visibility, "camera"):
-            if not visibility.camera:
-                return False, "the world is hidden from camera rays (World > Settings > Ray Visibility)."
-            break
+    if not _camera_ray_visibility(scene.world):
+        return False, "the world is hidden from camera rays (World > Settings > Ray Visibility)."
     return True, ""
+
+
+def _camera_ray_visibility(world) -> bool:
+    """World > Settings > Ray Visibility > Camera, read without writing to the world.
+
+    Cycles keeps it in a group of Python-defined properties, `world.cycles_visibility`. Before Blender 5.0
+    such a group lives in the world's own ID properties and reading it creates it (an empty
+    ``world["cycles_visibility"]`` left behind by a read); a world without it has the default, visible.
+    """
+    if bpy.app.version < (5, 0, 0) and "cycles_visibility" not in world.keys():
+        return True
+    visibility = getattr(world, "cycles_visibility", None)
+    return bool(getattr(visibility, "camera", True))
 
 
 def _animated_ids(camera) -> list:

@@ -104,7 +104,9 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         column.prop(settings, "scope", expand=True)
         if settings.scope == "BACKGROUND" and scene.camera is None:
             _label(column, context, "No camera: the whole sky is blurred", icon="INFO")
-        column.prop(settings, "resolution")
+        row = column.row()
+        row.prop(settings, "resolution")
+        row.label(text=settings.resolution_label(context))
         reason = nothing_to_blur(context)
         if reason:
             _label(layout, context, reason[0].upper() + reason[1:], icon="INFO")

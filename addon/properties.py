@@ -68,10 +68,24 @@ PROFILE_ITEMS = [
 
 
 def source_width(context: bpy.types.Context) -> int | None:
-    """Width of the world's HDRI (from its size, no pixels read), or None when there is none."""
+    """Width of the world's original HDRI (from its size, no pixels read), or None when there is none.
+
+    The recorded original while a blur is applied (the node then shows the result, which may be smaller),
+    else the image the Environment Texture shows.
+    """
+    from cubefilt_core.record import RecordError
+
     from .world_nodes import WorldSetupError, find_environment_texture
+    from .world_record import load_record
 
     world = getattr(context, "world", None) or getattr(getattr(context, "scene", None), "world", None)
+    try:
+        record = load_record(world)
+    except RecordError:
+        record = None
+    original = bpy.data.images.get(record.original) if record is not None else None
+    if original is not None:
+        return int(original.size[0]) or None
     try:
         node, _ = find_environment_texture(world)
     except (WorldSetupError, AttributeError, TypeError):
@@ -79,20 +93,13 @@ def source_width(context: bpy.types.Context) -> int | None:
     return int(node.image.size[0]) or None
 
 
-_RESOLUTION_ITEMS: list = []  # Blender needs the dynamic items' strings kept alive
-
-
-def _resolution_items(self, context):
-    widths = resolution_widths(source_width(context) or 0)
-    labels = {"ORIGINAL": "Original", "HALF": "Half", "QUARTER": "Quarter"}
-    items = [(key, f"{labels[key]} ({width} px)" if width else labels[key],
-              f"The blurred image is {width} pixels wide" if width else "", index)
-             for index, (key, width) in enumerate(widths.items())]
-    if len(items) < 3:
-        items += [(key, labels[key], "Not for this HDRI", index) for index, key in enumerate(labels)
-                  if key not in widths]
-    _RESOLUTION_ITEMS[:] = items
-    return _RESOLUTION_ITEMS
+#: Static items: a PropertyGroup with a dynamic-items EnumProperty makes the bpy 4.2 module crash at exit
+#: (tests/test_addon.py), and the widths are shown beside the menu (`resolution_label`).
+RESOLUTION_ITEMS = [
+    ("ORIGINAL", "Original", "The blurred image is as wide as the HDRI"),
+    ("HALF", "Half", "The blurred image is half as wide as the HDRI (a blurred sky shows no fine detail)"),
+    ("QUARTER", "Quarter", "The blurred image is a quarter as wide as the HDRI"),
+]
 
 
 #: The blur angle in radians: the panel's ``blur_angle`` and the operator's ``angle`` (one declaration, two names).
@@ -131,7 +138,8 @@ class WorldBlurSettings(BlurSettings):
     accuracy: EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
                            "is slower", items=ACCURACY_ITEMS, default="FINAL")
     resolution: EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
-                             "quarter of it (a blurred sky shows no fine detail)", items=_resolution_items)
+                             "quarter of it (a blurred sky shows no fine detail)", items=RESOLUTION_ITEMS,
+                             default="ORIGINAL")
 
 
 class BlurOperatorSettings(BlurSettings):
@@ -178,10 +186,15 @@ class CubefiltWorldSettings(WorldBlurSettings, bpy.types.PropertyGroup):
         return ACCURACY_TOLERANCES[self.accuracy]
 
     def width(self, context: bpy.types.Context) -> int:
-        """The output width the Resolution choice means (0: the HDRI's own)."""
+        """The output width the Resolution choice means (0: the HDRI's own, also where it cannot be halved)."""
         if self.resolution == "ORIGINAL":
             return 0
         return resolution_widths(source_width(context) or 0).get(self.resolution, 0)
+
+    def resolution_label(self, context: bpy.types.Context) -> str:
+        """The output width for the panel, beside Resolution ("512 px"; "" without an HDRI)."""
+        width = self.width(context) or source_width(context)
+        return f"{width} px" if width else ""
 
     def operator_values(self, context: bpy.types.Context) -> dict[str, object]:
         """These settings as the Blur operator's properties (`BlurOperatorSettings`), by name."""

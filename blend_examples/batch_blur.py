@@ -310,6 +310,13 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    if code or not bpy.app.binary_path:  # under blender, exit only on failure (the rest of its command line runs)
+    if not bpy.app.binary_path:
+        # Under the bpy module the process ends here. Its own exit handlers free the add-on's classes after
+        # Python has shut down: bpy 4.2 crashes there (SIGSEGV), bpy 4.5 deadlocks. Everything is saved by
+        # now, so leave without them and keep the exit code.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    if code:  # under blender, exit only on failure (the rest of its command line runs)
         sys.stdout.flush()
         sys.exit(code)

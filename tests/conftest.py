@@ -65,10 +65,8 @@ def pytest_terminal_summary(terminalreporter) -> None:
 @pytest.fixture(scope="session")
 def studio_hdri_dir() -> str:
     """Folder of Blender's CC0 studio-light HDRIs (1024x512 equirect EXRs), from the bpy wheel."""
-    import importlib.util
+    from cubefilt_core.data import studio_hdri
 
-    spec = importlib.util.find_spec("bpy")
-    assert spec is not None and spec.origin, "bpy must be installed (requirements.txt)"
-    folder = os.path.join(os.path.dirname(spec.origin), "5.0", "datafiles", "studiolights", "world")
-    assert os.path.isdir(folder), f"studio HDRIs not found at {folder}"
-    return folder
+    forest = studio_hdri("forest")
+    assert forest is not None, "bpy must be installed (requirements.txt): its wheel carries the studio HDRIs"
+    return str(forest.parent)

@@ -34,9 +34,7 @@ Conventions (SPEC.md, restated so this file can be checked by eye):
 from __future__ import annotations
 
 import functools
-import importlib.util
 import itertools
-import os
 
 import numpy as np
 
@@ -457,19 +455,13 @@ def ref_equirect_to_cube(img, N, ss=4):
 
 
 def ref_hdri_path(name):
-    """Path of Blender's CC0 studio-light world ``name``.exr (bpy is not imported)."""
-    spec = importlib.util.find_spec("bpy")
-    if spec is None or spec.origin is None:
-        raise FileNotFoundError("bpy package not found")
-    base = os.path.dirname(spec.origin)
-    hits = []
-    for ver in sorted(os.listdir(base)):
-        p = os.path.join(base, ver, "datafiles", "studiolights", "world", name + ".exr")
-        if os.path.isfile(p):
-            hits.append(p)
-    if not hits:
-        raise FileNotFoundError(f"no studiolight world {name!r} under {base}")
-    return hits[-1]
+    """Path of Blender's CC0 studio-light world ``name``.exr (where the core's data module finds it; no numerics)."""
+    from cubefilt_core.data import studio_hdri
+
+    path = studio_hdri(name)
+    if path is None:
+        raise FileNotFoundError(f"no studio HDRI {name!r}: install the bpy wheel (requirements.txt)")
+    return str(path)
 
 
 @functools.lru_cache(maxsize=None)

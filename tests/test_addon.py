@@ -25,6 +25,8 @@ from cubefilt_core.imageio import ImageMeta, read_image, srgb_to_linear, write_i
 from cubefilt_core.record import BlurRecord  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 ALPHA = 20.0
 
 
@@ -312,6 +314,20 @@ def test_errors_say_what_is_wrong(small_hdri, tmp_path):
     assert tree_snapshot(world.node_tree) == before and "cubefilt" not in world
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
     assert any("Only the lighting changes" in n for n in record_of(world).notes)
+    bpy.context.scene.render.film_transparent = False
+
+    world, env = make_world(small_hdri)
+    world.cycles_visibility.camera = False
+    assert "hidden from camera rays" in run_op(alpha=ALPHA, scope="BACKGROUND")
+    world.cycles_visibility.camera = True
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+
+
+def test_reading_ray_visibility_leaves_no_property_on_the_world(small_hdri):
+    world, env = make_world(small_hdri)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+    # Blender 4.x creates world["cycles_visibility"] when the group is read; a blur must not read it into being
+    assert "cycles_visibility" not in world.keys()
 
 
 def test_alpha_within_a_texel_changes_nothing(small_hdri):
@@ -329,6 +345,20 @@ def test_resolution_halves_the_output(small_hdri):
     world, env = make_world(small_hdri)
     bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", resolution=128)
     assert tuple(env.image.size) == (128, 64)
+
+
+def test_panel_resolution_halves_the_original_on_every_reblur(small_hdri):
+    """Half means half of the recorded original, however often the world is blurred again (not of the last result)."""
+    world, env = make_world(small_hdri)
+    settings = world.cubefilt
+    settings.scope, settings.resolution = "ALL", "HALF"
+    for angle in (ALPHA, ALPHA + 2.0, ALPHA + 4.0):
+        settings.blur_angle = math.radians(angle)
+        assert settings.resolution_label(bpy.context) == "128 px"
+        assert bpy.ops.world.cubefilt_blur(**settings.operator_values(bpy.context)) == {"FINISHED"}
+        assert tuple(env.image.size) == (128, 64)
+    settings.resolution = "QUARTER"
+    assert settings.resolution_label(bpy.context) == "64 px"
 
 
 def _render(path: str) -> np.ndarray:

@@ -31,6 +31,8 @@ from cubefilt_core.metrics import relative_l1  # noqa: E402
 from cubefilt_core.record import BlurRecord  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 #: Focus distances (m) of the pull, frames 1..4: a 50 mm f/1.4 lens gives about 8.2, 4.1, 4.1 and 2.0 degrees.
 PULL = {1: 0.25, 2: 0.5, 3: 0.5, 4: 1.0}
 

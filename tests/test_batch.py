@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 REPO = Path(__file__).resolve().parents[1]
 BUILD = REPO / "blend_examples" / "build_scenes.py"
 BATCH = REPO / "blend_examples" / "batch_blur.py"

@@ -30,6 +30,15 @@ def test_blur_cube_keeps_dtype_shape_and_input(method, dtype):
     assert np.isfinite(out).all() and (out >= 0).all()
 
 
+@pytest.mark.parametrize("method", cf.METHODS)
+@pytest.mark.parametrize("dtype", [np.float16, np.float32])
+def test_blur_cube_computes_in_float64_whatever_the_input_dtype(method, dtype):
+    """A float32 cube blurs as its float64 copy does, then rounded: the same under NumPy 1 and NumPy 2."""
+    faces = random_cube(n=16, dtype=dtype) * 100
+    wide = cf.blur_cube(faces.astype(np.float64), 20.0, method)
+    np.testing.assert_array_equal(cf.blur_cube(faces, 20.0, method), wide.astype(dtype))
+
+
 @pytest.mark.parametrize(
     "alpha, error, match",
     [

@@ -35,7 +35,7 @@ from cubefilt_core.geometry import equirect_uv_to_directions
 from cubefilt_core.imageio import read_image
 from cubefilt_core.metrics import relative_l1
 
-pytestmark = [pytest.mark.render, pytest.mark.slow]
+pytestmark = [pytest.mark.render, pytest.mark.slow, pytest.mark.addon]
 
 LENS_MM, FSTOP, FOCUS_M = 50.0, 1.4, 0.25
 RESOLUTION = 64
@@ -69,7 +69,8 @@ class CyclesStage:
         scene.render.image_settings.color_depth = "32"
 
         world = scene.world = bpy.data.worlds.new("cubefilt test")
-        assert world.node_tree is not None  # Blender 5 worlds always have nodes (use_nodes is deprecated)
+        if world.node_tree is None:  # Blender < 5.0 (use_nodes is deprecated in 5.0, where it is always on)
+            world.use_nodes = True
         world.cycles.sampling_method = "NONE"  # no importance map: camera rays only
         nodes = world.node_tree.nodes
         self.env = nodes.new("ShaderNodeTexEnvironment")

@@ -212,6 +212,20 @@ def test_dtype_kept_and_input_untouched(dtype):
     np.testing.assert_array_equal(img, before)
 
 
+@pytest.mark.parametrize("method", ["exact", "auto"])
+@pytest.mark.parametrize("dtype", [np.float16, np.float32])
+def test_computed_in_float64_whatever_the_input_dtype(method, dtype):
+    """A float32 image blurs as its float64 copy does, then rounded: no step computes in the input's precision.
+
+    NumPy 2 keeps float32 through the FFT (complex64), NumPy 1 promotes it; the result must not depend on which.
+    (The cube methods resample into a cube of the input's dtype first: tests/test_blur.py checks their filters.)
+    """
+    img = (random_sky(32, channels=3) * 100).astype(dtype)
+    out = cf.blur_equirect(img, 20.0, method)
+    wide = cf.blur_equirect(img.astype(np.float64), 20.0, method)
+    np.testing.assert_array_equal(out, wide.astype(dtype))
+
+
 def test_fortran_ordered_and_strided_input_give_the_same_result():
     img = random_sky(32, channels=3).astype(np.float32)
     out = cf.blur_equirect(img, 20.0, "exact")

@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 import tomllib
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 REPO = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)  # the venv running the tests (make test: .venv)
 
@@ -124,6 +126,8 @@ print("RESULT " + json.dumps({
     "image_size": list(image.size),
     "roughness": [roughness(rgb(bpy.data.images[record["original"]])), roughness(rgb(image))],
 }))
+sys.stdout.flush()
+os._exit(0)  # past the bpy module's exit handlers, which crash (4.2) or hang (4.5): see blend_examples/batch_blur.py
 '''
 
 

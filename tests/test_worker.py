@@ -19,6 +19,8 @@ from cubefilt_core.region import region_from_list
 from cubefilt_core.request import reduce_to_width
 from cubefilt_core.worker import ProcessBlurJob, Stage, python_interpreter
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 SESSION = Path(__file__).with_name("blender_crash_session.py")
 
 
@@ -41,6 +43,20 @@ def run_to_end(job, timeout: float = 60.0) -> dict:
 
 def test_python_interpreter_is_found_here():
     assert python_interpreter() is not None
+
+
+def test_the_child_runs_this_python_with_its_numpy_and_this_core():
+    """Under every bpy (Python 3.11 or 3.13, NumPy 1 or 2) the child is the same Python, NumPy and cubefilt_core."""
+    import sys
+
+    from cubefilt_core.worker import _package_root
+
+    probe = "import sys, numpy, cubefilt_core; print(sys.version_info[:2], numpy.__version__, cubefilt_core.__file__)"
+    env = dict(os.environ, PYTHONPATH=_package_root())
+    env.pop("PYTHONHOME", None)
+    out = subprocess.run([python_interpreter(), "-c", probe], capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == f"{sys.version_info[:2]} {np.__version__} {cf.__file__}"
 
 
 def test_stages_give_what_blur_equirect_gives_in_process():

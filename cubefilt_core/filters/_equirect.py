@@ -151,7 +151,9 @@ def _blur_rows(x: np.ndarray, rows: list[int], kernels: dict[int, RowKernel], ta
     chosen = [kernels[i] for i in rows]
     first = min(k.first_row for k in chosen)
     last = max(k.first_row + k.count for k in chosen)
-    spectra = np.ascontiguousarray(np.fft.rfft(x[first:last], axis=1))  # (R, W/2 + 1, C) complex128
+    # float64 asked for: NumPy 2's FFT keeps float32 (complex64), NumPy 1 promotes to float64
+    spectra = np.ascontiguousarray(np.fft.rfft(x[first:last].astype(np.float64, copy=False), axis=1),
+                                   dtype=np.complex128)  # (R, W/2 + 1, C)
     as_real = spectra.view(np.float64)  # (R, W/2 + 1, 2C): re, im of each channel
     out_spectra = np.empty((len(rows), freqs, channels), dtype=np.complex128)
     batch = max(1, _KERNEL_SPECTRA_BYTES // (8 * freqs * max(k.count for k in chosen)))

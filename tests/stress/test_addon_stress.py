@@ -25,6 +25,8 @@ from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, write_image  # noqa: E402
 from cubefilt_core.record import BlurRecord  # noqa: E402
 
+pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
+
 
 def scene_state(world) -> dict:
     """What a failed or cancelled run must leave as it was."""
