@@ -18,6 +18,7 @@ import os
 import platform
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,7 +29,9 @@ from .resample import equirect_to_cube
 
 __all__ = [
     "EQUIRECT_CONFIGS",
+    "Extrapolation",
     "PAPER_TABLE1",
+    "TABLE1_SETTINGS",
     "machine_description",
     "run_benchmark",
     "run_equirect_benchmark",
@@ -36,6 +39,9 @@ __all__ = [
     "equirect_table",
     "plot_time_vs_error",
     "measure_goals",
+    "table1",
+    "table1_growth",
+    "table1_samples",
 ]
 
 #: The paper's Table 1: (face size, alpha) -> seconds per face for ФУМ, БМ, ИР
@@ -75,6 +81,13 @@ BENCH_SETTINGS: tuple[tuple[str, str, dict], ...] = (
     ("auto tol=0.005", "auto", {"tolerance": 0.005}),
 )
 
+#: The paper's three methods, as its Table 1 compares them (`cubefilt bench --table1`).
+TABLE1_SETTINGS: tuple[tuple[str, str, dict], ...] = (
+    ("angular", "angular", {}),
+    ("block", "block", {}),
+    ("imitation", "imitation", {}),
+)
+
 #: Methods whose cost is per output texel, so a `where` sample can be timed and
 #: extrapolated when a full run would be too slow.
 _SAMPLEABLE = ("angular", "block", "exact")
@@ -93,6 +106,7 @@ def run_benchmark(
     samples: int = 300,
     subsamples: int | None = None,
     budget_s: float = 60.0,
+    whole_up_to: int = 0,
     settings: tuple = BENCH_SETTINGS,
     log=print,
 ) -> list[dict]:
@@ -109,9 +123,11 @@ def run_benchmark(
         Sub-texels per axis of the reference in texels the cap's edge cuts;
         default 64 for N <= 128, 32 for N <= 512, 16 above.
     budget_s : float
-        A per-texel method whose full run is predicted to take longer is timed on
-        two samples of texels instead and its full time extrapolated (linear in
-        the texel count: setup plus per-texel cost).
+        A per-texel method whose whole run is predicted (`_sampled_seconds`) to
+        take longer is not run whole: its time is the extrapolation, its values
+        are computed on the check texels alone.
+    whole_up_to : int
+        Cubes up to this face size run whole whatever the prediction.
     settings : tuple of (label, method, options)
     log : callable
         Receives one line of progress per run.
@@ -119,7 +135,10 @@ def run_benchmark(
     Returns
     -------
     list of dict
-        image, size, alpha, label, method, seconds, extrapolated (bool), error.
+        image, size, alpha, label, method, seconds, extrapolated (bool), extrapolation
+        (`Extrapolation` or None), error, and for "block" ``equal_to_angular``: the
+        largest difference from "angular" on the check texels (both in float64), relative
+        to its largest value.
     """
     rows = []
     for name, img in images.items():
@@ -134,57 +153,93 @@ def run_benchmark(
             log(f"{name} N={n} alpha={alpha:g}: reference ({k}x{k} sub-texels) on {int(check.sum())} texels "
                 f"in {time.perf_counter() - start:.1f} s")
             omega = np.broadcast_to(_omega(n), (6, n, n))[check]
+            angular_values = None
             for label, method, options in settings:
-                extrapolated = False
-                if method in _SAMPLEABLE:
-                    predicted, too_slow = _predicted_seconds(faces, alpha, method, options, budget_s)
-                    if too_slow:
-                        # angular's tiles make a sparse sample cost nearly a full run;
-                        # block gives the same values (equal to rounding, tested)
-                        value_method = "block" if method == "angular" else method
-                        values = _timed(faces, alpha, value_method, options, where=check)[0][check]
-                        seconds, extrapolated = predicted, True
-                    else:
-                        out, seconds = _timed(faces, alpha, method, options)
-                        values = out[check]
+                extrapolation = None
+                if method in _SAMPLEABLE and n > whole_up_to:
+                    extrapolation = _sampled_seconds(faces, alpha, method, options)
+                    if extrapolation.seconds <= budget_s:
+                        extrapolation = None
+                if extrapolation is not None:
+                    values = _timed(faces, alpha, method, options, where=check)[0][check]
+                    seconds = extrapolation.seconds
                 else:
                     out, seconds = _timed(faces, alpha, method, options)
                     values = out[check]
-                error = relative_l1(values, reference, omega)
-                rows.append(dict(image=name, size=n, alpha=alpha, label=label, method=method,
-                                 seconds=seconds, extrapolated=extrapolated, error=error))
-                log(f"  {label:16s} {seconds:9.2f} s{' (extrapolated)' if extrapolated else ''}  rel L1 {error:.2e}")
+                    del out
+                row = dict(image=name, size=n, alpha=alpha, label=label, method=method, seconds=seconds,
+                           extrapolated=extrapolation is not None, extrapolation=extrapolation,
+                           error=relative_l1(values, reference, omega))
+                if method in ("angular", "block"):  # ФУМ and БМ on the check texels in float64, to compare
+                    double = _timed(faces.astype(np.float64), alpha, method, options, where=check)[0][check]
+                    if method == "angular":
+                        angular_values = double
+                    elif angular_values is not None:
+                        row["equal_to_angular"] = float(np.abs(double - angular_values).max()
+                                                        / np.abs(angular_values).max())
+                rows.append(row)
+                how = f" (extrapolated: {extrapolation.describe()})" if extrapolation is not None else ""
+                log(f"  {label:16s} {seconds:9.2f} s  rel L1 {row['error']:.2e}{how}")
     return rows
 
 
-def _predicted_seconds(faces: np.ndarray, alpha: float, method: str, options: dict, budget_s: float,
-                       ) -> tuple[float, bool]:
-    """A per-texel method's predicted seconds on the whole cube, and whether that is too slow to run whole.
+#: Two samples' per-texel costs must agree this closely (relative to their mean) for an extrapolation.
+SAMPLE_AGREEMENT = 0.2
 
-    cost = setup + per-texel work: two sets of whole 16 x 16 blocks (4 and 36)
-    are timed and the line through them extended to all 6 N^2 texels. Small
-    samples stay in cache (a full run was measured up to 5x slower than
-    predicted: angular, N = 1024), and where the setup dominates both samples
-    the slope drowns in noise (a prediction near the setup time alone kept
-    angular at N = 2048 running for over 22 minutes past a 60 s budget,
-    seemingly a whole run; it had extrapolated 9 s). So the big
-    sample grows ninefold when it takes less than 1.5x the small one, and a
-    run is whole only when both the prediction and the bound that charges the
-    big sample's whole time per texel are well inside the budget.
+
+class Extrapolation(NamedTuple):
+    """A per-texel method's whole-cube seconds, extrapolated from two samples of random 16 x 16 blocks.
+
+    seconds = setup + (mean cost per texel of the two samples) x the other texels.
+    `setup` is the run with one texel to compute; `samples` the two samples'
+    seconds, each over `texels` texels; `agreed` whether their per-texel
+    costs (after the setup) agree within `SAMPLE_AGREEMENT`.
+    """
+
+    seconds: float
+    setup: float
+    texels: int
+    samples: tuple[float, float]
+    agreed: bool
+
+    def describe(self) -> str:
+        """One line: the samples' figures, for the bench's tables."""
+        rates = [max(t - self.setup, 0.0) / (self.texels - 1) * 1e6 for t in self.samples]
+        return (f"setup {self.setup:.2f} s; two samples of {self.texels} texels: {self.samples[0]:.2f} s and "
+                f"{self.samples[1]:.2f} s ({rates[0]:.3g} and {rates[1]:.3g} µs a texel"
+                f"{'' if self.agreed else ', NOT within 20 %'})")
+
+
+def _sampled_seconds(faces: np.ndarray, alpha: float, method: str, options: dict, blocks: int = 16,
+                     ) -> Extrapolation:
+    """The whole cube's seconds for a per-texel method, from samples that agree (`Extrapolation`).
+
+    Two independent samples of `blocks` random 16 x 16 blocks are timed and
+    their costs per texel, less the setup (one texel's run), compared; while
+    they differ by more than `SAMPLE_AGREEMENT` the samples grow fourfold,
+    up to a quarter of the cube each. So a sample whose time is mostly setup
+    or noise (small samples, timing noise on a shared machine) is never
+    extrapolated from.
     """
     n = faces.shape[1]
-    small_blocks, big_blocks = _random_blocks(n, 4, seed=3), _random_blocks(n, 36, seed=4)
-    t_small = _timed(faces, alpha, method, options, where=small_blocks)[1]
-    t_big = _timed(faces, alpha, method, options, where=big_blocks)[1]
-    if t_big - t_small < 0.5 * t_small:
-        # the slope is lost in the setup's noise: a sample nine times larger resolves it (N = 2048: the
-        # 36 blocks gave angular 9 s for a run that takes over 10 minutes at N = 1024)
-        big_blocks = _random_blocks(n, 324, seed=4)
-        t_big = _timed(faces, alpha, method, options, where=big_blocks)[1]
-    small, big, total = int(small_blocks.sum()), int(big_blocks.sum()), 6 * n * n
-    predicted = t_small + max(t_big - t_small, 0.0) / max(big - small, 1) * (total - small)
-    bound = t_big * total / big
-    return predicted, 3.0 * predicted > budget_s or bound > budget_s
+    total = 6 * n * n
+    one = np.zeros((6, n, n), dtype=bool)
+    one[0, 0, 0] = True
+    setup = _timed(faces, alpha, method, options, where=one)[1]
+    round_ = 0
+    while True:
+        first = _random_blocks(n, blocks, seed=10 + 2 * round_)
+        second = _random_blocks(n, blocks, seed=11 + 2 * round_)
+        texels = int(first.sum())
+        times = (_timed(faces, alpha, method, options, where=first)[1],
+                 _timed(faces, alpha, method, options, where=second)[1])
+        rates = [max(t - setup, 0.0) / (texels - 1) for t in times]  # the setup run computed one texel
+        mean = 0.5 * (rates[0] + rates[1])
+        agreed = abs(rates[0] - rates[1]) <= SAMPLE_AGREEMENT * mean and mean > 0
+        if agreed or 4 * texels > total // 4:
+            return Extrapolation(setup + mean * (total - 1), setup, texels, times, agreed)
+        blocks *= 4
+        round_ += 1
 
 
 def _random_blocks(n: int, count: int, seed: int, size: int = 16) -> np.ndarray:
@@ -256,8 +311,8 @@ def _cube_round_trip(img: np.ndarray, alpha: float, rows: np.ndarray, cols: np.n
     start = time.perf_counter()
     faces = equirect_to_cube(img, n)
     t_to_cube = time.perf_counter() - start
-    predicted, too_slow = _predicted_seconds(faces, alpha, "exact", {}, budget_s)
-    if not too_slow:
+    predicted = _sampled_seconds(faces, alpha, "exact", {}).seconds
+    if predicted <= budget_s:
         blurred, t_filter = _timed(faces, alpha, "exact", {})
         start = time.perf_counter()
         values = cube_to_equirect(blurred, width, height)[rows, cols]
@@ -378,6 +433,50 @@ def error_table(rows: list[dict]) -> str:
             f"{ratio:.2g} | {r['error']:.2e} | {paper_cell} |"
         )
     return "\n".join(lines)
+
+
+def table1(rows: list[dict]) -> str:
+    """Markdown: the paper's Table 1 beside ours (rows of `run_benchmark` with `TABLE1_SETTINGS`).
+
+    The paper's seconds are per face (Intel i7-3630QM), ours for the whole
+    cube (6 faces); "≈" marks an extrapolation (`table1_samples` gives its
+    samples). The ratio ФУМ / БМ compares the two within each.
+    """
+    by = {(r["size"], r["alpha"], r["method"]): r for r in rows}
+    lines = [
+        "| N | α | paper ФУМ (1 face, s) | paper БМ | paper ИР | paper ФУМ / БМ | ours ФУМ (6 faces, s) | ours БМ "
+        "| ours ИР | ours ФУМ / БМ | БМ against ФУМ (max rel. difference) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n, alpha in dict.fromkeys((r["size"], r["alpha"]) for r in rows):
+        paper = PAPER_TABLE1.get((n, float(alpha)))
+        cells = [f"{v:g}" for v in paper] + [f"{paper[0] / paper[1]:.2f}"] if paper else ["", "", "", ""]
+        ours = [by.get((n, alpha, m)) for m in ("angular", "block", "imitation")]
+        times = [("≈" if r["extrapolated"] else "") + f"{r['seconds']:.1f}" if r else "" for r in ours]
+        ratio = f"{ours[0]['seconds'] / ours[1]['seconds']:.2f}" if ours[0] and ours[1] else ""
+        equal = f"{ours[1]['equal_to_angular']:.1e}" if ours[1] and "equal_to_angular" in ours[1] else ""
+        lines.append(f"| {n} | {alpha:g} | " + " | ".join(cells + times + [ratio, equal]) + " |")
+    return "\n".join(lines)
+
+
+def table1_samples(rows: list[dict]) -> str:
+    """Markdown list of the extrapolated rows' samples (`Extrapolation.describe`); "" if none."""
+    return "\n".join(f"- N = {r['size']}, α = {r['alpha']:g}, {r['label']}: ≈ {r['seconds']:.1f} s from "
+                     f"{r['extrapolation'].describe()}" for r in rows if r["extrapolation"] is not None)
+
+
+def table1_growth(rows: list[dict], alpha: float = 15.0, sizes: tuple[int, int] = (1024, 2048)) -> str:
+    """One sentence: how ФУМ's and БМ's times grow from N = sizes[0] to sizes[1] at `alpha`, ours and the paper's."""
+    by = {(r["size"], r["alpha"], r["method"]): r["seconds"] for r in rows}
+    parts = []
+    for method, column in (("block", 1), ("angular", 0)):
+        a, b = by.get((sizes[0], alpha, method)), by.get((sizes[1], alpha, method))
+        pa, pb = PAPER_TABLE1.get((sizes[0], alpha)), PAPER_TABLE1.get((sizes[1], alpha))
+        if a and b and pa and pb:
+            name = "БМ" if method == "block" else "ФУМ"
+            parts.append(f"{name} {b / a:.1f}× (the paper's {pb[column] / pa[column]:.1f}×)")
+    return (f"From N = {sizes[0]} to N = {sizes[1]} at α = {alpha:g} the time grows: " + ", ".join(parts) + "."
+            if parts else "")
 
 
 def plot_time_vs_error(rows: list[dict], path: str | Path) -> None:

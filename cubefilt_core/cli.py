@@ -170,6 +170,42 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_table1(args: argparse.Namespace) -> int:
+    """`cubefilt bench --table1`: the paper's three methods at its Table 1's configurations, whole up to N = 1024."""
+    from .bench import (
+        PAPER_TABLE1,
+        TABLE1_SETTINGS,
+        machine_description,
+        run_benchmark,
+        table1,
+        table1_growth,
+        table1_samples,
+    )
+    from .data import EXAMPLE_HDRI
+    from .imageio import read_image
+
+    configs = list(PAPER_TABLE1)
+    if args.sizes or args.alphas:
+        configs = [(n, a) for n, a in configs if (not args.sizes or n in args.sizes)
+                   and (not args.alphas or a in args.alphas)]
+    images = {"forest": np.maximum(read_image(EXAMPLE_HDRI)[0], 0.0)}
+    log = (lambda line: None) if args.quiet else (lambda line: print(line, flush=True))
+    start = time.perf_counter()
+    rows = run_benchmark(images, configs, samples=100, budget_s=0.0, whole_up_to=1024, settings=TABLE1_SETTINGS,
+                         log=log)
+    samples = table1_samples(rows)
+    text = (f"Machine: {machine_description()}. Command: cubefilt bench --table1 "
+            f"({time.perf_counter() - start:.0f} s).\n\n{table1(rows)}\n\n{table1_growth(rows)}\n"
+            + (f"\nExtrapolated (N > 1024):\n\n{samples}\n" if samples else ""))
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "table1.md").write_text(text, encoding="utf-8")
+    if not args.quiet:
+        print(text)
+        print(f"wrote {out_dir / 'table1.md'}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import (
         EQUIRECT_CONFIGS,
@@ -190,6 +226,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         measure_goals(np.maximum(read_image(EXAMPLE_HDRI)[0], 0.0))
         print(f"Machine: {machine_description()}.")
         return 0
+    if args.table1:
+        return _bench_table1(args)
     sources = {"forest": EXAMPLE_HDRI}
     if not args.quick and not args.only_example and studio_hdri("city") is not None:
         sources["city"] = studio_hdri("city")
@@ -360,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--goals", action="store_true",
                        help="measure the equirect engine's speed goals instead (1024 x 512 against the cube round "
                             "trip and cmft; 8192 x 4096 auto and exact)")
+    bench.add_argument("--table1", action="store_true",
+                       help="the paper's Table 1: ФУМ (angular), БМ (block) and ИР (imitation) at its configurations, "
+                            "whole runs up to N = 1024, N = 2048 extrapolated from samples that agree within 20 %% "
+                            "(about an hour); writes table1.md (--sizes, --alphas pick configurations)")
     bench.add_argument("--input", action="append", help="also use this equirect HDRI (repeatable)")
     bench.add_argument("--only-example", action="store_true",
                        help="use only the bundled forest HDRI (by default the full run adds Blender's city HDRI)")

@@ -167,13 +167,13 @@ def test_block_levels_invalid():
 
 
 def test_block_stats_report_h1_share():
-    _, info = cf.blur_cube(random_cube(n=32), 40.0, "block", return_info=True)
+    _, info = cf.blur_cube(random_cube(n=64), 90.0, "block", return_info=True)
     stats = info.stats
     lower, upper = stats["levels"]
     assert len(stats["h1"]) == upper - lower + 1
     total = sum(stats["h0"]) + sum(stats["h1"]) + sum(stats["h2"])
     assert stats["h1_share"] == pytest.approx(sum(stats["h1"]) / total)
-    assert 0 < stats["h1_share"] < 1 and sum(stats["h2"]) > 0
+    assert 0 < stats["h1_share"] < 1 and sum(stats["h2"]) > 0 and stats["most_partial_leaves"] > 0
 
 
 @pytest.mark.slow
@@ -183,6 +183,24 @@ def test_block_equals_angular_for_any_levels(levels):
     ref = cf.blur_cube(faces, 50.0, "angular")
     out = cf.blur_cube(faces, 50.0, "block", lower=levels[0], upper=levels[1])
     np.testing.assert_allclose(out, ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("tile, subtile", [(1, 1), (2, 2), (4, 2), (8, 8), (16, 4), (32, 8)])
+@pytest.mark.parametrize("alpha", [7.0, 33.0, 90.0, 150.0])
+def test_block_equals_angular_for_any_tiles(tile, subtile, alpha):
+    """Tiles larger than a face, ragged tiles (N = 20), sub-tiles of one texel: always ФУМ's result."""
+    from cubefilt_core.filters import angular_filter, block_filter
+
+    faces = random_cube(n=20, c=2, seed=7) * np.array([1e5, 1e-3])  # a sun beside a dark sky
+    where = np.zeros((6, 20, 20), dtype=bool)
+    where[:, ::3, 1::4] = True
+    where[4] = True
+    stats = {}
+    out = block_filter(faces, alpha, tile=tile, subtile=subtile, where=where, stats=stats)
+    ref = angular_filter(faces, alpha, where=where)
+    np.testing.assert_allclose(out, ref, rtol=1e-12)
+    np.testing.assert_array_equal(out[~where], faces[~where])
+    assert stats["tile"] == (tile, subtile)
 
 
 def test_block_max_cosine_is_exact_against_dense_sampling():
