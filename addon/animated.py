@@ -1,7 +1,7 @@
 """An animated lens in Blender: read every frame's camera, bake one image per distinct blur into a sequence.
 
 With Lens = Animated, Blur bakes the frame range: `prepare_bake` reads each
-frame's lens and view (`frame_lenses`), and `cubefilt_core.animation` groups
+frame's lens and view (`frame_lenses`), and `cubefilt_core.service.animation` groups
 the frames by alpha and gives each group its region; each group's image is
 computed once (`compute_group`: blocking from scripts, in the worker process
 from the UI, `InteractiveBake`) and written as the EXR of each of its frames
@@ -26,17 +26,18 @@ import time
 import bpy
 import numpy as np
 
-from cubefilt_core import animation as cf_animation
 from cubefilt_core import region as cf_region
-from cubefilt_core import request as cf_request
-from cubefilt_core import worker as cf_worker
 from cubefilt_core.errors import CubefiltError
-from cubefilt_core.job import BlurJob
-from cubefilt_core.record import BlurRecord
+from cubefilt_core.service import animation as cf_animation
+from cubefilt_core.service import request as cf_request
+from cubefilt_core.service import worker as cf_worker
+from cubefilt_core.service.job import BlurJob, Stage
+from cubefilt_core.service.record import BlurRecord
 
 from . import blurring, camera_view, image_pixels, world_nodes
 from .interactive import InteractiveJob
-from .storage import IMAGE_KEY
+from .scene_request import SceneRequest
+from .storage import IMAGE_KEY, storage_error
 from .world_record import RECORD_KEY, apply
 
 
@@ -48,7 +49,7 @@ class BakeError(CubefiltError):
 class Bake:
     """An animated blur, prepared: the source, the frames' groups, each group's request, where the files go."""
 
-    req: blurring.Request  # the source and the first group's request (what the record keeps)
+    req: SceneRequest  # the source and the first group's request (what the record keeps)
     frames: tuple[int, ...]
     groups: tuple[cf_animation.FrameGroup, ...]
     requests: tuple[cf_request.BlurRequest, ...]  # one per group
@@ -85,7 +86,7 @@ def _safe(name: str) -> str:
 def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, **settings) -> Bake:
     """Read the shot and decide the bake; raises CubefiltError (BakeError, NothingToDo) with a message.
 
-    `settings`: `cubefilt_core.request.prepare_request`'s keywords but
+    `settings`: `cubefilt_core.service.request.prepare_request`'s keywords but
     alpha_deg and from_lens (profile, method, tolerance, scope, resolution).
     `frames`: default the scene's frame range.
     """
@@ -128,12 +129,18 @@ def group_pixels_are_source(bake: Bake, index: int) -> bool:
     return bake.groups[index].alpha_deg == 0.0
 
 
+def group_stage(bake: Bake, index: int) -> Stage:
+    """The blur of group `index` as a job stage (its own frames' request; nothing outside its region)."""
+    request = bake.requests[index]
+    return Stage(f"group {index + 1} of {len(bake.groups)}", request.width,
+                 request.options()._replace(outside="source"))
+
+
 def compute_group(bake: Bake, index: int, progress=None) -> np.ndarray:
     """Group `index`'s blurred pixels (H, W, 3), on this thread."""
     if group_pixels_are_source(bake, index):
         return bake.req.pixels
-    req = dataclasses.replace(bake.req, blur=dataclasses.replace(bake.requests[index], outside="source"))
-    pixels, _ = blurring.compute(req, progress)
+    pixels, _ = group_stage(bake, index).run(bake.req.pixels, progress)
     return pixels
 
 
@@ -169,6 +176,11 @@ def _sequence_image(bake: Bake) -> bpy.types.Image | None:
         if image.get(IMAGE_KEY) == bake.key and image.source == "SEQUENCE" and os.path.isfile(first):
             return image
     return None
+
+
+def already_baked(bake: Bake) -> bool:
+    """Whether this bake's image sequence is in the file with its frames on disk: nothing to compute again."""
+    return _sequence_image(bake) is not None
 
 
 def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
@@ -219,7 +231,7 @@ def _drop_older_bakes(bake: Bake) -> None:
 def bake_blocking(bake: Bake, progress=None) -> BlurRecord:
     """Compute and write every group on this thread, then wire the sequence in (scripts, batch, background)."""
     start = time.perf_counter()
-    if _sequence_image(bake) is not None:
+    if already_baked(bake):
         return finish(bake, 0.0, 0)
     begin(bake)
     written = 0
@@ -227,7 +239,11 @@ def bake_blocking(bake: Bake, progress=None) -> BlurRecord:
         for index in range(len(bake.groups)):
             if progress is not None:
                 progress(index / len(bake.groups))
-            written += write_group(bake, index, compute_group(bake, index))
+            pixels = compute_group(bake, index)
+            try:
+                written += write_group(bake, index, pixels)
+            except (OSError, RuntimeError) as exc:
+                raise storage_error(exc) from exc
     except BaseException:
         abandon(bake)
         raise
@@ -249,18 +265,10 @@ class InteractiveBake(InteractiveJob):
         self._start = 0.0
         todo = [i for i in range(len(bake.groups)) if not group_pixels_are_source(bake, i)]
         self._sharp = [i for i in range(len(bake.groups)) if i not in todo]
-        if cf_worker.python_interpreter() is not None and todo:
-            stages = [cf_worker.Stage(f"group {i + 1} of {len(bake.groups)}", bake.requests[i].width,
-                                      dict(alpha_deg=bake.requests[i].alpha_deg, profile=bake.requests[i].profile,
-                                           where=bake.requests[i].region_list, outside="source",
-                                           method=bake.requests[i].core_method,
-                                           tolerance=bake.requests[i].tolerance)) for i in todo]
-            self.job = cf_worker.ProcessBlurJob(bake.req.pixels, stages)
-        else:
-            self.job = BlurJob([(f"group {i + 1} of {len(bake.groups)}",
-                                 lambda progress, i=i: (compute_group(bake, i, progress), None)) for i in todo]
-                               or [("writing", lambda progress: (None, None))])
-        self._stage_group = {f"group {i + 1} of {len(bake.groups)}": i for i in todo}
+        stages = [group_stage(bake, i) for i in todo]
+        self._stage_group = {stage.name: i for stage, i in zip(stages, todo)}
+        self.job = (cf_worker.ProcessBlurJob if cf_worker.python_interpreter() is not None else BlurJob)(
+            bake.req.pixels, stages) if stages else None
 
     def _starting(self) -> None:
         self._start = time.perf_counter()
@@ -280,7 +288,7 @@ class InteractiveBake(InteractiveJob):
                 self.record = finish(self.bake, time.perf_counter() - self._start, self._written)
                 return "done"
         except (OSError, RuntimeError, MemoryError) as exc:
-            self.job.error = exc
+            self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
             abandon(self.bake)
             return "failed"
         if finished:

@@ -1,7 +1,7 @@
 """A blur of the world's HDRI, from the scene to the result: gather, blur or reuse, store, apply.
 
 `gather` collects what Blender holds (the source node and image, its pixels,
-the camera's region) and has `cubefilt_core.request.prepare_request` decide
+the camera's region) and has `cubefilt_core.service.request.prepare_request` decide
 the rest; `run_blocking` then reuses a result answering the same request key
 or computes one (`compute`), stores it (`store`) and wires it in
 (`world_record.apply`). The interactive blur (`interactive`) runs the same
@@ -10,23 +10,23 @@ steps with the computation in a worker.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from typing import Any
 
 import bpy
 import numpy as np
 
-import cubefilt_core as cf
 from cubefilt_core import region as cf_region
-from cubefilt_core import request as cf_request
 from cubefilt_core.blur import BlurInfo
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
-from cubefilt_core.record import BlurRecord
+from cubefilt_core.service import request as cf_request
+from cubefilt_core.service.job import Stage
+from cubefilt_core.service.record import BlurRecord
 
 from . import camera_view, image_pixels, properties, world_nodes
-from .storage import IMAGE_KEY  # the ID property on a blurred image: the request key it answers
+from .scene_request import SceneRequest
+from .storage import IMAGE_KEY, storage_error  # IMAGE_KEY: on a blurred image, the request key it answers
 from .world_record import apply, forget, load_record, record_tree, stamp
 
 
@@ -34,27 +34,14 @@ class NothingToDo(CubefiltError):
     """The request needs no work (the blur is less than a pixel); the world stays as it is."""
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class Request:
-    """A blur request gathered from Blender (on the main thread): the data-blocks, the pixels, the core's request."""
-
-    world: bpy.types.World
-    tree: bpy.types.NodeTree  # holding env_node: the world's tree or a node group's
-    env_node: bpy.types.ShaderNodeTexEnvironment
-    source: bpy.types.Image  # the original image
-    pixels: np.ndarray  # (H, W, 3) float32 linear, reduced to blur.width
-    blur: cf_request.BlurRequest
-    notes: tuple[str, ...]  # for the artist, about what was gathered
-
-
 def _sentence(text: str) -> str:
     return text[0].upper() + text[1:] + "."
 
 
-def gather(context: bpy.types.Context, **settings: Any) -> Request:
+def gather(context: bpy.types.Context, **settings: Any) -> SceneRequest:
     """Find the source and everything the result depends on; raises CubefiltError with a user message.
 
-    `settings`: the settings keywords of `cubefilt_core.request.prepare_request`
+    `settings`: the settings keywords of `cubefilt_core.service.request.prepare_request`
     (alpha_deg, from_lens, profile, method, tolerance, scope, resolution).
     Raises `NothingToDo` before reading any pixels when the blur is less than one.
     """
@@ -84,7 +71,7 @@ def gather(context: bpy.types.Context, **settings: Any) -> Request:
         notes.append(f"{why} Only the lighting changes.")
     blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
                                       source_digest=cf_request.pixels_digest(pixels), region=region)
-    return Request(world, tree, env_node, source, pixels, blur, tuple(notes))
+    return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes))
 
 
 def _source(world: bpy.types.World, notes: list[str]) -> tuple:
@@ -114,7 +101,7 @@ def nothing_to_blur(context: bpy.types.Context) -> str | None:
     """Why the panel's settings would blur nothing (less than a pixel), for the panel and the button; or None.
 
     Reads the HDRI's size only (no pixels) and the camera's lens when From
-    Camera is on; the decision is `cubefilt_core.request.nothing_to_blur`.
+    Camera is on; the decision is `cubefilt_core.service.request.nothing_to_blur`.
     """
     world = context.scene.world
     settings = getattr(world, "cubefilt", None)
@@ -146,24 +133,18 @@ def _camera_region(scene: bpy.types.Scene, env_node, width: int) -> tuple[tuple 
     return cf_region.rotate_region(region, np.array(rotation)), ""
 
 
-def compute(req: Request, progress: ProgressCallback | None = None,
+def compute(req: SceneRequest, progress: ProgressCallback | None = None,
             preview_width: int | None = None) -> tuple[np.ndarray, BlurInfo]:
     """Blur the request's pixels; returns (pixels, BlurInfo).
 
-    With `preview_width`: a quick look, the pixels reduced to that width and
-    blurred by "exact" on the equirect grid, without auto's self-check.
+    With `preview_width`: a quick look, the pixels reduced to (at most) that
+    width and blurred by "exact" on the equirect grid, without auto's self-check.
     """
     blur = req.blur
     if preview_width is not None:
-        if blur.profile != "uniform":
-            preview_width //= 2  # a profile costs several disks
-        pixels = cf_request.reduce_to_width(req.pixels, preview_width)
-        return cf.blur_equirect(pixels, blur.alpha_deg, "exact", profile=blur.profile, where=blur.region,
-                                outside=blur.outside, progress=progress, return_info=True)
-    return cf.blur_equirect(
-        req.pixels, blur.alpha_deg, blur.core_method, profile=blur.profile, tolerance=blur.tolerance,
-        where=blur.region, outside=blur.outside, progress=progress, return_info=True,
-    )
+        return Stage("preview", blur.preview_width(preview_width), blur.options(preview=True)).run(req.pixels,
+                                                                                                   progress)
+    return blur.options().blur(req.pixels, progress)
 
 
 def _has_pixels(image: bpy.types.Image) -> bool:
@@ -181,19 +162,22 @@ def find_cached(key: str) -> bpy.types.Image | None:
     return None
 
 
-def store(req: Request, pixels: np.ndarray) -> bpy.types.Image:
+def store(req: SceneRequest, pixels: np.ndarray) -> bpy.types.Image:
     """The blurred pixels as a packed image tagged with the request key (written to disk only on save: `storage`)."""
     image = image_pixels.store_result(req.blur.result_name, pixels)
     image[IMAGE_KEY] = req.blur.key
     return image
 
 
-def run_blocking(req: Request) -> tuple[BlurRecord, bool]:
+def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
     """Blur (or reuse) and apply; returns (record, reused)."""
     cached = find_cached(req.blur.key)
     if cached is not None:
         return apply(req, cached), True
     pixels, info = compute(req)
-    image = store(req, pixels)
+    try:
+        image = store(req, pixels)
+    except (OSError, RuntimeError) as exc:
+        raise storage_error(exc) from exc
     stamp(image, info)
     return apply(req, image, info), False

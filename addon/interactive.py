@@ -3,8 +3,8 @@
 The Blur operator's modal loop (`operators`) drives an `InteractiveBlur`:
 `start()`, then `poll()` on each timer tick until it says "done" or
 "failed", or `cancel()` on Esc. The computation never runs on Blender's
-main thread: a child process (`cubefilt_core.worker`) where a Python with
-NumPy can be found, else a worker thread (`cubefilt_core.job.BlurJob`). Only
+main thread: a child process (`cubefilt_core.service.worker`) where a Python with
+NumPy can be found, else a worker thread (`cubefilt_core.service.job.BlurJob`). Only
 `poll()` and `cancel()` touch Blender data, from the main thread.
 
 One runs at a time (a second would take the first's preview for the world's
@@ -19,11 +19,13 @@ from typing import ClassVar
 
 import bpy
 
-from cubefilt_core import worker as cf_worker
-from cubefilt_core.job import BlurJob
-from cubefilt_core.record import BlurRecord
+from cubefilt_core.service import worker as cf_worker
+from cubefilt_core.service.job import BlurJob, Stage
+from cubefilt_core.service.record import BlurRecord
 
 from . import blurring, image_pixels
+from .scene_request import SceneRequest
+from .storage import storage_error
 from .world_record import RECORD_KEY, apply, rewire, stamp, unapply
 
 #: The interactive preview is computed on an equirect at most this wide.
@@ -38,29 +40,21 @@ def blur_running() -> bool:
     return InteractiveJob.current is not None and InteractiveJob.current.active
 
 
-def make_job(req: blurring.Request) -> Job:
+def make_job(req: SceneRequest) -> Job:
     """The interactive blur's job: a preview stage (when the image is wider than it) and the final one.
 
-    In a child process (`cubefilt_core.worker`) wherever a Python with NumPy
+    In a child process (`cubefilt_core.service.worker`) wherever a Python with NumPy
     is found to run it: a Python thread computing beside Blender's main thread
     crashes Blender when a script runs certain operators meanwhile. Else, a
-    worker thread (`cubefilt_core.job.BlurJob`).
+    worker thread (`cubefilt_core.service.job.BlurJob`). The same stages either way.
     """
     blur = req.blur
-    preview_width = PREVIEW_WIDTH // 2 if blur.profile != "uniform" else PREVIEW_WIDTH  # a profile costs more
     width = int(req.pixels.shape[1])
-    has_preview = width > PREVIEW_WIDTH
-    if cf_worker.python_interpreter() is not None:
-        common = dict(alpha_deg=blur.alpha_deg, profile=blur.profile, where=blur.region_list, outside=blur.outside)
-        stages = [cf_worker.Stage("final", width, dict(common, method=blur.core_method, tolerance=blur.tolerance))]
-        if has_preview:
-            stages.insert(0, cf_worker.Stage("preview", preview_width, dict(common, method="exact")))
-        return cf_worker.ProcessBlurJob(req.pixels, stages)
-    stages = []
-    if has_preview:
-        stages.append(("preview", lambda progress: blurring.compute(req, progress, PREVIEW_WIDTH)))
-    stages.append(("final", lambda progress: blurring.compute(req, progress)))
-    return BlurJob(stages)
+    stages = [Stage("final", width, blur.options())]
+    if width > PREVIEW_WIDTH:
+        stages.insert(0, Stage("preview", blur.preview_width(PREVIEW_WIDTH), blur.options(preview=True)))
+    runner = cf_worker.ProcessBlurJob if cf_worker.python_interpreter() is not None else BlurJob
+    return runner(req.pixels, stages)
 
 
 class InteractiveJob:
@@ -127,7 +121,7 @@ class InteractiveBlur(InteractiveJob):
 
     Attributes
     ----------
-    req : blurring.Request
+    req : SceneRequest
     job : ProcessBlurJob or BlurJob
         Its progress (`fraction`, `stage`) and `error` once failed.
     preview : bpy.types.Image or None
@@ -138,7 +132,7 @@ class InteractiveBlur(InteractiveJob):
         Started and not yet done, failed or cancelled.
     """
 
-    def __init__(self, req: blurring.Request) -> None:
+    def __init__(self, req: SceneRequest) -> None:
         self.req = req
         self.job = make_job(req)
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
@@ -160,7 +154,7 @@ class InteractiveBlur(InteractiveJob):
             try:
                 image = blurring.store(self.req, pixels)  # first: if writing fails, the world is as it was
             except (OSError, RuntimeError, MemoryError) as exc:
-                self.job.error = exc
+                self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
                 self._restore()
                 return "failed"
             self._drop_preview()

@@ -12,16 +12,18 @@ first, and Esc cancels with the scene unchanged.
 from __future__ import annotations
 
 import math
+import traceback
 
 import bpy
 
-from cubefilt_core.animation import parse_frames
 from cubefilt_core.errors import CubefiltError
+from cubefilt_core.service.animation import parse_frames
 
 from . import animated, camera_view
-from .blurring import NothingToDo, Request, find_cached, gather, nothing_to_blur, run_blocking
+from .blurring import NothingToDo, find_cached, gather, nothing_to_blur, run_blocking
 from .interactive import InteractiveBlur, blur_running
 from .properties import BlurOperatorSettings
+from .scene_request import SceneRequest
 from .world_record import RECORD_KEY, unapply
 
 
@@ -37,6 +39,17 @@ def redraw_panels() -> None:
         for area in window.screen.areas:
             if area.type == "PROPERTIES":
                 area.tag_redraw()
+
+
+def report_failure(operator: bpy.types.Operator, exc: BaseException) -> None:
+    """Report a failed blur: a `CubefiltError` (or running out of memory) is the artist's to act on, said as it
+    is; anything else is a bug in cubefilt, said so, with the traceback in the console."""
+    if isinstance(exc, (CubefiltError, MemoryError)):
+        operator.report({"ERROR"}, f"cubefilt: {exc}")
+        return
+    traceback.print_exception(type(exc), exc, exc.__traceback__)
+    operator.report({"ERROR"}, f"cubefilt: internal error, a bug ({type(exc).__name__}: {exc}); the details are "
+                               "in the system console.")
 
 
 class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
@@ -81,7 +94,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         self.angle = math.radians(self.alpha)  # the Adjust Last Operation panel shows it
         return self.alpha
 
-    def _gather(self, context) -> Request | None:
+    def _gather(self, context) -> SceneRequest | None:
         type(self).last_reason = None
         alpha = self._alpha_deg()
         if self.alpha_from_camera:
@@ -97,8 +110,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             type(self).last_reason = str(exc)  # for scripts (blend_examples/batch_blur.py says it)
             self.report({"INFO"}, f"cubefilt: {exc}")
             return None
-        except (CubefiltError, ValueError, TypeError) as exc:
-            self.report({"ERROR"}, str(exc))
+        except Exception as exc:  # noqa: BLE001 - a CubefiltError for the artist, else a bug (report_failure)
+            report_failure(self, exc)
             return None
 
     def _prepare_bake(self, context) -> animated.Bake | None:
@@ -112,20 +125,20 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             type(self).last_reason = str(exc)
             self.report({"INFO"}, f"cubefilt: {exc}")
             return None
-        except (CubefiltError, ValueError, TypeError) as exc:
-            self.report({"ERROR"}, f"cubefilt: {exc}")
+        except Exception as exc:  # noqa: BLE001 - see report_failure
+            report_failure(self, exc)
             return None
 
-    def _execute_bake(self, context):
-        bake = self._prepare_bake(context)
+    def _execute_bake(self, context, bake: animated.Bake | None = None):
+        bake = bake or self._prepare_bake(context)
         if bake is None:
             return {"CANCELLED"}
         wm = context.window_manager
         wm.progress_begin(0, 100)
         try:
             record = animated.bake_blocking(bake, lambda fraction: wm.progress_update(int(100 * fraction)))
-        except (CubefiltError, ValueError, OSError, RuntimeError) as exc:
-            self.report({"ERROR"}, f"cubefilt: {exc}")
+        except Exception as exc:  # noqa: BLE001 - see report_failure
+            report_failure(self, exc)
             return {"CANCELLED"}
         finally:
             wm.progress_end()
@@ -149,8 +162,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             return {"CANCELLED"}
         try:
             record, reused = run_blocking(req)
-        except (CubefiltError, ValueError, OSError, RuntimeError) as exc:
-            self.report({"ERROR"}, f"cubefilt: {exc}")
+        except Exception as exc:  # noqa: BLE001 - see report_failure
+            report_failure(self, exc)
             return {"CANCELLED"}
         for note in record.notes:
             self.report({"INFO"}, f"cubefilt: {note}")
@@ -166,10 +179,12 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             bake = self._prepare_bake(context)
             if bake is None:
                 return {"CANCELLED"}
+            if animated.already_baked(bake):  # an unchanged request: rewire the sequence, compute nothing
+                return self._execute_bake(context, bake)
             try:
                 self._blur = animated.InteractiveBake(bake).start()
-            except (CubefiltError, OSError, RuntimeError) as exc:
-                self.report({"ERROR"}, f"cubefilt: {exc}")
+            except Exception as exc:  # noqa: BLE001 - see report_failure
+                report_failure(self, exc)
                 return {"CANCELLED"}
         else:
             req = self._gather(context)
@@ -218,7 +233,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             extra = f" ({blur.record.notes[-1].rstrip('.')})" if blur.record.sequence is not None else ""
             self.report({"INFO"}, f"cubefilt: {blur.record.summary()}{extra}.")
             return {"FINISHED"}
-        self.report({"ERROR"}, f"cubefilt: {blur.job.error}")
+        report_failure(self, blur.job.error or RuntimeError("the blur stopped without a result"))
         return {"CANCELLED"}
 
     def cancel(self, context):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from cubefilt_core import animation as cf_animation
 from cubefilt_core import region as cf_region
-from cubefilt_core import request as cf_request
-from cubefilt_core.record import BlurRecord, RecordError
+from cubefilt_core.service import animation as cf_animation
+from cubefilt_core.service import request as cf_request
+from cubefilt_core.service.record import BlurRecord, RecordError
 
 from . import camera_view, operators, world_nodes
 from .blurring import nothing_to_blur
@@ -130,9 +130,9 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         if record.seconds is not None:
             _label(box, context, record.summary())
         for note in record.notes:
-            if note.startswith("outside the region"):  # the rest of the sky is blurred cheaply: said here plainly
-                note = "the rest of the sky: a quick low-resolution blur, for the viewport"
             _label(box, context, note[0].upper() + note[1:], icon="INFO")
+        if record.outside_work_size is not None:
+            _label(box, context, "The rest of the sky: a quick low-resolution blur, for the viewport", icon="INFO")
         if record.sequence is not None:
             first, last, images = record.sequence
             summary = cf_animation.bake_summary(last - first + 1, images)

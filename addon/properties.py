@@ -12,7 +12,7 @@ each setting is one annotation on one mixin here:
   ``bpy.ops.world.cubefilt_blur(alpha=15, method="EXACT")`` keeps working.
 
 A new setting both share is one line in `BlurSettings` (and its use in
-`cubefilt_core.request.prepare_request` and the panel's layout); the panel
+`cubefilt_core.service.request.prepare_request` and the panel's layout); the panel
 hands it to the operator by name (`CubefiltWorldSettings.operator_values`).
 """
 
@@ -23,7 +23,7 @@ import math
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from cubefilt_core.request import ACCURACY_TOLERANCES, METHODS, SCOPES, resolution_widths
+from cubefilt_core.service.request import ACCURACY_TOLERANCES, METHODS, SCOPES, resolution_widths
 
 #: The panel's first blur angle: a 50 mm f/1.4 lens focused at 0.5 m gives 4.1° (see docs/lens.md); in the
 #: example scene it reads as a lens's blur (15° washes the forest out, the scene camera's own 0.12° shows nothing).
@@ -73,7 +73,7 @@ def source_width(context: bpy.types.Context) -> int | None:
     The recorded original while a blur is applied (the node then shows the result, which may be smaller),
     else the image the Environment Texture shows.
     """
-    from cubefilt_core.record import RecordError
+    from cubefilt_core.service.record import RecordError
 
     from .world_nodes import WorldSetupError, find_environment_texture
     from .world_record import load_record

@@ -15,12 +15,24 @@ import os
 import bpy
 from bpy.app.handlers import persistent
 
-from cubefilt_core import request as cf_request
+from cubefilt_core.errors import CubefiltError
+from cubefilt_core.service import request as cf_request
 
 from . import image_pixels
 
 #: ID property on a blurred image: the request key it answers (`blurring`).
 IMAGE_KEY = "cubefilt_key"
+
+
+class StorageError(CubefiltError, OSError):
+    """Keeping a blurred image failed: the disk is full, or Blender could not write, load or pack the file."""
+
+
+def storage_error(exc: BaseException) -> StorageError:
+    """The `StorageError` for an OSError or a RuntimeError (Blender's) raised while keeping a result."""
+    error = StorageError(f"the blurred image could not be kept: {exc}")
+    error.__cause__ = exc
+    return error
 
 STORAGE_ITEMS = [
     ("PACKED", "Packed in the .blend", "Blurred images are saved inside the .blend file"),

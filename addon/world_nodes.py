@@ -1,6 +1,6 @@
 """The world's shader nodes: find the Environment Texture, wire the blurred image in, undo it exactly.
 
-What was changed is a `cubefilt_core.record.NodeWiring`, kept in the world's
+What was changed is a `cubefilt_core.service.record.NodeWiring`, kept in the world's
 `BlurRecord` (`world_record`), so `revert` needs nothing but the record and
 the node tree.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 
 from cubefilt_core.errors import CubefiltError
-from cubefilt_core.record import BlurRecord, LinkTarget, NodeWiring
+from cubefilt_core.service.record import BlurRecord, LinkTarget, NodeWiring
 
 #: Names of the nodes the BACKGROUND scope adds (Blender may append .001).
 BLURRED_NODE = "cubefilt blurred background"

@@ -1,6 +1,6 @@
 """The world's record of its last blur: wire a result in, revert it, drop a stale one.
 
-The record is a `cubefilt_core.record.BlurRecord`, kept as JSON in the ID
+The record is a `cubefilt_core.service.record.BlurRecord`, kept as JSON in the ID
 property ``world["cubefilt_record"]`` (the .blend carries it). While a world
 has one, its original image keeps a fake user, so Revert can restore it.
 """
@@ -11,14 +11,13 @@ from typing import TYPE_CHECKING
 
 import bpy
 
-from cubefilt_core.record import STAMPED_FIGURES, BlurRecord, run_figures
+from cubefilt_core.service.record import STAMPED_FIGURES, BlurRecord, run_figures
 
 from . import world_nodes
+from .scene_request import SceneRequest
 
 if TYPE_CHECKING:
     from cubefilt_core.blur import BlurInfo
-
-    from .blurring import Request
 
 #: ID property holding the JSON record of the last blur on a world.
 RECORD_KEY = "cubefilt_record"  # not "cubefilt": before 5.0 that ID property holds World.cubefilt (the settings)
@@ -35,7 +34,7 @@ def record_tree(world: bpy.types.World, record: BlurRecord) -> bpy.types.NodeTre
     return world.node_tree if not record.group else bpy.data.node_groups.get(record.group)
 
 
-def apply(req: Request, image: bpy.types.Image, info: BlurInfo | None = None) -> BlurRecord:
+def apply(req: SceneRequest, image: bpy.types.Image, info: BlurInfo | None = None) -> BlurRecord:
     """Wire `image` into the world for the request's scope (after reverting any earlier blur); record it.
 
     `info`: the run that made the image; without it (a preview, a reused
@@ -66,7 +65,7 @@ def stamp(image: bpy.types.Image, info: BlurInfo) -> None:
         image["cubefilt_" + name] = figures[name]
 
 
-def rewire(req: Request, record: BlurRecord) -> bool:
+def rewire(req: SceneRequest, record: BlurRecord) -> bool:
     """Wire an earlier record's result in again, as it was (a cancelled blur's preview had replaced it).
 
     Returns False (and changes nothing) when its image is gone.

@@ -38,11 +38,6 @@ def check_float_array(name: str, value: object) -> np.ndarray:
     return value
 
 
-def compute_dtype(dtype: np.dtype) -> np.dtype:
-    """The dtype filters compute in: float64 for float64 input, else float32."""
-    return np.dtype(np.float64) if dtype == np.float64 else np.dtype(np.float32)
-
-
 def check_cube(faces: object, name: str = "faces") -> np.ndarray:
     """Check a cube array of shape (6, N, N, C), C in 1..4, float dtype."""
     faces = check_float_array(name, faces)

@@ -9,21 +9,27 @@ cube.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
 import numpy as np
 
 from . import _resampling, _validate, memory
+from .auto import blur_cube_auto, blur_equirect_auto
+from .blur_info import BlurInfo
 from .errors import InvalidCubeError
-from .filters import FILTERS, equirect_exact_filter, equirect_exact_values, profile_filter
-from .geometry import equirect_solid_angles, face_directions, texel_solid_angles
-from .metrics import relative_l1, sample_texels
-from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur, refine
-from .profiles import UNIFORM, Profile, ProfileLike, check_profile
+from .filters import FILTERS, equirect_exact_filter, profile_filter
+from .planner import DEFAULT_TOLERANCE, Plan, plan_blur, plan_equirect_blur
+from .profiles import Profile, ProfileLike, check_profile
 from .progress import ProgressCallback, report, scaled
-from .region import check_region, cube_region_mask, equirect_region_mask, upsampling_support_mask
-from .selfcheck import CHECK_TEXELS, EQUIRECT_CHECK_PIXELS, equirect_check_sample, weighted_relative_l1
+from .region import (
+    check_cube_where,
+    check_region,
+    cube_mask_fraction,
+    cube_region_mask,
+    equirect_mask_fraction,
+    equirect_region_mask,
+    upsampling_support_mask,
+)
 
 __all__ = ["EQUIRECT_METHODS", "METHODS", "BlurInfo", "blur_cube", "blur_equirect", "default_face_size"]
 
@@ -40,169 +46,6 @@ _OPTIONS: dict[str, tuple[str, ...]] = {
     "exact": ("subrows", "threads"),
     "auto": ("threads",),
 }
-
-
-@dataclasses.dataclass(frozen=True)
-class BlurInfo:
-    """What a blur did, returned with ``return_info=True``.
-
-    Attributes
-    ----------
-    method : str
-        The method that ran ("copy" when nothing needed doing).
-    alpha_deg : float
-        Full cone angle in degrees.
-    face_size : int or None
-        Face size N of the full-resolution cube (for an equirect through a
-        cube: width / 4 unless given); None on the equirect grid.
-    work_size : int
-        Face size (on the equirect grid: image width) the filter actually ran
-        at (smaller with "auto" when the result cannot show more detail).
-    seconds : float
-        Wall time of the filter.
-    notes : tuple of str
-        Plain-language remarks for the user (e.g. why nothing was computed).
-    stats : dict
-        Method-specific figures (the block method's H0/H1/H2 counts).
-    plan : Plan or None
-        With ``method="auto"``: the plan that produced the result.
-    measured_error : float or None
-        With ``method="auto"``: relative L1 error against the full-resolution
-        exact filter (on the equirect grid: the exact continuous cap mean of
-        the source), measured on `check_texels` random texels or pixels.
-    check_texels : int
-        How many texels the self-check measured.
-    computed_fraction : float
-        Share of the sphere's solid angle that was computed (1.0 without
-        ``where``; the rest was copied from the input).
-    profile : Profile
-        The lens profile of the kernel (`cubefilt_core.profiles`).
-    grid : str
-        Where the filter ran: "cube" (its faces) or "equirect" (the equirect
-        grid itself, `blur_equirect` with "exact" or "auto"; `face_size` is
-        then None and `work_size` the working image's width).
-    """
-
-    method: str
-    alpha_deg: float
-    face_size: int | None
-    work_size: int
-    seconds: float
-    notes: tuple[str, ...] = ()
-    stats: dict = dataclasses.field(default_factory=dict)
-    plan: Plan | None = None
-    measured_error: float | None = None
-    check_texels: int = 0
-    computed_fraction: float = 1.0
-    profile: Profile = UNIFORM
-    grid: str = "cube"
-
-    def to_dict(self) -> dict:
-        """The info as plain JSON-able data (for a blur run in another process); inverse of `from_dict`."""
-        data = dataclasses.asdict(self)
-        data["notes"] = list(self.notes)
-        data["stats"] = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in self.stats.items()}
-        data["profile"] = {"name": self.profile.name, "weights": list(self.profile.weights)}
-        return data
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "BlurInfo":
-        """Inverse of `to_dict`."""
-        data = dict(data)
-        data["notes"] = tuple(data["notes"])
-        data["plan"] = None if data["plan"] is None else Plan(**data["plan"])
-        profile = data["profile"]
-        data["profile"] = Profile(profile["name"], tuple(profile["weights"]))
-        return cls(**data)
-
-
-def _check_where(where: object, n: int) -> np.ndarray | None:
-    """Validate `where`: a (6, n, n) bool mask, or a region (a cone (axis, half-angle in degrees) or a list of
-    cones)."""
-    if where is None:
-        return None
-    if isinstance(where, (tuple, list)):
-        return cube_region_mask(where, n)
-    if not isinstance(where, np.ndarray) or where.dtype != np.bool_:
-        raise TypeError(
-            f"where must be a bool ndarray of shape (6, {n}, {n}), a cone (axis, half_angle_deg), a list of cones "
-            "or None; got "
-            + (f"an ndarray of dtype {where.dtype}" if isinstance(where, np.ndarray) else type(where).__name__)
-            + "."
-        )
-    if where.shape != (6, n, n):
-        raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
-    return where
-
-
-def _next_plan(
-    plan: Plan, finer: Plan | None, measured: float, tolerance: float, pixels: np.ndarray, alpha: float,
-    threads: int | None, notes: list[str], size: str | None = None,
-) -> Plan | None:
-    """The refined plan auto tries next, or None to stop: the check passed, nothing is finer, or it would not fit.
-
-    NaN (from a non-finite input) never passes the check. The reason to refine
-    or to stop short is appended to `notes`.
-    """
-    if measured <= tolerance or finer is None:
-        return None
-    fits, note = memory.refinement_fits(pixels.shape, pixels.dtype, finer.work_size, alpha, threads)
-    if not fits:
-        notes.append(note)
-        return None
-    size = f"N = {plan.work_size}" if size is None else size
-    notes.append(f"the self-check measured {measured:.3g} at {size} (tolerance {tolerance:g}); refining.")
-    return finer
-
-
-def _blur_auto(
-    faces: np.ndarray,
-    alpha: float,
-    plan: Plan,
-    where: np.ndarray | None,
-    progress: ProgressCallback | None,
-    threads: int | None,
-    profile: Profile = UNIFORM,
-) -> tuple[np.ndarray, Plan, float, int, list[str]]:
-    """Compute `plan` (float64 `faces`), check against full-resolution exact (with the profile) on a sample,
-    refine if needed."""
-
-    def exact(cube: np.ndarray, alpha: float, **kw: object) -> np.ndarray:
-        return profile_filter(cube, alpha, profile, **kw)
-
-    n = faces.shape[1]
-    tolerance = plan.tolerance
-    notes: list[str] = []
-    check = sample_texels(n, CHECK_TEXELS, where=where)
-    reference = exact(faces, alpha, where=check, threads=threads)[check]
-    omega = np.broadcast_to(texel_solid_angles(n), (6, n, n))[check]
-    done = 0.0
-    while True:
-        share = 1.0 - done
-        sub = scaled(progress, done, done + 0.9 * share if plan.downsampled else 1.0)
-        if plan.downsampled:
-            work = _resampling.resize_cube(faces, plan.work_size)
-            work_where = None if where is None else upsampling_support_mask(where, plan.work_size)
-            coarse = exact(work, alpha, where=work_where, threads=threads, progress=sub)
-            if where is None:
-                out = _resampling.resize_cube(coarse, n)
-            else:
-                out = faces.copy()
-                out[where] = _resampling.sample_cube(coarse, face_directions(n)[where])
-        else:
-            out = exact(faces, alpha, where=where, threads=threads, progress=sub)
-        measured = relative_l1(out[check], reference, omega)
-        finer = _next_plan(plan, refine(plan), measured, tolerance, faces, alpha, threads, notes)
-        if finer is None:
-            break
-        plan = finer
-        done += 0.9 * share
-    if not measured <= tolerance:
-        notes.append(
-            f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at full resolution "
-            f"(the check compares with exact at N = {n} on {int(check.sum())} texels)."
-        )
-    return out, plan, measured, int(check.sum()), notes
 
 
 def blur_cube(
@@ -293,7 +136,7 @@ def blur_cube(
     method = _validate.check_choice("method", method, METHODS)
     prof = _check_profile_method(profile, method)
     n = faces.shape[1]
-    where = _check_where(where, n)
+    where = check_cube_where(where, n)
     _check_options(method, options, _OPTIONS[method])
     _validate.check_choice("nonfinite", nonfinite, _validate.NONFINITE_POLICIES)
     plan = plan_blur(n, alpha, tolerance, prof) if method == "auto" else None
@@ -310,7 +153,7 @@ def _blur_cube(faces: np.ndarray, alpha: float, method: str, plan: Plan | None, 
     """`blur_cube` on validated, finite arguments: `plan` is auto's (None for the other methods)."""
     n = faces.shape[1]
     notes: list[str] = []
-    stats: dict = {}
+    found: list = []  # the block method's BlockStats
     measured = None
     checked = 0
     start = time.perf_counter()
@@ -320,16 +163,17 @@ def _blur_cube(faces: np.ndarray, alpha: float, method: str, plan: Plan | None, 
         out = faces.copy()
         ran = "copy"
     elif plan is not None:
-        result, plan, measured, checked, auto_notes = _blur_auto(
-            faces.astype(np.float64), alpha, plan, where, progress, options.get("threads"), profile
-        )
-        notes += auto_notes
-        out = result.astype(faces.dtype)
+        threads = options.get("threads")
+        auto = blur_cube_auto(faces.astype(np.float64), alpha, plan, where, progress, threads, profile,
+                              _fits(faces, alpha, threads))
+        plan, measured, checked = auto.plan, auto.measured, auto.checked
+        notes += auto.notes
+        out = auto.out.astype(faces.dtype)
         ran = "exact"
     else:
         ran = method
         if ran == "block":
-            options = dict(options, stats=stats)
+            options = dict(options, stats=found)
         if profile.is_uniform:
             result = FILTERS[ran](faces.astype(np.float64), alpha, where=where, progress=progress, **options)
         else:
@@ -338,10 +182,16 @@ def _blur_cube(faces: np.ndarray, alpha: float, method: str, plan: Plan | None, 
         out = result.astype(faces.dtype)
     report(progress, 1.0)
     work = plan.work_size if plan is not None else n
-    fraction = 1.0 if where is None else _mask_fraction(where)
-    info = BlurInfo(ran, alpha, n, work, time.perf_counter() - start, tuple(notes), stats, plan, measured, checked,
-                    fraction, profile)
+    fraction = 1.0 if where is None else cube_mask_fraction(where)
+    info = BlurInfo(method=ran, alpha_deg=alpha, face_size=n, work_size=work, seconds=time.perf_counter() - start,
+                    notes=tuple(notes), stats=found[0] if found else None, plan=plan, measured_error=measured,
+                    check_texels=checked, computed_fraction=fraction, profile=profile)
     return out, info
+
+
+def _fits(data: np.ndarray, alpha: float, threads: int | None):
+    """Whether auto's refined plan fits in memory for this input (`memory.refinement_fits`)."""
+    return lambda finer: memory.refinement_fits(data.shape, data.dtype, finer, alpha, threads)
 
 
 def _replaced_note(count: int) -> str:
@@ -359,12 +209,6 @@ def _check_profile_method(profile: object, method: str) -> Profile:
             f"method must be 'exact' or 'auto' with a lens profile (profile {str(prof)!r}); got {method!r}."
         )
     return prof
-
-
-def _mask_fraction(where: np.ndarray) -> float:
-    """Share of the sphere's solid angle in a (6, n, n) texel mask."""
-    omega = np.broadcast_to(texel_solid_angles(where.shape[1]), where.shape)
-    return float(omega[where].sum() / (4.0 * math.pi))
 
 
 def default_face_size(width: int) -> int:
@@ -499,8 +343,7 @@ def blur_equirect(
         if region is not None:
             out = _keep_outside(img, out, region)
     if region is not None and outside == "coarse":
-        work = _blur_outside(img, out, alpha, region, threads, prof)
-        notes.append(f"outside the region: blurred at {work} x {work // 2} (a cheap preview of the rest of the sky).")
+        info = dataclasses.replace(info, outside_work_size=_blur_outside(img, out, alpha, region, threads, prof))
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
     return (out, info) if return_info else out
@@ -553,12 +396,6 @@ def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None
         raise InvalidCubeError(f"subrows must be an integer >= 1; got {subrows!r}.")
 
 
-def _equirect_mask_fraction(mask: np.ndarray) -> float:
-    """Share of the sphere's solid angle in a (H, W) pixel mask of an equirect."""
-    height, width = mask.shape
-    return float(equirect_solid_angles(width, height) @ mask.sum(axis=1) / (4.0 * math.pi))
-
-
 def _blur_equirect_exact(
     img: np.ndarray, alpha: float, region: tuple | None, progress: ProgressCallback | None, threads: int | None,
     profile: Profile,
@@ -568,89 +405,32 @@ def _blur_equirect_exact(
     height, width = img.shape[:2]
     mask = None if region is None else equirect_region_mask(region, width, height)
     out = equirect_exact_filter(img, alpha, profile=profile, threads=threads, where=mask, progress=progress)
-    fraction = 1.0 if mask is None else _equirect_mask_fraction(mask)
-    info = BlurInfo("exact", alpha, None, width, time.perf_counter() - start, computed_fraction=fraction,
-                    profile=profile, grid="equirect")
+    fraction = 1.0 if mask is None else equirect_mask_fraction(mask)
+    info = BlurInfo(method="exact", alpha_deg=alpha, face_size=None, work_size=width,
+                    seconds=time.perf_counter() - start, computed_fraction=fraction, profile=profile, grid="equirect")
     return out, info
 
 
-def _work_region_mask(region: tuple, width: int, height: int) -> np.ndarray:
-    """Pixels of a `width` x `height` working equirect that enlarging it reads for the region.
-
-    The region's cones widened by three working pixels of latitude: a
-    bilinear sample reads the four pixel centres around it, all within
-    1.5 pixels' height (and nearer in longitude) of it.
-    """
-    widen = math.degrees(3.0 * math.pi / height)
-    return equirect_region_mask(tuple((axis, min(180.0, half + widen)) for axis, half in region), width, height)
-
-
-def _blur_equirect_auto(
-    img: np.ndarray,
-    alpha: float,
-    plan: Plan,
-    region: tuple | None,
-    progress: ProgressCallback | None,
-    threads: int | None,
-    profile: Profile,
-) -> tuple[np.ndarray, BlurInfo]:
-    """`blur_equirect` with method "auto" and its `plan`: blur a halved image, enlarge, check against the source,
-    refine."""
+def _blur_equirect_auto(img: np.ndarray, alpha: float, plan: Plan, region: tuple | None,
+                        progress: ProgressCallback | None, threads: int | None,
+                        profile: Profile) -> tuple[np.ndarray, BlurInfo]:
+    """`blur_equirect` with method "auto" and its `plan` (`auto.blur_equirect_auto`)."""
     start = time.perf_counter()
-    height, width = img.shape[:2]
-    tolerance = plan.tolerance
+    width = img.shape[1]
     if plan.method == "copy":
-        info = BlurInfo("copy", alpha, None, width, time.perf_counter() - start,
-                        (plan.reason + " The input is returned unchanged.",), plan=plan, profile=profile,
-                        grid="equirect")
+        info = BlurInfo(method="copy", alpha_deg=alpha, face_size=None, work_size=width,
+                        seconds=time.perf_counter() - start, notes=(plan.reason + " The input is returned unchanged.",),
+                        plan=plan, profile=profile, grid="equirect")
         return img.copy(), info
-    report(progress, 0.0)
-    inside = None if region is None else equirect_region_mask(region, width, height)
-    halved = {width: img}  # the image halved, by width: exact 2 x 2 solid-angle means
-    notes: list[str] = []
-    done = 0.0
-    checked = 0
-    while True:
-        report(progress, done)
-        w = width
-        while w > plan.work_size:
-            halved.setdefault(w // 2, _resampling.downsample_equirect(halved[w]))
-            w //= 2
-        work = halved[plan.work_size]
-        share = 0.85 * (1.0 - done)
-        sub = scaled(progress, done, done + share)
-        if plan.work_size == width:
-            # the exact filter of the source itself: nothing to check against
-            out = equirect_exact_filter(img, alpha, profile=profile, threads=threads, where=inside, progress=sub)
-            measured = 0.0
-            break
-        h = work.shape[0]
-        work_where = None if region is None else _work_region_mask(region, plan.work_size, h)
-        coarse = equirect_exact_filter(work, alpha, profile=profile, threads=threads, where=work_where, progress=sub)
-        sample = equirect_check_sample(coarse, width, height, EQUIRECT_CHECK_PIXELS, inside)
-        reference = equirect_exact_values(img, alpha, sample.rows, sample.cols, profile=profile)
-        out = _resampling.upsample_equirect(coarse, width, height, threads=threads)
-        if inside is not None:
-            np.copyto(out, img, where=~inside[:, :, None])
-        measured = weighted_relative_l1(out[sample.rows, sample.cols], reference, sample.weights)
-        checked = int(sample.rows.size)
-        work_size = 2 * plan.work_size
-        finer = dataclasses.replace(plan, work_size=work_size, reason=(
-            f"refined to {work_size} x {work_size // 2} after the self-check missed the tolerance."))
-        finer = _next_plan(plan, finer, measured, tolerance, img, alpha, threads, notes,
-                           size=f"{plan.work_size} x {plan.work_size // 2}")
-        if finer is None:
-            break
-        plan = finer
-        done += share
-    if not measured <= tolerance:
-        notes.append(f"measured error {measured:.3g} exceeds the tolerance {tolerance:g} even at "
-                     f"{plan.work_size} x {plan.work_size // 2}.")
-    report(progress, 1.0)
-    fraction = 1.0 if inside is None else _equirect_mask_fraction(inside)
-    info = BlurInfo("exact", alpha, None, plan.work_size, time.perf_counter() - start, tuple(notes), {}, plan,
-                    measured, checked, fraction, profile, grid="equirect")
-    return out, info
+    inside = None if region is None else equirect_region_mask(region, width, img.shape[0])
+    auto = blur_equirect_auto(img, alpha, plan, region, inside, progress, threads, profile,
+                              _fits(img, alpha, threads))
+    fraction = 1.0 if inside is None else equirect_mask_fraction(inside)
+    info = BlurInfo(method="exact", alpha_deg=alpha, face_size=None, work_size=auto.plan.work_size,
+                    seconds=time.perf_counter() - start, notes=auto.notes, plan=auto.plan,
+                    measured_error=auto.measured, check_texels=auto.checked, computed_fraction=fraction,
+                    profile=profile, grid="equirect")
+    return auto.out, info
 
 
 def _region_work_mask(region: tuple, size: int) -> np.ndarray:

@@ -111,6 +111,9 @@ def _cmd_blur(args: argparse.Namespace) -> int:
                   f"(tolerance {info.plan.tolerance:g})")
         for note in info.notes:
             print(f"note: {note}")
+        if info.outside_work_size is not None:
+            work = info.outside_work_size
+            print(f"outside the region: blurred at {work} x {work // 2} (a cheap preview of the rest of the sky)")
     return 0
 
 
@@ -172,7 +175,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _bench_table1(args: argparse.Namespace) -> int:
     """`cubefilt bench --table1`: the paper's three methods at its Table 1's configurations, whole up to N = 1024."""
-    from .bench import (
+    from .data import EXAMPLE_HDRI
+    from .imageio import read_image
+    from .tools.bench import (
         PAPER_TABLE1,
         TABLE1_SETTINGS,
         machine_description,
@@ -181,8 +186,6 @@ def _bench_table1(args: argparse.Namespace) -> int:
         table1_growth,
         table1_samples,
     )
-    from .data import EXAMPLE_HDRI
-    from .imageio import read_image
 
     configs = list(PAPER_TABLE1)
     if args.sizes or args.alphas:
@@ -207,21 +210,13 @@ def _bench_table1(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import (
-        EQUIRECT_CONFIGS,
-        PAPER_TABLE1,
-        equirect_table,
-        error_table,
-        machine_description,
-        plot_time_vs_error,
-        run_benchmark,
-        run_equirect_benchmark,
-    )
     from .data import EXAMPLE_HDRI, studio_hdri
     from .imageio import read_image
+    from .tools.bench import PAPER_TABLE1, error_table, machine_description, plot_time_vs_error, run_benchmark
+    from .tools.bench_equirect import EQUIRECT_CONFIGS, equirect_table, run_equirect_benchmark
 
     if args.goals:
-        from .bench import measure_goals
+        from .tools.bench_equirect import measure_goals
 
         measure_goals(np.maximum(read_image(EXAMPLE_HDRI)[0], 0.0))
         print(f"Machine: {machine_description()}.")

@@ -24,7 +24,7 @@ class ImageIOError(CubefiltError, OSError):
 class InsufficientMemoryError(CubefiltError, MemoryError):
     """A job would need more memory than is available; refused before it starts.
 
-    Raised by `cubefilt_core.memory.check_memory` with the estimate, the
+    Raised by `cubefilt_core.free_memory.check_memory` with the estimate, the
     memory available and what to do instead.
     """
 

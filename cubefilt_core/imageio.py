@@ -214,7 +214,7 @@ def _check_read_memory(path: str, spec: Any) -> None:
     bytes a value in all). The header's size is checked before any pixel is
     read, so a huge (or forged) header costs nothing.
     """
-    from .memory import check_memory
+    from .free_memory import check_memory
 
     oiio = _oiio()
     values = int(spec.width) * int(spec.height) * max(1, int(spec.depth)) * int(spec.nchannels)

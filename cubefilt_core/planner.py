@@ -61,6 +61,8 @@ class Plan:
         Relative L1 error the plan is meant to meet.
     reason : str
         One sentence saying why.
+    grid : str
+        "cube" (sizes are face sizes) or "equirect" (sizes are widths).
     """
 
     method: str
@@ -68,11 +70,16 @@ class Plan:
     output_size: int
     tolerance: float
     reason: str
+    grid: str = "cube"
 
     @property
     def downsampled(self) -> bool:
         """True when the filter runs below the output resolution."""
         return self.work_size < self.output_size
+
+    def size_text(self, size: int) -> str:
+        """A working size as the notes say it: "N = 64" (a cube), "512 x 256" (an equirect)."""
+        return f"N = {size}" if self.grid == "cube" else f"{size} x {size // 2}"
 
 
 def texels_per_radius(tolerance: float) -> float:
@@ -179,7 +186,7 @@ def plan_blur(face_size: int, alpha_deg: float, tolerance: float = DEFAULT_TOLER
     need = texels_per_radius(tol)
     # a face of size m keeps m / 2 tan(r) texels across the radius at its centre
     work = _halved_while(n, lambda m: m >= MIN_WORK_SIZE and m / 2.0 * tan_r >= need)
-    return _exact_plan(work, n, tol, prof, work / 2 * tan_r, lambda m: f"face size {m}")
+    return _exact_plan(work, n, tol, prof, work / 2 * tan_r, lambda m: f"face size {m}", "cube")
 
 
 def pixels_per_radius(tolerance: float) -> float:
@@ -197,7 +204,7 @@ def pixels_per_radius(tolerance: float) -> float:
 
     The error falls like r^-1.3; the median meets 0.5 % at about 26 pixels,
     the skies with a small bright sun need about twice that, and the
-    self-check (`cubefilt_core.selfcheck`) refines for those.
+    self-check (`cubefilt_core.auto`) refines for those.
     """
     return EQUIRECT_PIXELS_PER_RADIUS * (DEFAULT_TOLERANCE / tolerance) ** (1.0 / EQUIRECT_ERROR_EXPONENT)
 
@@ -240,17 +247,19 @@ def plan_equirect_blur(width: int, alpha_deg: float, tolerance: float = DEFAULT_
     pixel_deg = 360.0 / w
     if alpha <= pixel_deg:
         return Plan("copy", w, w, tol, f"alpha = {alpha:g} deg is at most one pixel of this {w}-pixel-wide image "
-                    f"({pixel_deg:.3g} deg): nothing to blur.")
+                    f"({pixel_deg:.3g} deg): nothing to blur.", "equirect")
     theta = math.atan(effective_tan(alpha, prof))
     need = pixels_per_radius(tol)
     # an equirect m wide keeps theta / (pi / (m / 2)) rows across the radius
     work = _halved_while(
         w, lambda m: m % 2 == 0 and m // 2 >= MIN_WORK_HEIGHT and theta / (math.pi / (m // 2)) >= need
     )
-    return _exact_plan(work, w, tol, prof, theta / (math.pi / (work // 2)), lambda m: f"size {m} x {m // 2}")
+    return _exact_plan(work, w, tol, prof, theta / (math.pi / (work // 2)), lambda m: f"size {m} x {m // 2}",
+                       "equirect")
 
 
-def _exact_plan(work: int, full: int, tol: float, prof: Profile, span: float, size: Callable[[int], str]) -> Plan:
+def _exact_plan(work: int, full: int, tol: float, prof: Profile, span: float, size: Callable[[int], str],
+                grid: str) -> Plan:
     """The plan "exact" at `work` for an output of `full`, with its reason; `span` is the radius in working texels."""
     if work < full:
         radius = "the cap radius" if prof.is_uniform else f"the {prof} profile's effective radius"
@@ -258,7 +267,7 @@ def _exact_plan(work: int, full: int, tol: float, prof: Profile, span: float, si
                   f"computed there and upsampled to {size(full)}.")
     else:
         reason = f"computed at the full {size(full)}."
-    return Plan("exact", work, full, tol, reason)
+    return Plan("exact", work, full, tol, reason, grid)
 
 
 def _halved_while(size: int, enough: Callable[[int], bool]) -> int:
@@ -269,9 +278,9 @@ def _halved_while(size: int, enough: Callable[[int], bool]) -> int:
 
 
 def refine(plan: Plan) -> Plan | None:
-    """The next finer plan (working size doubled), or None at full resolution."""
+    """The next finer plan (working size doubled), on either grid, or None at full resolution."""
     if plan.method == "copy" or plan.work_size >= plan.output_size:
         return None
     work = min(plan.output_size, plan.work_size * 2)
-    reason = f"refined to N = {work} after the self-check missed the tolerance."
+    reason = f"refined to {plan.size_text(work)} after the self-check missed the tolerance."
     return dataclasses.replace(plan, work_size=work, reason=reason)

@@ -24,6 +24,7 @@ from .errors import InvalidCubeError
 from .geometry import (
     FACE_FRAMES,
     directions_to_face_st,
+    equirect_solid_angles,
     equirect_uv_to_directions,
     face_directions,
     texel_centres,
@@ -45,6 +46,9 @@ __all__ = [
     "cube_region_mask",
     "upsampling_support_mask",
     "equirect_region_mask",
+    "check_cube_where",
+    "cube_mask_fraction",
+    "equirect_mask_fraction",
 ]
 
 #: A cone: (unit axis (3,), half-angle in degrees).
@@ -264,3 +268,34 @@ def upsampling_support_mask(where: np.ndarray, size: int) -> np.ndarray:
             row = np.clip(np.floor((t + 1.0) * 0.5 * size), 0, size - 1).astype(np.int64)
             mask[face, row, col] = True
     return mask
+
+
+def check_cube_where(where: object, n: int) -> np.ndarray | None:
+    """Validate `where`: a (6, n, n) bool mask, or a region (a cone (axis, half-angle in degrees) or a list of
+    cones)."""
+    if where is None:
+        return None
+    if isinstance(where, (tuple, list)):
+        return cube_region_mask(where, n)
+    if not isinstance(where, np.ndarray) or where.dtype != np.bool_:
+        raise TypeError(
+            f"where must be a bool ndarray of shape (6, {n}, {n}), a cone (axis, half_angle_deg), a list of cones "
+            "or None; got "
+            + (f"an ndarray of dtype {where.dtype}" if isinstance(where, np.ndarray) else type(where).__name__)
+            + "."
+        )
+    if where.shape != (6, n, n):
+        raise InvalidCubeError(f"where must have shape (6, {n}, {n}); got {where.shape}.")
+    return where
+
+
+def cube_mask_fraction(where: np.ndarray) -> float:
+    """Share of the sphere's solid angle in a (6, n, n) texel mask."""
+    omega = np.broadcast_to(texel_solid_angles(where.shape[1]), where.shape)
+    return float(omega[where].sum() / (4.0 * math.pi))
+
+
+def equirect_mask_fraction(mask: np.ndarray) -> float:
+    """Share of the sphere's solid angle in a (H, W) pixel mask of an equirect."""
+    height, width = mask.shape
+    return float(equirect_solid_angles(width, height) @ mask.sum(axis=1) / (4.0 * math.pi))

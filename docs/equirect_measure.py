@@ -37,12 +37,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import cubefilt_core as cf  # noqa: E402
-from cubefilt_core.bench import machine_description
 from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.filters import _equirect, _equirect_kernel  # noqa: E402
 from cubefilt_core.imageio import read_image  # noqa: E402
 from cubefilt_core.metrics import relative_l1  # noqa: E402
 from cubefilt_core.resample import downsample_equirect, upsample_equirect  # noqa: E402
+from cubefilt_core.tools.bench import machine_description
 
 PIXELS = 150
 ALPHAS = (2.0, 4.0, 15.0, 40.0)

@@ -6,7 +6,7 @@ Three interactive blurs one after the other (a cube method: seconds each);
 meanwhile a timer runs ``bpy.ops.screen.screenshot`` with
 ``context.temp_override`` every 50 ms, as other add-ons and scripts do. With
 a Python worker thread Blender 3.4.1 segfaulted here in 5 of 5 runs; the blur
-runs in a child process instead (`cubefilt_core.worker`). With ``thread``
+runs in a child process instead (`cubefilt_core.service.worker`). With ``thread``
 after OUT.json the job is forced onto a thread (to see the crash). Writes
 what it saw as JSON to OUT.json and quits.
 """

@@ -263,6 +263,17 @@ def steps():
                      "the animated bake")
     log["animated"] = world_state()["record"]
     screenshot("panel_animated.png")
+    # the same bake again from the button: an unchanged request, nothing computed or written
+    sequence = bpy.data.images[log["animated"]["result"]]
+    folder = os.path.dirname(bpy.path.abspath(sequence.filepath))
+    stamps = {name: os.stat(os.path.join(folder, name)).st_mtime_ns for name in sorted(os.listdir(folder))}
+    start = time.monotonic()
+    yield from click(blur)
+    yield from until(lambda: not running() and time.monotonic() - start > 0.3, 60, "the unchanged bake")
+    log["animated_again_s"] = round(time.monotonic() - start, 2)
+    log["animated_again_unchanged"] = stamps == {name: os.stat(os.path.join(folder, name)).st_mtime_ns
+                                                 for name in sorted(os.listdir(folder))}
+    log["animated_again"] = world_state()["record"]
     settings.lens = "STATIC"
     redraw()
     yield 0.5

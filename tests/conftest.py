@@ -70,3 +70,16 @@ def studio_hdri_dir() -> str:
     forest = studio_hdri("forest")
     assert forest is not None, "bpy must be installed (requirements.txt): its wheel carries the studio HDRIs"
     return str(forest.parent)
+
+
+@pytest.fixture
+def small_equirect(tmp_path):
+    """(path, pixels) of a random 64 x 32 RGB equirect written as EXR (values 0.1 .. 1.1)."""
+    import numpy as np
+
+    from cubefilt_core.imageio import write_image
+
+    img = np.random.default_rng(0).random((32, 64, 3)).astype(np.float32) + 0.1
+    path = tmp_path / "sky.exr"
+    write_image(path, img)
+    return path, img

@@ -11,7 +11,7 @@ trip on 1024 x 512 at alpha 2, 4, 15 and 40 and on 2048 x 1024 at alpha 15;
 besides them float64 inputs (whose results are not rounded to float32, so
 they show any change in the last bits of float64 arithmetic), a lens profile,
 a region, and the bench's two references (the brute-force cap mean of
-`cubefilt_core.brute_force` and `equirect_exact_values`). The source is the
+`cubefilt_core.tools.brute_force` and `equirect_exact_values`). The source is the
 bundled forest HDRI, so nothing but NumPy differs between the two runs.
 """
 
@@ -24,12 +24,12 @@ from typing import Callable
 import numpy as np
 
 import cubefilt_core as cf
-from cubefilt_core.brute_force import continuous_cap_mean
 from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.filters import equirect_exact_values
 from cubefilt_core.geometry import face_directions
 from cubefilt_core.imageio import read_image
 from cubefilt_core.resample import downsample_equirect
+from cubefilt_core.tools.brute_force import continuous_cap_mean
 
 #: Largest relative difference (max |a - b| / max |a|) accepted where the bits differ.
 TOLERANCE = 1e-12

@@ -39,6 +39,7 @@ import itertools
 import numpy as np
 
 __all__ = [
+    "ref_face_point",
     "ref_face_directions",
     "ref_face_directions_unnormalised",
     "ref_solid_angles",
@@ -81,6 +82,11 @@ def _dir_unnorm(face, s, t):
     else:
         raise ValueError(f"face must be 0..5; got {face}")
     return np.stack(comps, axis=-1)
+
+
+def ref_face_point(face, s, t):
+    """The point (s, t) of face ``face`` on the unit cube, as SPEC's direction table gives it (unnormalised)."""
+    return _dir_unnorm(face, s, t)
 
 
 def _dir_to_face_st(e):

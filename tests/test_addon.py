@@ -22,8 +22,8 @@ import cubefilt_core as cf  # noqa: E402
 from addon import blurring, image_pixels, interactive, operators, panels  # noqa: E402
 from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, srgb_to_linear, write_image  # noqa: E402
-from cubefilt_core.record import BlurRecord  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
+from cubefilt_core.service.record import BlurRecord  # noqa: E402
 
 pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
 
@@ -159,7 +159,7 @@ def test_background_scope_wiring_and_region(small_hdri):
     coarse = cf.blur_equirect(source, ALPHA, where=region, outside="coarse")
     np.testing.assert_allclose(blurred[~inside], coarse[~inside], rtol=1e-5, atol=1e-6 * float(full.max()))
     assert not np.allclose(blurred[~inside], source[~inside], rtol=1e-2)
-    assert any(note.startswith("outside the region: blurred at") for note in record.notes)
+    assert record.outside_work_size is not None and record.outside_work_size < record.width
     # the camera's forward direction (+Y) is inside
     assert cf.region.region_contains(region, np.array([0.0, 1.0, 0.0]))
     assert not panels.camera_outside_region(bpy.context.scene, record)
@@ -549,6 +549,8 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
     assert "50 mm f/1.4 at 20 cm: 10.2°" in after, after  # the scene's length unit
     assert "Blurred 10.2°" in after and "of the sky, what the camera sees" in after
     assert "renderer blurs this blurred sky again" in after
+    assert "The rest of the sky: a quick low-resolution blur, for the viewport" in after  # the record's figure
+    assert "outside the region" not in after  # the core's own wording stays out of the panel
     for jargon in ("cap", "texel", "face", "N ="):
         assert jargon not in after
     assert "now gives" not in after and "did not compute" not in after

@@ -28,8 +28,8 @@ from cubefilt_core.geometry import equirect_solid_angles, equirect_uv_to_directi
 from cubefilt_core.imageio import ImageMeta, read_image, write_image  # noqa: E402
 from cubefilt_core.lens import camera_coc_angle_deg  # noqa: E402
 from cubefilt_core.metrics import relative_l1  # noqa: E402
-from cubefilt_core.record import BlurRecord  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
+from cubefilt_core.service.record import BlurRecord  # noqa: E402
 
 pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
 

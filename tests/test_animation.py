@@ -1,4 +1,4 @@
-"""An animated lens in the core (`cubefilt_core.animation`): per-frame alpha, grouping, regions, files."""
+"""An animated lens in the core (`cubefilt_core.service.animation`): per-frame alpha, grouping, regions, files."""
 
 from __future__ import annotations
 
@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
-from cubefilt_core.animation import (
+from cubefilt_core.data import EXAMPLE_HDRI
+from cubefilt_core.errors import InvalidCubeError
+from cubefilt_core.geometry import equirect_solid_angles
+from cubefilt_core.imageio import read_image
+from cubefilt_core.metrics import relative_l1
+from cubefilt_core.region import region_contains
+from cubefilt_core.service.animation import (
     FrameLens,
     bake_summary,
     frame_alphas,
@@ -19,12 +25,6 @@ from cubefilt_core.animation import (
     relative_alpha_spread,
     sequence_path,
 )
-from cubefilt_core.data import EXAMPLE_HDRI
-from cubefilt_core.errors import InvalidCubeError
-from cubefilt_core.geometry import equirect_solid_angles
-from cubefilt_core.imageio import read_image
-from cubefilt_core.metrics import relative_l1
-from cubefilt_core.region import region_contains
 
 
 def _focus_pull(frames=range(1, 25), near=0.4, far=6.0):

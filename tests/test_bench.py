@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cubefilt_core import bench
+from cubefilt_core.tools import bench
 
 
 def _cube(n: int) -> np.ndarray:

@@ -75,6 +75,8 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     assert animated["sequence"] == [1, 1, 1] and animated["scope"] == "ALL", animated
     # the frame's own lens (35 mm, f/1, focused at 1 m), by the thin-lens formula of docs/lens.md
     assert abs(animated["alpha"] - coc_angle_deg(35.0, 1.0, 1.0)) < 1e-3, animated
+    # clicked again, unchanged: the sequence is wired in again from its files, nothing recomputed or rewritten
+    assert log["animated_again_unchanged"] and log["animated_again"]["seconds"] == 0.0, log["animated_again"]
     # no camera: the whole sky, with a note
     no_camera = log["no_camera"]
     assert no_camera["scope"] == "BACKGROUND" and no_camera["computed_fraction"] == 1.0

@@ -124,7 +124,7 @@ def test_blur_cube_auto_skips_alpha_within_the_smallest_texel():
     assert out is not faces
     # the skip is right: every such cap lies inside its own texel, so the
     # continuous cap mean (brute force) is the texel's own value
-    from cubefilt_core.brute_force import continuous_cap_mean
+    from cubefilt_core.tools.brute_force import continuous_cap_mean
 
     dirs = cf.face_directions(16).reshape(-1, 3)[::7]
     np.testing.assert_allclose(continuous_cap_mean(faces, alpha, dirs, 16), faces.reshape(-1, 3)[::7], rtol=1e-12)
@@ -169,11 +169,12 @@ def test_block_levels_invalid():
 def test_block_stats_report_h1_share():
     _, info = cf.blur_cube(random_cube(n=64), 90.0, "block", return_info=True)
     stats = info.stats
-    lower, upper = stats["levels"]
-    assert len(stats["h1"]) == upper - lower + 1
-    total = sum(stats["h0"]) + sum(stats["h1"]) + sum(stats["h2"])
-    assert stats["h1_share"] == pytest.approx(sum(stats["h1"]) / total)
-    assert 0 < stats["h1_share"] < 1 and sum(stats["h2"]) > 0 and stats["most_partial_leaves"] > 0
+    lower, upper = stats.levels
+    assert len(stats.h1) == upper - lower + 1
+    total = sum(stats.h0) + sum(stats.h1) + sum(stats.h2)
+    assert stats.h1_share == pytest.approx(sum(stats.h1) / total)
+    assert 0 < stats.h1_share < 1 and sum(stats.h2) > 0 and stats.most_partial_leaves > 0
+    assert cf.BlurInfo.from_dict(info.to_dict()) == info
 
 
 @pytest.mark.slow
@@ -195,12 +196,12 @@ def test_block_equals_angular_for_any_tiles(tile, subtile, alpha):
     where = np.zeros((6, 20, 20), dtype=bool)
     where[:, ::3, 1::4] = True
     where[4] = True
-    stats = {}
+    stats = []
     out = block_filter(faces, alpha, tile=tile, subtile=subtile, where=where, stats=stats)
     ref = angular_filter(faces, alpha, where=where)
     np.testing.assert_allclose(out, ref, rtol=1e-12)
     np.testing.assert_array_equal(out[~where], faces[~where])
-    assert stats["tile"] == (tile, subtile)
+    assert stats[0].tile == (tile, subtile)
 
 
 def test_block_max_cosine_is_exact_against_dense_sampling():

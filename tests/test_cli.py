@@ -11,14 +11,6 @@ from cubefilt_core.cli import main
 from cubefilt_core.imageio import read_environment, read_image, write_environment, write_image
 
 
-@pytest.fixture
-def small_equirect(tmp_path):
-    img = np.random.default_rng(0).random((32, 64, 3)).astype(np.float32) + 0.1
-    path = tmp_path / "sky.exr"
-    write_image(path, img)
-    return path, img
-
-
 @pytest.mark.parametrize("command", [[], ["blur"], ["info"], ["demo"], ["bench"]])
 def test_help_on_every_command(command, capsys):
     with pytest.raises(SystemExit) as exit_info:

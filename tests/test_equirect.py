@@ -16,12 +16,8 @@ from numpy.polynomial import legendre
 from reference import ref_equirect_cap_mean, ref_equirect_solid_angles
 
 import cubefilt_core as cf
-from cubefilt_core.filters._equirect import (
-    equirect_exact_filter,
-    equirect_exact_values,
-    row_kernel,
-    unchanged_rows,
-)
+from cubefilt_core.filters._equirect import equirect_exact_filter, equirect_exact_values
+from cubefilt_core.filters._equirect_kernel import row_kernel, unchanged_rows
 from cubefilt_core.metrics import relative_l1
 from cubefilt_core.profiles import check_profile
 
@@ -280,6 +276,6 @@ def test_outside_coarse_blurs_the_rest_of_the_sky_cheaply():
     omega = np.broadcast_to(cf.equirect_solid_angles(128, 64)[:, None], (64, 128))[~inside]
     # outside: a blur (not the sharp source), close to the exact one
     assert relative_l1(coarse[~inside], full[~inside], omega) < 0.1 < relative_l1(img[~inside], full[~inside], omega)
-    assert any("outside the region: blurred at 32 x 16" in note for note in info.notes)
+    assert info.outside_work_size == 32 and not info.notes and info_source.outside_work_size is None
     with pytest.raises(ValueError, match="outside must be one of 'source', 'coarse'; got 'blur'"):
         cf.blur_equirect(img, 30.0, where=region, outside="blur")

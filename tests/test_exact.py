@@ -14,6 +14,7 @@ import os
 import numpy as np
 import pytest
 from numpy.polynomial import legendre
+from reference import ref_face_point
 
 import cubefilt_core as cf
 from cubefilt_core.errors import Cancelled, InvalidCubeError
@@ -24,18 +25,10 @@ from cubefilt_core.filters._exact import exact_filter
 # independent references (SPEC.md conventions, restated)
 # --------------------------------------------------------------------------
 
-# rows (normal, axis_s, axis_t): direction of face point (s, t) = n + s a + t b
-_FRAMES = np.array(
-    [
-        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],  # +X ( 1, -t, -s)
-        [[-1, 0, 0], [0, 0, 1], [0, -1, 0]],  # -X (-1, -t,  s)
-        [[0, 1, 0], [1, 0, 0], [0, 0, 1]],  # +Y ( s,  1,  t)
-        [[0, -1, 0], [1, 0, 0], [0, 0, -1]],  # -Y ( s, -1, -t)
-        [[0, 0, 1], [1, 0, 0], [0, -1, 0]],  # +Z ( s, -t,  1)
-        [[0, 0, -1], [-1, 0, 0], [0, -1, 0]],  # -Z (-s, -t, -1)
-    ],
-    dtype=np.float64,
-)
+# rows (normal, axis_s, axis_t): direction of face point (s, t) = n + s a + t b, read off SPEC's direction
+# table (tests/reference.py) at (0, 0), (1, 0) and (0, 1)
+_FRAMES = np.array([[ref_face_point(f, 0.0, 0.0), ref_face_point(f, 1.0, 0.0) - ref_face_point(f, 0.0, 0.0),
+                     ref_face_point(f, 0.0, 1.0) - ref_face_point(f, 0.0, 0.0)] for f in range(6)])
 
 
 def _area(x, y):

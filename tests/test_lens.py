@@ -8,7 +8,7 @@ import pytest
 import cubefilt_core as cf
 from cubefilt_core.cli import main
 from cubefilt_core.errors import InvalidCubeError
-from cubefilt_core.imageio import read_image, write_image
+from cubefilt_core.imageio import read_image
 
 # --------------------------------------------------------------------------- #
 # coc_angle_deg and its inverses
@@ -168,14 +168,6 @@ def test_lens_does_not_import_bpy_or_openimageio():
 
 # --------------------------------------------------------------------------- #
 # the command line
-
-
-@pytest.fixture
-def small_equirect(tmp_path):
-    img = np.random.default_rng(0).random((32, 64, 3)).astype(np.float32) + 0.1
-    path = tmp_path / "sky.exr"
-    write_image(path, img)
-    return path, img
 
 
 def test_blur_with_lens_flags_equals_alpha(small_equirect, tmp_path, capsys):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
-from cubefilt_core.brute_force import continuous_cap_mean, equirect_cap_mean
 from cubefilt_core.metrics import relative_l1, sample_texels
 from cubefilt_core.planner import plan_blur, refine, texels_per_radius
+from cubefilt_core.tools.brute_force import continuous_cap_mean, equirect_cap_mean
 
 
 def test_plan_blur_copies_below_one_texel():
@@ -95,13 +95,13 @@ def test_auto_meets_its_tolerance_against_the_continuous_integral(studio_hdri_di
 
 def test_auto_never_hides_a_missed_tolerance(monkeypatch):
     # suns on a dark sky: the halved image misses 1e-6, and no memory for a refinement: the result must say so
-    from cubefilt_core import memory
+    from cubefilt_core import free_memory, memory
 
     rng = np.random.default_rng(0)
     img = np.full((64, 128, 3), 1e-3, np.float32)
     img[rng.integers(0, 64, 30), rng.integers(0, 128, 30)] = 1e4
     first = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=64)
-    monkeypatch.setattr(memory, "available_bytes", lambda: first)
+    monkeypatch.setattr(free_memory, "available_bytes", lambda: first)
     _, info = cf.blur_equirect(img, 120.0, "auto", tolerance=0.02, return_info=True)
     assert info.work_size == 64 and info.measured_error > 0.02
     assert any("exceeds the tolerance" in note for note in info.notes)

@@ -16,13 +16,13 @@ from numpy.polynomial import legendre
 from reference import ref_equirect_cap_mean
 
 import cubefilt_core as cf
-from cubefilt_core.blur import CHECK_TEXELS
-from cubefilt_core.brute_force import equirect_cap_mean, equirect_profile_mean
+from cubefilt_core.auto import CHECK_TEXELS
 from cubefilt_core.cli import main
 from cubefilt_core.filters._exact import exact_filter, exact_multi_filter
 from cubefilt_core.filters._profile import profile_filter
 from cubefilt_core.metrics import relative_l1, sample_texels
 from cubefilt_core.planner import effective_tan, plan_blur
+from cubefilt_core.tools.brute_force import equirect_cap_mean, equirect_profile_mean
 
 
 def _legendre(l, x):

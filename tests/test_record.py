@@ -1,4 +1,4 @@
-"""The record of a blur on a world (`cubefilt_core.record`): JSON round trip, records written before, errors."""
+"""The record of a blur on a world (`cubefilt_core.service.record`): JSON round trip, records written before, errors."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
-from cubefilt_core import request as rq
-from cubefilt_core.record import BlurRecord, LinkTarget, NodeWiring, RecordError, run_figures
+from cubefilt_core.service import request as rq
+from cubefilt_core.service.record import BlurRecord, LinkTarget, NodeWiring, RecordError, run_figures
 
 BACKGROUND_WIRING = NodeWiring(
     scope="BACKGROUND", node="Environment Texture", original="forest.exr",
@@ -207,7 +207,7 @@ def test_record_for_request_holds_what_apply_wrote():
     assert list(data) == [  # the keys, in the order the add-on has always written them
         "scope", "node", "original", "added", "targets", "group", "fake_user_before", "key", "result", "alpha",
         "profile", "requested_method", "tolerance", "width", "region", "notes", "method", "seconds", "work_size",
-        "grid", "measured_error", "computed_fraction", "plan",
+        "grid", "measured_error", "computed_fraction", "plan", "outside_work_size",
     ]
     assert data["key"] == req.key and data["result"] == "sky blur 40deg" and data["alpha"] == 40.0
     assert data["requested_method"] == "AUTO" and data["tolerance"] == 0.005 and data["width"] == 32
@@ -227,7 +227,7 @@ def test_record_summary_counts_unknown_figures_as_nothing():
 
 
 def test_record_needs_no_blender():
-    code = "import sys, cubefilt_core.record, cubefilt_core.request; assert 'bpy' not in sys.modules"
+    code = "import sys, cubefilt_core.service.record, cubefilt_core.service.request; assert 'bpy' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

@@ -7,8 +7,8 @@ import os
 import numpy as np
 import pytest
 
-from cubefilt_core import request as rq
 from cubefilt_core.resample import downsample_equirect
+from cubefilt_core.service import request as rq
 
 
 def test_digest_sees_every_pixel_and_the_shape():

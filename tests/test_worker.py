@@ -1,4 +1,4 @@
-"""The blur in a child process (`cubefilt_core.worker`): the add-on's interactive blur without a thread in Blender."""
+"""The blur in a child process (`cubefilt_core.service.worker`): the add-on's blur without a thread in Blender."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ from conftest import blender_path
 import cubefilt_core as cf
 from cubefilt_core.blur import BlurInfo
 from cubefilt_core.region import region_from_list
-from cubefilt_core.request import reduce_to_width
-from cubefilt_core.worker import ProcessBlurJob, Stage, python_interpreter
+from cubefilt_core.service.job import Stage
+from cubefilt_core.service.request import BlurOptions, reduce_to_width
+from cubefilt_core.service.worker import ProcessBlurJob, python_interpreter
 
 pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
 
@@ -49,7 +50,7 @@ def test_the_child_runs_this_python_with_its_numpy_and_this_core():
     """Under every bpy (Python 3.11 or 3.13, NumPy 1 or 2) the child is the same Python, NumPy and cubefilt_core."""
     import sys
 
-    from cubefilt_core.worker import _package_root
+    from cubefilt_core.service.worker import _package_root
 
     probe = "import sys, numpy, cubefilt_core; print(sys.version_info[:2], numpy.__version__, cubefilt_core.__file__)"
     env = dict(os.environ, PYTHONPATH=_package_root())
@@ -62,9 +63,8 @@ def test_the_child_runs_this_python_with_its_numpy_and_this_core():
 def test_stages_give_what_blur_equirect_gives_in_process():
     img = sky()
     region = [[1.0, 0.0, 0.0, 40.0]]
-    job = ProcessBlurJob(img, [Stage("preview", 64, {"alpha_deg": 20.0, "method": "exact"}),
-                               Stage("final", 128, {"alpha_deg": 20.0, "method": "auto", "profile": "bright_rim",
-                                                    "where": region})]).start()
+    job = ProcessBlurJob(img, [Stage("preview", 64, BlurOptions(20.0, "exact")),
+                               Stage("final", 128, BlurOptions(20.0, "auto", "bright_rim", region=region))]).start()
     results = run_to_end(job)
     assert job.error is None and set(results) == {"preview", "final"} and job.fraction == 1.0
     preview, info = results["preview"]
@@ -79,7 +79,7 @@ def test_stages_give_what_blur_equirect_gives_in_process():
 
 def test_cancel_kills_the_child_and_leaves_nothing():
     img = np.tile(sky(), (8, 8, 1))  # 512 x 1024: the cube method takes seconds
-    job = ProcessBlurJob(img, [Stage("final", 1024, {"alpha_deg": 30.0, "method": "angular"})]).start()
+    job = ProcessBlurJob(img, [Stage("final", 1024, BlurOptions(30.0, "angular"))]).start()
     time.sleep(0.3)
     folder = job._folder
     job.cancel()
@@ -87,10 +87,18 @@ def test_cancel_kills_the_child_and_leaves_nothing():
 
 
 def test_an_error_in_the_child_is_reported():
-    job = ProcessBlurJob(sky(), [Stage("final", 128, {"alpha_deg": 200.0, "method": "exact"})]).start()
+    job = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(200.0, "exact"))]).start()
     run_to_end(job)
-    assert isinstance(job.error, RuntimeError)
-    assert "InvalidCubeError: alpha_deg must be in (0, 180]" in str(job.error)
+    # the child's CubefiltError comes back as one, with its message alone (no type name for the artist)
+    assert isinstance(job.error, cf.CubefiltError)
+    assert str(job.error).startswith("alpha_deg must be in (0, 180]")
+
+
+def test_anything_else_the_child_raises_comes_back_as_a_bug_with_its_type():
+    job = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions("twenty", "exact"))]).start()
+    run_to_end(job)
+    assert isinstance(job.error, RuntimeError) and not isinstance(job.error, cf.CubefiltError)
+    assert str(job.error).startswith("TypeError: alpha_deg must be a real number")
 
 
 def test_blur_info_survives_json():

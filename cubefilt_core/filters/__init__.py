@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from ._angular import angular_filter
 from ._angular import peak_bytes as angular_peak_bytes
-from ._block import block_filter
+from ._block import BlockStats, block_filter
 from ._block import peak_bytes as block_peak_bytes
 from ._equirect import equirect_exact_filter, equirect_exact_values
 from ._equirect import peak_bytes as equirect_peak_bytes
@@ -36,6 +36,7 @@ from ._profile import profile_filter
 
 __all__ = [
     "FILTERS",
+    "BlockStats",
     "angular_filter",
     "angular_peak_bytes",
     "block_filter",

@@ -156,6 +156,32 @@ def block_max_cosine(
     return max_cos, corner_cos.min(axis=1)
 
 
+class BlockStats(NamedTuple):
+    """What the block method classified (`block_filter`'s ``stats``, `BlurInfo.stats`).
+
+    Attributes
+    ----------
+    levels : (lower, upper)
+        The quadtree levels (block edges 2^level texels).
+    tile : (tile, subtile)
+        The tiles' and sub-tiles' edges in texels.
+    h0, h1, h2 : tuple of int
+        (tile, block) pairs found disjoint, partial and inside, one count per level from upper down.
+    h1_share : float
+        The share of classified pairs that were partial (the paper's figure of merit).
+    most_partial_leaves : int
+        The most lowest blocks one tile tested texel by texel.
+    """
+
+    levels: tuple[int, int]
+    tile: tuple[int, int]
+    h0: tuple[int, ...]
+    h1: tuple[int, ...]
+    h2: tuple[int, ...]
+    h1_share: float
+    most_partial_leaves: int
+
+
 def _expand(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For counts (M,): the owner index and the rank within the owner of each item."""
     owner = np.repeat(np.arange(counts.size), counts)
@@ -376,7 +402,7 @@ def block_filter(
     tile: int | None = None,
     subtile: int | None = None,
     where: np.ndarray | None = None,
-    stats: dict | None = None,
+    stats: list | None = None,
     progress: ProgressCallback | None = None,
 ) -> np.ndarray:
     """Adaptive block-method (БМ) filter; equals `angular_filter` to rounding.
@@ -391,12 +417,8 @@ def block_filter(
         Edges of the square tiles of output texels whose blocks are classified
         together, and of the quadrants their texels are tested for (powers of
         two, subtile <= tile); default `tile_size`.
-    stats : dict, optional
-        Filled with the block counts: ``levels`` (lower, upper), ``tile``,
-        ``h0``, ``h1``, ``h2`` (lists of (tile, block) pairs, one count per
-        level from upper down), ``h1_share``, the share of classified pairs
-        that were partial (the paper's figure of merit), and
-        ``most_partial_leaves``, the most lowest blocks one tile tested texel by texel.
+    stats : list, optional
+        Gets the run's `BlockStats` appended.
     """
     n, channels = faces.shape[1], faces.shape[3]
     cos_theta = math.cos(math.radians(alpha_deg) / 2.0) - INCLUSION_TOLERANCE  # closed cone, see _cap
@@ -461,11 +483,8 @@ def block_filter(
 
     if stats is not None:
         total = sum(sum(v) for v in counts.values())
-        stats.update(counts)
-        stats["levels"] = (lower, upper)
-        stats["tile"] = (tile, subtile)
-        stats["most_partial_leaves"] = most_leaves
-        stats["h1_share"] = sum(counts["h1"]) / total if total else 0.0
+        stats.append(BlockStats((lower, upper), (tile, subtile), tuple(counts["h0"]), tuple(counts["h1"]),
+                                tuple(counts["h2"]), sum(counts["h1"]) / total if total else 0.0, most_leaves))
     return out
 
 

@@ -35,18 +35,9 @@ import numpy as np
 
 from ..profiles import UNIFORM, Profile
 from ..progress import ProgressCallback, report
-from ._equirect_kernel import RowKernel, dirichlet, profile_kernel, row_kernel, unchanged_rows
+from ._equirect_kernel import RowKernel, dirichlet, profile_kernel, unchanged_rows
 
-__all__ = [
-    "RowKernel",
-    "dirichlet",
-    "equirect_exact_filter",
-    "equirect_exact_values",
-    "peak_bytes",
-    "profile_kernel",
-    "row_kernel",
-    "unchanged_rows",
-]
+__all__ = ["equirect_exact_filter", "equirect_exact_values", "peak_bytes"]
 
 #: Output rows per chunk, at least (more when a cap spans more input rows);
 #: fixed by the image and alpha, never by the thread count.
@@ -299,8 +290,7 @@ def _run(work: Callable, store: Callable, chunks: list, threads: int, progress: 
 
 #: Narrower images run on one thread by default: the kernels are assembled in
 #: Python, under the GIL, and below this width a second thread costs more than
-#: it saves (1024 x 512, 2 cores: 0.26 s on one thread, 0.29 s on two at
-#: alpha 15; 2048 x 1024: 1.6 s and 1.3 s; 8192 x 4096 at alpha 1: 9.6 s and 6.9 s).
+#: it saves (measured: docs/equirect.md, "Speed").
 _THREADS_FROM_WIDTH = 2048
 
 

@@ -23,7 +23,8 @@ from test_addon import make_world, registered, small_hdri, tree_snapshot  # noqa
 from addon import blurring, interactive, operators, world_record  # noqa: E402
 from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, write_image  # noqa: E402
-from cubefilt_core.record import BlurRecord  # noqa: E402
+from cubefilt_core.service.job import Stage  # noqa: E402
+from cubefilt_core.service.record import BlurRecord  # noqa: E402
 
 pytestmark = pytest.mark.addon  # the add-on under the bpy module: make test-matrix runs it under every bpy
 
@@ -95,11 +96,11 @@ def test_nan_pixels_and_a_square_image_are_refused(small_hdri, tmp_path):
 
 
 def test_a_blur_too_big_for_memory_is_refused_with_the_scene_unchanged(small_hdri, monkeypatch):
-    from cubefilt_core import memory
+    from cubefilt_core import free_memory
 
     world, env = make_world(small_hdri)
     before = scene_state(world)
-    monkeypatch.setattr(memory, "available_bytes", lambda: 1 << 20)
+    monkeypatch.setattr(free_memory, "available_bytes", lambda: 1 << 20)
     message = run_failing(alpha=20.0, scope="ALL", method="EXACT")
     assert "needs about" in message and "use method 'auto'" in message
     assert scene_state(world) == before
@@ -143,15 +144,15 @@ def test_a_final_stage_that_fails_leaves_the_world_as_it_was(monkeypatch, worker
         # the child's memory estimate refuses the full-size final stage (its preview fits)
         monkeypatch.setenv("CUBEFILT_MEMORY_LIMIT", "20M")
     else:
-        real = blurring.compute
+        real = Stage.run
 
-        def broken(req, progress=None, preview_width=None):
-            if preview_width is None:
+        def broken(stage, pixels, progress=None):
+            if stage.name == "final":
                 raise MemoryError("simulated: out of memory in the final stage")
-            return real(req, progress, preview_width)
+            return real(stage, pixels, progress)
 
         monkeypatch.setattr(interactive.cf_worker, "python_interpreter", lambda: None)
-        monkeypatch.setattr(blurring, "compute", broken)
+        monkeypatch.setattr(Stage, "run", broken)
     blur = _interactive(7.0)
     assert type(blur.job).__name__ == ("ProcessBlurJob" if worker == "process" else "BlurJob")
     deadline = time.monotonic() + 60

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cubefilt_core as cf
-from cubefilt_core import memory
+from cubefilt_core import free_memory, memory
 from cubefilt_core.errors import InsufficientMemoryError
 
 
@@ -57,16 +57,16 @@ def test_a_job_that_cannot_fit_is_refused_before_allocating(monkeypatch):
     faces = np.random.default_rng(1).random((6, 64, 64, 3)).astype(np.float32)
     faces.setflags(write=False)
     need = memory.estimate_peak_bytes(faces.shape, "exact", 30.0)
-    monkeypatch.setattr(memory, "available_bytes", lambda: need // 2)
+    monkeypatch.setattr(free_memory, "available_bytes", lambda: need // 2)
     measured, error = _peak(lambda: _raises(lambda: cf.blur_cube(faces, 30.0, "exact")))
     text = str(error)
     assert "blur_cube of a cube of face size 64 with method 'exact' needs about" in text
-    assert memory.format_bytes(need) in text and memory.format_bytes(need // 2) in text
+    assert free_memory.format_bytes(need) in text and free_memory.format_bytes(need // 2) in text
     assert "use method 'auto'" in text and "CUBEFILT_MEMORY_LIMIT=off" in text
     assert measured < 1e6, f"{measured} bytes allocated before refusing"
     assert isinstance(error, MemoryError) and isinstance(error, cf.CubefiltError)
     # enough memory: it runs
-    monkeypatch.setattr(memory, "available_bytes", lambda: need)
+    monkeypatch.setattr(free_memory, "available_bytes", lambda: need)
     assert cf.blur_cube(faces, 30.0, "exact", threads=1).shape == faces.shape
 
 
@@ -82,7 +82,7 @@ def test_a_huge_equirect_is_really_refused_without_allocating_it(method):
     # equirect engine needs little beyond its output, so for "exact" 65536 x 32768 (25.8 GB of output alone)
     height = 32768 if method == "exact" else 16384
     big = np.broadcast_to(np.float32(0.5), (height, 2 * height, 3))
-    available = memory.available_bytes()
+    available = free_memory.available_bytes()
     need = memory.estimate_peak_bytes(big.shape, method, 15.0)
     assert available is not None and need > available, (need, available)
     start = time.perf_counter()
@@ -108,7 +108,7 @@ def test_auto_skips_a_refinement_that_would_not_fit(monkeypatch):
     first = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=64, threads=1)
     finer = memory.estimate_peak_bytes(img.shape, "auto", 120.0, tolerance=0.02, work_size=128, threads=1)
     assert finer > first
-    monkeypatch.setattr(memory, "available_bytes", lambda: (first + finer) // 2)
+    monkeypatch.setattr(free_memory, "available_bytes", lambda: (first + finer) // 2)
     out, info = cf.blur_equirect(img, 120.0, "auto", tolerance=0.02, threads=1, return_info=True)
     assert info.work_size == 64 and np.isfinite(out).all()
     assert any("refining to 128 x 64 would need about" in n and "not refined" in n for n in info.notes), info.notes
@@ -116,19 +116,19 @@ def test_auto_skips_a_refinement_that_would_not_fit(monkeypatch):
 
 
 def test_available_bytes_override(monkeypatch):
-    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, "8G")
-    assert memory.available_bytes() == 8 << 30
-    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, "512m")
-    assert memory.available_bytes() == 512 << 20
-    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, "off")
-    assert memory.available_bytes() is None
+    monkeypatch.setenv(free_memory.MEMORY_LIMIT_ENV, "8G")
+    assert free_memory.available_bytes() == 8 << 30
+    monkeypatch.setenv(free_memory.MEMORY_LIMIT_ENV, "512m")
+    assert free_memory.available_bytes() == 512 << 20
+    monkeypatch.setenv(free_memory.MEMORY_LIMIT_ENV, "off")
+    assert free_memory.available_bytes() is None
     big = np.broadcast_to(np.float32(0.5), (16384, 32768, 3))
     assert memory.check_blur_memory(big.shape, big.dtype, "exact", 15.0) is None  # no check: no refusal
-    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, "lots")
+    monkeypatch.setenv(free_memory.MEMORY_LIMIT_ENV, "lots")
     with pytest.raises(cf.InvalidCubeError, match="CUBEFILT_MEMORY_LIMIT must be a size"):
-        memory.available_bytes()
-    monkeypatch.delenv(memory.MEMORY_LIMIT_ENV)
-    real = memory.available_bytes()
+        free_memory.available_bytes()
+    monkeypatch.delenv(free_memory.MEMORY_LIMIT_ENV)
+    real = free_memory.available_bytes()
     with open("/proc/meminfo") as handle:
         total = int(next(line for line in handle if line.startswith("MemTotal:")).split()[1]) * 1024
     assert real is not None and 0 < real <= total

@@ -1,37 +1,61 @@
 """A blur running off the caller's thread: a quick preview, then the final result.
 
 Blender's UI must stay responsive while a blur runs, and Esc must stop it. A
-`BlurJob` runs its stages (callables taking a progress callback) one after
-the other on a worker thread; the caller polls it from its own thread (the
-add-on: a modal operator's timer) and takes each stage's result when it is
-ready. Cancelling makes the next progress report raise `Cancelled` in the
-worker, so the stage stops within one progress step and nothing is returned.
+job runs its `Stage`s (each a `blur_equirect` of the input reduced to a
+width, with its `BlurOptions`) one after the other; the caller polls it from
+its own thread (the add-on: a modal operator's timer) and takes each stage's
+result when it is ready. `BlurJob` runs them on a worker thread: cancelling
+makes the next progress report raise `Cancelled` there, so the stage stops
+within one progress step and nothing is returned.
+`cubefilt_core.service.worker.ProcessBlurJob` runs the same stages in a
+child process, with the same interface.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
-from .errors import Cancelled
-from .progress import ProgressCallback
+import numpy as np
+
+from ..errors import Cancelled
+from .request import BlurOptions, reduce_to_width
 
 __all__ = ["BlurJob", "Stage"]
 
-#: A stage: (name, callable(progress) -> result).
-Stage = tuple[str, Callable[[ProgressCallback], Any]]
+
+class Stage(NamedTuple):
+    """One stage of a blur job: `blur_equirect` of the input reduced to `width`, with `options`.
+
+    Attributes
+    ----------
+    name : str
+        "preview", "final", ...
+    width : int
+        The input is halved (`reduce_to_width`) to this width first.
+    options : BlurOptions
+        The blur's arguments.
+    """
+
+    name: str
+    width: int
+    options: BlurOptions
+
+    def run(self, pixels: np.ndarray, progress=None) -> tuple[np.ndarray, Any]:
+        """The stage's (result, BlurInfo) for the full-resolution input `pixels`."""
+        return self.options.blur(reduce_to_width(np.asarray(pixels), self.width), progress)
 
 
 class BlurJob:
-    """Run stages on a worker thread; poll for results; cancel.
+    """Run `Stage`s on a worker thread; poll for results; cancel.
 
     Parameters
     ----------
-    stages : sequence of (name, callable)
-        Each callable is called as ``fn(progress)`` where ``progress(fraction)``
-        returns False once the job is cancelled; its return value is the
-        stage's result.
+    pixels : (H, W, C) ndarray of float
+        The full-resolution equirect.
+    stages : sequence of Stage
+        Possibly none: the job is then done as soon as it starts.
 
     Attributes
     ----------
@@ -43,9 +67,8 @@ class BlurJob:
         The exception a stage raised (other than a cancellation).
     """
 
-    def __init__(self, stages: Sequence[Stage]) -> None:
-        if not stages:
-            raise ValueError("a BlurJob needs at least one stage; got none.")
+    def __init__(self, pixels: np.ndarray, stages: Sequence[Stage]) -> None:
+        self._pixels = pixels
         self._stages = list(stages)
         self._ready: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
@@ -79,15 +102,15 @@ class BlurJob:
         return self.finished
 
     def take_results(self) -> list[tuple[str, Any]]:
-        """The (stage name, result) pairs finished since the last call, oldest first."""
+        """The (stage name, (pixels, BlurInfo)) pairs finished since the last call, oldest first."""
         with self._lock:
             ready, self._ready = self._ready, []
         return ready
 
     def _run(self) -> None:
         count = len(self._stages)
-        for index, (name, fn) in enumerate(self._stages):
-            self.stage = name
+        for index, stage in enumerate(self._stages):
+            self.stage = stage.name
 
             def progress(fraction: float, index: int = index) -> bool:
                 self.fraction = (index + min(max(float(fraction), 0.0), 1.0)) / count
@@ -96,13 +119,13 @@ class BlurJob:
             try:
                 if self._cancel.is_set():
                     raise Cancelled("cancelled before the stage started.")
-                result = fn(progress)
+                result = stage.run(self._pixels, progress)
             except Cancelled:
                 return
             except BaseException as exc:  # handed to the polling thread
                 self.error = exc
                 return
             with self._lock:
-                self._ready.append((name, result))
+                self._ready.append((stage.name, result))
         self.fraction = 1.0
         self.stage = "done"

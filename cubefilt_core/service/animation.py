@@ -35,9 +35,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InvalidCubeError
-from .lens import camera_coc_angle_deg
-from .region import Cone, camera_region
+from ..errors import InvalidCubeError
+from ..lens import camera_coc_angle_deg
+from ..region import Cone, camera_region
 
 __all__ = [
     "FrameGroup",

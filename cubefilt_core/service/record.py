@@ -26,17 +26,14 @@ import json
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
-from .errors import CubefiltError
-from .request import blur_summary
+from ..errors import CubefiltError
+from .request import SCOPES, blur_summary
 
 if TYPE_CHECKING:  # only for annotations: importing the blur here would load every filter
-    from .blur import BlurInfo
+    from ..blur import BlurInfo
     from .request import BlurRequest
 
-__all__ = ["BlurRecord", "NodeWiring", "LinkTarget", "RecordError", "run_figures", "STAMPED_FIGURES", "SCOPES"]
-
-#: The scopes a record can have (the add-on's Scope choices).
-SCOPES: tuple[str, ...] = ("BACKGROUND", "ALL")
+__all__ = ["BlurRecord", "NodeWiring", "LinkTarget", "RecordError", "run_figures", "STAMPED_FIGURES"]
 
 #: The run's figures kept on a result image too (``image["cubefilt_<name>"]``), so a reuse can still show them.
 STAMPED_FIGURES: tuple[str, ...] = ("method", "seconds", "work_size", "grid")
@@ -93,7 +90,7 @@ class BlurRecord:
     fake_user_before : bool
         The original image's fake user before the first blur (restored on revert).
     key : str
-        The request key (`cubefilt_core.request.request_key`) the result answers.
+        The request key (`cubefilt_core.service.request.request_key`) the result answers.
     result : str
         Name of the blurred image.
     alpha : float
@@ -111,18 +108,19 @@ class BlurRecord:
     profile : str
         Lens profile name ("uniform", "bright_rim", "bright_center").
     sequence : (first_frame, last_frame, images) or None
-        An animated lens (`cubefilt_core.animation`): the result is an image
+        An animated lens (`cubefilt_core.service.animation`): the result is an image
         sequence covering those frames, with that many distinct blurs;
         `alpha` is then the smallest blur of the shot and `key` the whole
         bake's. None for one still image.
     image_user_before : (frame_start, frame_duration, frame_offset, auto_refresh) or None
         With `sequence` and scope ALL: the node's image-user settings before
         (restored on revert).
-    method, seconds, work_size, grid, measured_error, computed_fraction, plan
+    method, seconds, work_size, grid, measured_error, computed_fraction, plan, outside_work_size
         The run's figures (`cubefilt_core.blur.BlurInfo`, `run_figures`):
         method that ran, wall time, working width, "cube" or "equirect",
         auto's measured error, share of the sphere computed, the plan's
-        reason. None when not known.
+        reason, the width the rest of the sky beyond the region was blurred
+        at. None when not known (or, for the last, not blurred).
     """
 
     scope: str
@@ -150,6 +148,7 @@ class BlurRecord:
     measured_error: float | None = None
     computed_fraction: float | None = None
     plan: str | None = None
+    outside_work_size: int | None = None
 
     @classmethod
     def for_request(cls, request: BlurRequest, wiring: NodeWiring, *, group: str, fake_user_before: bool,
@@ -185,7 +184,7 @@ class BlurRecord:
         return dataclasses.replace(self, **_wiring_fields(wiring))
 
     def summary(self, reused: bool = False) -> str:
-        """One line for the artist (`cubefilt_core.request.blur_summary`); unknown figures count as 0 s, all the sky."""
+        """One line for the artist (`request.blur_summary`); unknown figures count as 0 s, all the sky."""
         return blur_summary(self.alpha, self.seconds if self.seconds is not None else 0.0,
                             self.computed_fraction if self.computed_fraction is not None else 1.0,
                             self.measured_error, reused)
@@ -246,14 +245,15 @@ def run_figures(info: BlurInfo) -> dict[str, object]:
     return {
         "method": info.method, "seconds": round(info.seconds, 3), "work_size": info.work_size, "grid": info.grid,
         "measured_error": info.measured_error, "computed_fraction": info.computed_fraction,
-        "plan": info.plan.reason if info.plan is not None else "",
+        "plan": info.plan.reason if info.plan is not None else "", "outside_work_size": info.outside_work_size,
     }
 
 
 # -- reading: one check per value type, the key in every message ------------------------------------------------
 
 _MISSING = object()
-_FIGURES = ("method", "seconds", "work_size", "grid", "measured_error", "computed_fraction", "plan")
+_FIGURES = ("method", "seconds", "work_size", "grid", "measured_error", "computed_fraction", "plan",
+            "outside_work_size")
 
 
 def _wiring_fields(wiring: NodeWiring) -> dict[str, object]:
@@ -378,4 +378,5 @@ _READERS: dict[str, tuple[Callable[[str, object], object], bool]] = {
     "measured_error": (_optional(_number), False),
     "computed_fraction": (_optional(_number), False),
     "plan": (_optional(_string), False),
+    "outside_work_size": (_optional(_integer), False),
 }

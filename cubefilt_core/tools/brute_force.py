@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .geometry import (
+from ..geometry import (
     directions_to_face_st,
     face_rectangle_solid_angle,
     face_st_to_directions,
@@ -158,7 +158,7 @@ def equirect_cap_mean(img: np.ndarray, alpha_deg: float, dirs: np.ndarray, subsa
     -------
     (M, C) ndarray of float64
     """
-    from .geometry import directions_to_equirect_uv
+    from ..geometry import directions_to_equirect_uv
 
     height, width = img.shape[:2]
     theta = math.radians(alpha_deg) / 2.0
@@ -207,7 +207,7 @@ _CAP_MEAN_PIXELS = 1 << 19
 
 def _cap_mean_band(img, t, rows, cols, lon_dot, row_omega, theta, cos_theta, margin, k, width, height):
     """`equirect_cap_mean`'s weighted sum and weight over the pixels (rows x cols) for one direction t."""
-    from .geometry import equirect_uv_to_directions
+    from ..geometry import equirect_uv_to_directions
 
     v = 1.0 - (rows + 0.5) / height
     lat_r = (v - 0.5) * np.pi
@@ -257,7 +257,7 @@ def equirect_profile_mean(img: np.ndarray, alpha_deg: float, profile, dirs: np.n
     -------
     (M, C) ndarray of float64
     """
-    from .profiles import ring_mean
+    from ..profiles import ring_mean
 
     if profile.is_uniform:
         return equirect_cap_mean(img, alpha_deg, dirs)

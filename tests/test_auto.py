@@ -1,4 +1,4 @@
-"""The equirect auto self-check's sample (`cubefilt_core.selfcheck`): unbiased, steadier than uniform, in the region."""
+"""The equirect auto self-check's sample (`cubefilt_core.auto`): unbiased, steadier than uniform, in the region."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 from reference import ref_hdri_path
 
 import cubefilt_core as cf
+from cubefilt_core.auto import equirect_check_sample
 from cubefilt_core.filters._equirect import equirect_exact_filter
 from cubefilt_core.imageio import read_image
 from cubefilt_core.metrics import relative_l1
 from cubefilt_core.resample import downsample_equirect, upsample_equirect
-from cubefilt_core.selfcheck import equirect_check_sample, weighted_relative_l1
 
 
 def suns(height: int = 64) -> np.ndarray:
@@ -42,7 +42,7 @@ def test_the_estimate_is_close_to_the_whole_image_error_and_steadier_than_unifor
     rng = np.random.default_rng(0)
     for seed in range(30):
         s = equirect_check_sample(coarse, 512, 256, 200, seed=seed)
-        mixed.append(weighted_relative_l1(up[s.rows, s.cols], full[s.rows, s.cols], s.weights))
+        mixed.append(relative_l1(up[s.rows, s.cols], full[s.rows, s.cols], s.weights))
         r, c = rng.integers(0, 256, 200), rng.integers(0, 512, 200)
         uniform.append(relative_l1(up[r, c], full[r, c], omega[r]))
     assert abs(np.mean(mixed) / truth - 1) < 0.2
@@ -59,4 +59,4 @@ def test_the_sample_stays_in_the_region_and_is_reproducible():
     np.testing.assert_array_equal(a.rows, b.rows)
     np.testing.assert_array_equal(a.cols, b.cols)
     empty = equirect_check_sample(coarse, 128, 64, 300, inside=np.zeros((64, 128), bool))
-    assert empty.rows.size == 0 and weighted_relative_l1(np.zeros((0, 3)), np.zeros((0, 3)), empty.weights) == 0.0
+    assert empty.rows.size == 0 and relative_l1(np.zeros((0, 3)), np.zeros((0, 3)), empty.weights) == 0.0

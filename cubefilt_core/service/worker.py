@@ -5,7 +5,7 @@ operator paths (a script's ``bpy.ops.screen.screenshot`` with
 ``context.temp_override`` among them) run Python on the main thread without
 the interpreter lock that the worker thread holds (seen in Blender 3.4.1: 5 of
 5 runs segfaulted; tests/test_worker_crash.py). `ProcessBlurJob` runs the
-stages in a child interpreter instead (``python -m cubefilt_core.worker DIR``),
+stages in a child interpreter instead (``python -m cubefilt_core.service.worker DIR``),
 which also uses every core without the lock. It has `BlurJob`'s interface, and
 it uses no thread and no pipe: the input and the results are .npy files in a
 temporary folder, the child writes its progress to a small JSON file there
@@ -24,30 +24,19 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Stage", "ProcessBlurJob", "python_interpreter", "main"]
+from ..errors import CubefiltError
+from .job import Stage
+from .request import BlurOptions
+
+__all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "main"]
 
 
-class Stage(NamedTuple):
-    """One stage of a process job: `blur_equirect` of the input reduced to `width`.
-
-    Attributes
-    ----------
-    name : str
-        "preview", "final", ...
-    width : int
-        The input is halved (`cubefilt_core.request.reduce_to_width`) to this width first.
-    options : dict
-        `blur_equirect` arguments as JSON: alpha_deg, method, profile (a
-        name or weights), tolerance, where (a region as `region_to_list`) ...
-    """
-
-    name: str
-    width: int
-    options: dict
+class WorkerError(CubefiltError):
+    """A `CubefiltError` the child process raised (bad input, not enough memory), with its message."""
 
 
 def _probe(executable: str) -> bool:
@@ -101,7 +90,7 @@ def _read_json(path: Path) -> dict | None:
 
 
 class ProcessBlurJob:
-    """Run `Stage`s in a child Python; poll for results; cancel. The interface of `cubefilt_core.job.BlurJob`.
+    """Run `Stage`s in a child Python; poll for results; cancel. The interface of `cubefilt_core.service.job.BlurJob`.
 
     Parameters
     ----------
@@ -118,7 +107,8 @@ class ProcessBlurJob:
     stage : str
         The stage running, as of the last poll ("done" at the end).
     error : BaseException or None
-        The child's error (a `RuntimeError` naming its type and message).
+        The child's error: a `WorkerError` with its message where the child
+        raised a `CubefiltError`, else a `RuntimeError` naming its type (a bug).
     """
 
     def __init__(self, pixels: np.ndarray, stages: list[Stage], python: str | None = None) -> None:
@@ -129,7 +119,7 @@ class ProcessBlurJob:
             raise RuntimeError("no Python interpreter with NumPy found to run the blur in.")
         self._folder = Path(tempfile.mkdtemp(prefix="cubefilt-job-"))
         np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
-        _write_json(self._folder / "request.json", {"stages": [s._asdict() for s in stages]})
+        _write_json(self._folder / "request.json", {"stages": [[s.name, s.width, s.options._asdict()] for s in stages]})
         self._names = [s.name for s in stages]
         self._taken: set[str] = set()
         self._proc: subprocess.Popen | None = None
@@ -143,8 +133,8 @@ class ProcessBlurJob:
         env["PYTHONPATH"] = os.pathsep.join([_package_root()] + [p for p in [env.get("PYTHONPATH")] if p])
         env.pop("PYTHONHOME", None)
         with open(self._folder / "stderr.txt", "wb") as stderr:  # the child keeps its own copy of the handle
-            self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.worker", str(self._folder)], env=env,
-                                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
+            self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.service.worker", str(self._folder)],
+                                          env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
         return self
 
     def cancel(self) -> None:
@@ -175,7 +165,7 @@ class ProcessBlurJob:
 
     def take_results(self) -> list[tuple[str, Any]]:
         """The (stage name, (pixels, BlurInfo)) pairs finished since the last call; also updates progress and error."""
-        from .blur import BlurInfo
+        from ..blur import BlurInfo
 
         if self._cancelled:
             return []
@@ -193,7 +183,8 @@ class ProcessBlurJob:
         if self.finished and self.error is None:
             failure = _read_json(self._folder / "error.json")
             if failure is not None:
-                self.error = RuntimeError(f"{failure['type']}: {failure['message']}")
+                self.error = (WorkerError(failure["message"]) if failure.get("expected")
+                              else RuntimeError(f"{failure['type']}: {failure['message']}"))
             elif self._proc.returncode != 0:
                 tail = (self._folder / "stderr.txt").read_text(errors="replace")[-2000:]
                 self.error = RuntimeError(f"the blur process stopped (exit code {self._proc.returncode}): {tail}")
@@ -205,14 +196,10 @@ class ProcessBlurJob:
 
 def main(argv: list[str] | None = None) -> int:
     """The child: run the stages of DIR/request.json on DIR/input.npy; results, progress and errors into DIR."""
-    from .blur import blur_equirect
-    from .region import region_from_list
-    from .request import reduce_to_width
-
     folder = Path((argv if argv is not None else sys.argv[1:])[0])
     request = _read_json(folder / "request.json")
     pixels = np.load(folder / "input.npy", mmap_mode="r")
-    stages = [Stage(**s) for s in request["stages"]]
+    stages = [Stage(name, width, BlurOptions.from_json(options)) for name, width, options in request["stages"]]
     last = [0.0]
 
     def progress_of(index: int):
@@ -226,17 +213,13 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         for index, stage in enumerate(stages):
-            options = dict(stage.options)
-            if options.get("where") is not None:
-                options["where"] = region_from_list(options["where"])
-            alpha = options.pop("alpha_deg")
-            img = reduce_to_width(np.asarray(pixels), stage.width)
-            out, info = blur_equirect(img, alpha, progress=progress_of(index), return_info=True, **options)
+            out, info = stage.run(pixels, progress_of(index))
             np.save(folder / f"{stage.name}.npy.tmp.npy", out)
             os.replace(folder / f"{stage.name}.npy.tmp.npy", folder / f"{stage.name}.npy")
             _write_json(folder / f"{stage.name}.json", info.to_dict())
     except Exception as exc:  # handed to the parent, which reports it
-        _write_json(folder / "error.json", {"type": type(exc).__name__, "message": str(exc)})
+        _write_json(folder / "error.json", {"type": type(exc).__name__, "message": str(exc),
+                                            "expected": isinstance(exc, CubefiltError)})
         return 1
     _write_json(folder / "status.json", {"stage": "done", "fraction": 1.0})
     return 0

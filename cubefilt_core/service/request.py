@@ -16,16 +16,22 @@ import hashlib
 import json
 import os
 import re
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from . import _validate
-from .errors import InvalidCubeError
-from .profiles import PROFILES
-from .region import check_region, region_to_list
-from .resample import downsample_equirect
+from .. import _validate
+from ..errors import InvalidCubeError
+from ..profiles import PROFILES
+from ..progress import ProgressCallback
+from ..region import check_region, region_from_list, region_to_list
+from ..resample import downsample_equirect
+
+if TYPE_CHECKING:
+    from ..blur import BlurInfo
 
 __all__ = [
+    "BlurOptions",
     "BlurRequest",
     "prepare_request",
     "METHODS",
@@ -121,6 +127,45 @@ class BlurRequest:
     def region_list(self) -> list[list[float]] | None:
         """The region as JSON-able [[x, y, z, half_deg], ...] (`region_to_list`), or None."""
         return None if self.region is None else region_to_list(self.region)
+
+    def options(self, *, preview: bool = False) -> BlurOptions:
+        """The `blur_equirect` arguments this request means; a preview runs "exact" (no self-check)."""
+        method = "exact" if preview else self.core_method
+        return BlurOptions(self.alpha_deg, method, self.profile, self.tolerance, self.region_list, self.outside)
+
+    def preview_width(self, most: int) -> int:
+        """The width a quick preview is computed at, for a preview at most `most` wide: half that with a
+        lens profile (it costs several disks)."""
+        return most // 2 if self.profile != "uniform" else most
+
+
+class BlurOptions(NamedTuple):
+    """The arguments of one `blur_equirect` call besides the pixels, as plain JSON-able values.
+
+    What a stage of a blur job runs (`cubefilt_core.service.job.Stage`), in
+    this process or in a child (`cubefilt_core.service.worker`): the same
+    values either way. `region` is `region_to_list`'s form (or None).
+    """
+
+    alpha_deg: float
+    method: str = "auto"
+    profile: str = "uniform"
+    tolerance: float = ACCURACY_TOLERANCES["FINAL"]
+    region: list[list[float]] | None = None
+    outside: str = "source"
+
+    def blur(self, pixels: np.ndarray, progress: ProgressCallback | None = None) -> tuple[np.ndarray, BlurInfo]:
+        """`blur_equirect` of `pixels` (H, W, C) with these options: (result, BlurInfo)."""
+        from ..blur import blur_equirect
+
+        where = None if self.region is None else region_from_list(self.region)
+        return blur_equirect(pixels, self.alpha_deg, self.method, profile=self.profile, tolerance=self.tolerance,
+                             where=where, outside=self.outside, progress=progress, return_info=True)
+
+    @classmethod
+    def from_json(cls, data: dict) -> BlurOptions:
+        """Inverse of ``_asdict()`` (a JSON object)."""
+        return cls(**data)
 
 
 def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str = "UNIFORM", method: str = "AUTO",
@@ -368,7 +413,7 @@ def nothing_to_blur(alpha_deg: float, width: int, from_lens: bool = False) -> st
     Nothing to blur when alpha is at most one pixel at the equator (360 / W
     degrees, `planner.plan_equirect_blur`'s "copy"); worded for an artist.
     """
-    from .planner import plan_equirect_blur
+    from ..planner import plan_equirect_blur
 
     if plan_equirect_blur(width, alpha_deg).method != "copy":
         return None
