@@ -83,23 +83,24 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "world"
 
 
-def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, **settings) -> Bake:
+def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, *, invalid_as_black: bool = False,
+                 **settings) -> Bake:
     """Read the shot and decide the bake; raises CubefiltError (BakeError, NothingToDo) with a message.
 
     `settings`: `cubefilt_core.service.request.prepare_request`'s keywords but
     alpha_deg and from_lens (profile, method, tolerance, scope, resolution).
-    `frames`: default the scene's frame range.
+    `frames`: default the scene's frame range. `invalid_as_black`: as `blurring.gather`.
     """
     scene = context.scene
     if not bpy.data.filepath:
-        raise BakeError("save the .blend first: an animated blur is an image sequence in a cubefilt folder "
-                        "beside it.")
+        raise BakeError(blurring.UNSAVED_FOR_BAKE)
     frames = list(range(scene.frame_start, scene.frame_end + 1)) if frames is None else sorted(set(frames))
     if not frames or frames[0] < 0:
         raise BakeError(f"the frames to bake must be 0 or more; got {frames[:3]}.")
     lenses = frame_lenses(scene, frames)
     alphas = cf_animation.frame_alphas(lenses)
-    req = blurring.gather(context, alpha_deg=max(alphas.values()), from_lens=True, **settings)
+    req = blurring.gather(context, alpha_deg=max(alphas.values()), from_lens=True, invalid_as_black=invalid_as_black,
+                          **settings)
     width = req.blur.width
     groups = cf_animation.group_frames(alphas, req.blur.tolerance, smallest_deg=360.0 / width)
     margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))
@@ -132,7 +133,11 @@ def group_pixels_are_source(bake: Bake, index: int) -> bool:
 def group_stage(bake: Bake, index: int) -> Stage:
     """The blur of group `index` as a job stage (its own frames' request; nothing outside its region)."""
     request = bake.requests[index]
-    return Stage(f"group {index + 1} of {len(bake.groups)}", request.width,
+    frames = bake.groups[index].frames
+    which = f"frame {frames[0]}" if len(frames) == 1 else (
+        f"frames {frames[0]}-{frames[-1]}" if len(frames) == frames[-1] - frames[0] + 1
+        else f"{len(frames)} frames, {frames[0]} to {frames[-1]}")
+    return Stage(f"blur {index + 1} of {len(bake.groups)} ({which})", request.width,
                  request.options()._replace(outside="source"))
 
 

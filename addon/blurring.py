@@ -22,12 +22,15 @@ from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
 from cubefilt_core.service import request as cf_request
 from cubefilt_core.service.job import Stage
-from cubefilt_core.service.record import BlurRecord
+from cubefilt_core.service.record import BlurRecord, RecordError
 
 from . import camera_view, image_pixels, properties, world_nodes
 from .scene_request import SceneRequest
 from .storage import IMAGE_KEY, storage_error  # IMAGE_KEY: on a blurred image, the request key it answers
 from .world_record import apply, forget, load_record, record_tree, stamp
+
+#: Lens Animated in a file never saved: the bake's frames are files beside the .blend.
+UNSAVED_FOR_BAKE = "save the .blend first: an animated blur is an image sequence in a cubefilt folder beside it."
 
 
 class NothingToDo(CubefiltError):
@@ -38,11 +41,13 @@ def _sentence(text: str) -> str:
     return text[0].upper() + text[1:] + "."
 
 
-def gather(context: bpy.types.Context, **settings: Any) -> SceneRequest:
+def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, **settings: Any) -> SceneRequest:
     """Find the source and everything the result depends on; raises CubefiltError with a user message.
 
     `settings`: the settings keywords of `cubefilt_core.service.request.prepare_request`
     (alpha_deg, from_lens, profile, method, tolerance, scope, resolution).
+    `invalid_as_black`: NaN and infinite pixels of the source are blurred as
+    black (a note says how many); else they are an error.
     Raises `NothingToDo` before reading any pixels when the blur is less than one.
     """
     scene = context.scene
@@ -53,14 +58,15 @@ def gather(context: bpy.types.Context, **settings: Any) -> SceneRequest:
     sized = cf_request.prepare_request(**settings, source_name=source.name, source_size=size)
     if sized.nothing_to_blur:
         raise NothingToDo(_sentence(sized.nothing_to_blur))
-    pixels = cf_request.reduce_to_width(image_pixels.read_equirect(source), sized.width)
+    pixels, note = cf_request.invalid_pixels(image_pixels.read_equirect(source), source.name, invalid_as_black)
+    if note:
+        notes.append(note)
+    pixels = cf_request.reduce_to_width(pixels, sized.width)
     region = None
     visible, why = camera_view.world_visible_to_camera(scene)
     if sized.scope == "BACKGROUND":
         if not visible:
-            raise world_nodes.WorldSetupError(
-                f"the camera cannot see the background: {why} Use Scope All to blur the lighting instead."
-            )
+            raise world_nodes.WorldSetupError(_background_hidden(why))
         if scene.camera is None:
             notes.append("the scene has no camera: the whole sky is blurred (what any camera would see).")
         else:
@@ -90,11 +96,98 @@ def _source(world: bpy.types.World, notes: list[str]) -> tuple:
     env_node, tree = world_nodes.find_environment_texture(world)
     source = env_node.image
     if IMAGE_KEY in source:
-        raise world_nodes.WorldSetupError(
-            f"the Environment Texture shows {source.name!r}, itself a cubefilt result, not an original HDRI: "
-            "Revert the world that made it (is its node group shared by two worlds?) or open the original."
-        )
+        raise world_nodes.WorldSetupError(_result_shown(source))
     return env_node, tree, source
+
+
+def setup_problem(context: bpy.types.Context) -> str | None:
+    """Why Blur would fail with the scene and the panel's settings as they are, or None; for the panel's button.
+
+    What `gather` would refuse before reading a pixel, read without loading
+    pixels or changing anything: no world, no Environment Texture reaching its
+    output, no image on it or a projection other than equirectangular, a
+    missing file, an image that is not 2:1, a result image shown instead of an
+    original, the background hidden from the camera with Scope Background, a
+    bokeh the method cannot do, Lens Animated in an unsaved file. One sentence,
+    capitalised. (NaN pixels are found only once the pixels are read.)
+    """
+    world = context.scene.world
+    settings = getattr(world, "cubefilt", None)
+    if settings is None:
+        return None
+    try:
+        source = _current_source(world)
+        if source is None:
+            env_node, _ = world_nodes.find_environment_texture(world)
+            source = env_node.image
+            if IMAGE_KEY in source:
+                return _sentence(_result_shown(source))
+        width, height = source.size[:]
+        if width == 0 or height == 0:
+            return _sentence(image_pixels.missing_pixels(source))
+    except world_nodes.WorldSetupError as exc:
+        return _sentence(str(exc).rstrip("."))
+    except RecordError:
+        return None  # the panel says the record cannot be read
+    problem = (cf_request.equirect_size_problem(source.name, width, height)
+               or cf_request.profile_method_problem(settings.profile, settings.method))
+    if problem:
+        return _sentence(problem.rstrip("."))
+    animated = settings.lens == "ANIMATED"
+    if animated and not bpy.data.filepath:
+        return _sentence(UNSAVED_FOR_BAKE.rstrip("."))
+    if settings.scope == "BACKGROUND":
+        visible, why = camera_view.world_visible_to_camera(context.scene)
+        if not visible:
+            return _sentence(f"{_background_hidden(why)}".rstrip("."))
+    return None
+
+
+def settings_changed(context: bpy.types.Context, record: BlurRecord) -> tuple[str, ...]:
+    """The panel's settings that ask for another blur than `record`'s (`BlurRecord.changed_settings`), by name.
+
+    From Camera's angle is left to the panel's own line (the lens "now gives");
+    Lens Static against an animated record (or the reverse) is "Lens".
+    Empty when the settings cannot make a request (a setup problem says why).
+    """
+    settings = context.scene.world.cubefilt
+    animated = settings.lens == "ANIMATED"
+    if animated != (record.sequence is not None):
+        return ("Lens",)
+    width = properties.source_width(context)
+    if not width:
+        return ()
+    alpha = record.alpha if settings.alpha_from_camera or animated else settings.alpha_deg()
+    try:
+        request = cf_request.prepare_request(alpha, profile=settings.profile, method=settings.method,
+                                             tolerance=settings.tolerance(), scope=settings.scope,
+                                             resolution=settings.width(context), source_name=record.original,
+                                             source_size=(width, max(1, width // 2)))
+    except CubefiltError:
+        return ()
+    return record.changed_settings(request)
+
+
+def _current_source(world: bpy.types.World) -> bpy.types.Image | None:
+    """The recorded original while the record still matches the world (read only: `_source` repairs), or None."""
+    record = load_record(world)
+    if record is None:
+        return None
+    tree = record_tree(world, record)
+    env_node = world_nodes.recorded_source_node(tree, record) if tree is not None else None
+    source = bpy.data.images.get(record.original)
+    if env_node is not None and source is not None and world_nodes.record_is_current(tree, record):
+        return source
+    return None
+
+
+def _result_shown(source: bpy.types.Image) -> str:
+    return (f"the Environment Texture shows {source.name!r}, itself a cubefilt result, not an original HDRI: "
+            "Revert the world that made it (is its node group shared by two worlds?) or open the original.")
+
+
+def _background_hidden(why: str) -> str:
+    return f"the camera cannot see the background: {why} Use Scope All to blur the lighting instead."
 
 
 def nothing_to_blur(context: bpy.types.Context) -> str | None:

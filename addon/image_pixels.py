@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core.imageio import srgb_to_linear
+from cubefilt_core.service import request as cf_request
 
 from .world_nodes import WorldSetupError
 
@@ -25,12 +26,15 @@ def check_pixels(image) -> tuple[int, int]:
     """The image's (width, height), once its pixels are loaded; WorldSetupError when it has none (a missing file)."""
     width, height = image.size[:]
     if width == 0 or height == 0 or not image.has_data and not _load(image):
-        where = f" (file {bpy.path.abspath(image.filepath)!r})" if image.filepath else ""
-        raise WorldSetupError(
-            f"image {image.name!r} has no pixels{where}: the file is missing or unreadable. "
-            "Fix the path in the Image Editor (or File > External Data > Find Missing Files)."
-        )
+        raise WorldSetupError(missing_pixels(image))
     return tuple(image.size[:])
+
+
+def missing_pixels(image) -> str:
+    """The message for an image without pixels: its file is missing or unreadable."""
+    where = f" (file {bpy.path.abspath(image.filepath)!r})" if image.filepath else ""
+    return (f"image {image.name!r} has no pixels{where}: the file is missing or unreadable. "
+            "Fix the path in the Image Editor (or File > External Data > Find Missing Files).")
 
 
 def read_equirect(image) -> np.ndarray:
@@ -40,10 +44,9 @@ def read_equirect(image) -> np.ndarray:
     one that is not 2:1.
     """
     width, height = check_pixels(image)
-    if width != 2 * height:
-        raise WorldSetupError(
-            f"image {image.name!r} is {width}x{height}; an equirectangular HDRI is twice as wide as high."
-        )
+    problem = cf_request.equirect_size_problem(image.name, width, height)
+    if problem:
+        raise WorldSetupError(problem)
     channels = image.channels
     buffer = np.empty(width * height * channels, dtype=np.float32)
     image.pixels.foreach_get(buffer)

@@ -20,7 +20,7 @@ from cubefilt_core.errors import CubefiltError
 from cubefilt_core.service.animation import parse_frames
 
 from . import animated, camera_view
-from .blurring import NothingToDo, find_cached, gather, nothing_to_blur, run_blocking
+from .blurring import NothingToDo, find_cached, gather, nothing_to_blur, run_blocking, setup_problem
 from .interactive import InteractiveBlur, blur_running
 from .properties import BlurOperatorSettings
 from .scene_request import SceneRequest
@@ -75,7 +75,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         # it would stay greyed after the blur and ignore clicks
         area = getattr(context, "area", None)
         if area is not None and area.type == "PROPERTIES":  # the panel's button: its settings, not a script's
-            reason = nothing_to_blur(context)
+            reason = setup_problem(context) or nothing_to_blur(context)
             if reason:
                 cls.poll_message_set(reason[0].upper() + reason[1:])
                 return False
@@ -105,7 +105,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         try:
             return gather(context, alpha_deg=alpha, from_lens=self.alpha_from_camera, profile=self.profile,
                           method=self.method, tolerance=self.tolerance, scope=self.scope,
-                          resolution=self.resolution)
+                          resolution=self.resolution, invalid_as_black=self.invalid_as_black)
         except NothingToDo as exc:  # an expected outcome: the status bar, not a popup over the buttons
             type(self).last_reason = str(exc)  # for scripts (blend_examples/batch_blur.py says it)
             self.report({"INFO"}, f"cubefilt: {exc}")
@@ -120,7 +120,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         try:
             frames = parse_frames(self.frames) if self.frames.strip() else None
             return animated.prepare_bake(context, frames, profile=self.profile, method=self.method,
-                                         tolerance=self.tolerance, scope=self.scope, resolution=self.resolution)
+                                         tolerance=self.tolerance, scope=self.scope, resolution=self.resolution,
+                                         invalid_as_black=self.invalid_as_black)
         except NothingToDo as exc:
             type(self).last_reason = str(exc)
             self.report({"INFO"}, f"cubefilt: {exc}")

@@ -11,7 +11,7 @@ from cubefilt_core.service import request as cf_request
 from cubefilt_core.service.record import BlurRecord, RecordError
 
 from . import camera_view, operators, world_nodes
-from .blurring import nothing_to_blur
+from .blurring import nothing_to_blur, settings_changed, setup_problem
 from .world_record import load_record, record_tree
 
 
@@ -77,15 +77,13 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         scene = context.scene
         camera_alpha, why = camera_view.camera_alpha_deg(scene)
         animated = settings.lens == "ANIMATED"
-        column.prop(settings, "lens", expand=True)
+        column.row().prop(settings, "lens", expand=True)  # side by side, as Blender's own
         row = column.row()
         row.active = not settings.alpha_from_camera and not animated
         row.prop(settings, "blur_angle")
         if animated:
             _label(column, context, f"Frames {scene.frame_start}-{scene.frame_end}: each frame's own lens, baked "
                    "as an image sequence", icon="RENDER_ANIMATION")
-            if not bpy.data.filepath:
-                _label(column, context, "Save the .blend first: the frames are files beside it", icon="ERROR")
         else:
             column.prop(settings, "alpha_from_camera")
         if settings.alpha_from_camera and not animated:
@@ -101,15 +99,17 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
         row = column.row()
         row.active = settings.method == "AUTO"
         row.prop(settings, "accuracy")
-        column.prop(settings, "scope", expand=True)
+        column.row().prop(settings, "scope", expand=True)
         if settings.scope == "BACKGROUND" and scene.camera is None:
             _label(column, context, "No camera: the whole sky is blurred", icon="INFO")
         row = column.row()
         row.prop(settings, "resolution")
         row.label(text=settings.resolution_label(context))
-        reason = nothing_to_blur(context)
+        column.prop(settings, "invalid_as_black")
+        problem = setup_problem(context)
+        reason = problem or nothing_to_blur(context)
         if reason:
-            _label(layout, context, reason[0].upper() + reason[1:], icon="INFO")
+            _label(layout, context, reason[0].upper() + reason[1:], icon="ERROR" if problem else "INFO")
         row = layout.row(align=True)
         op = row.operator(operators.WORLD_OT_cubefilt_blur.bl_idname, text="Blur", icon="SHADING_RENDERED")
         for name, value in settings.operator_values(context).items():
@@ -143,12 +143,16 @@ class WORLD_PT_cubefilt(bpy.types.Panel):
                 and abs(camera_alpha - record.alpha) > 0.005):
             _label(box, context, f"The camera's lens now gives {cf_request.format_degrees(camera_alpha)}: Blur again",
                    icon="ERROR")
+        changed = settings_changed(context, record)
+        if changed:
+            _label(box, context, f"Changed since this blur: {', '.join(changed)}. Blur again to see it.",
+                   icon="ERROR")
         if scene.camera is not None and scene.camera.data.dof.use_dof:
             _label(box, context, "Camera DOF is on: the renderer blurs this blurred sky again.", icon="ERROR")
             row = box.row(align=True)
             setup = operators.WORLD_OT_cubefilt_dof_setup.bl_idname
-            row.operator(setup, text="Prefiltered, DOF Off").mode = "PREFILTERED"
-            row.operator(setup, text="Renderer DOF Only").mode = "RENDERER"
+            row.operator(setup, text="Prefiltered").mode = "PREFILTERED"
+            row.operator(setup, text="Renderer DOF").mode = "RENDERER"
 
 
 CLASSES = (WORLD_PT_cubefilt,)

@@ -108,6 +108,7 @@ ANGLE = FloatProperty(
     description="Angle of the circle of confusion on the sky: how wide a disk each bright point becomes",
     default=math.radians(DEFAULT_ANGLE_DEG), min=math.radians(0.0001), max=math.pi,
     soft_min=math.radians(0.1), soft_max=math.radians(60.0), step=10, precision=2,
+    options=set(),  # no keyframe dot: one blur is one image, whatever the frame (Lens Animated follows the camera)
 )
 
 
@@ -118,17 +119,22 @@ class BlurSettings:
         name="From Camera",
         description="Take the blur from the scene camera's lens: focal length, f-stop and focus distance "
                     "(or focus object)",
-        default=False,
+        default=False, options=set(),
     )
     profile: EnumProperty(name="Bokeh", description="How light spreads over the circle of confusion (Bright Rim "
                           "and Bright Center need the Auto or Exact method)", items=PROFILE_ITEMS,
-                          default="UNIFORM")
+                          default="UNIFORM", options=set())
     method: EnumProperty(name="Method", description="How the blur is computed (Auto is exact where it matters "
-                         "and fastest)", items=METHOD_ITEMS, default="AUTO")
+                         "and fastest)", items=METHOD_ITEMS, default="AUTO", options=set())
     scope: EnumProperty(name="Scope", description="What sees the blurred sky", items=SCOPE_ITEMS,
-                        default="BACKGROUND")
+                        default="BACKGROUND", options=set())
     lens: EnumProperty(name="Lens", description="One blur, or each frame's own from the camera's animated lens",
-                       items=LENS_ITEMS, default="STATIC")
+                       items=LENS_ITEMS, default="STATIC", options=set())
+    invalid_as_black: BoolProperty(
+        name="Invalid Pixels as Black",
+        description="Blur pixels that are not a number (NaN) or infinite as black; off, such an HDRI is refused",
+        default=False, options=set(),
+    )
 
 
 class WorldBlurSettings(BlurSettings):
@@ -136,10 +142,10 @@ class WorldBlurSettings(BlurSettings):
 
     blur_angle: ANGLE
     accuracy: EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
-                           "is slower", items=ACCURACY_ITEMS, default="FINAL")
+                           "is slower", items=ACCURACY_ITEMS, default="FINAL", options=set())
     resolution: EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
                              "quarter of it (a blurred sky shows no fine detail)", items=RESOLUTION_ITEMS,
-                             default="ORIGINAL")
+                             default="ORIGINAL", options=set())
 
 
 class BlurOperatorSettings(BlurSettings):

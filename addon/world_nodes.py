@@ -16,6 +16,8 @@ from cubefilt_core.service.record import BlurRecord, LinkTarget, NodeWiring
 BLURRED_NODE = "cubefilt blurred background"
 LIGHT_PATH_NODE = "cubefilt light path"
 MIX_NODE = "cubefilt camera mix"
+#: What the node editor and Surface > Color show for them (the names above are for finding them again).
+NODE_LABELS = {BLURRED_NODE: "Blurred Background", LIGHT_PATH_NODE: "Light Path", MIX_NODE: "Blurred for Camera"}
 #: Custom property on the nodes cubefilt changed ("source") or added ("added"), so renaming them loses nothing.
 ROLE = "cubefilt_role"
 
@@ -228,7 +230,7 @@ def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
                     for link in color.links)
     nodes, links = tree.nodes, tree.links
     blurred = nodes.new("ShaderNodeTexEnvironment")
-    blurred.name = blurred.label = BLURRED_NODE
+    blurred.name, blurred.label = BLURRED_NODE, NODE_LABELS[BLURRED_NODE]
     blurred.image = blurred_image
     for attr in ("projection", "interpolation"):
         setattr(blurred, attr, getattr(env_node, attr))
@@ -239,14 +241,16 @@ def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
     if vector is not None:
         links.new(vector[1], blurred.inputs["Vector"])
     light_path = nodes.new("ShaderNodeLightPath")
-    light_path.name = light_path.label = LIGHT_PATH_NODE
+    light_path.name, light_path.label = LIGHT_PATH_NODE, NODE_LABELS[LIGHT_PATH_NODE]
     light_path.location = (env_node.location.x, env_node.location.y + 420)
     mix = nodes.new("ShaderNodeMix")
-    mix.name = mix.label = MIX_NODE
+    mix.name, mix.label = MIX_NODE, NODE_LABELS[MIX_NODE]
     mix.data_type = "RGBA"
     mix.blend_type = "MIX"
     mix.clamp_factor = True
-    mix.location = (env_node.location.x + 320, env_node.location.y)
+    # beside the blurred copy, below the nodes it feeds: on top of the Background node it would hide it
+    lowest = min([env_node.location.y] + [tree.nodes[t.node].location.y for t in targets])
+    mix.location = (env_node.location.x + 320, lowest - 320)
     by_id = {s.identifier: s for s in mix.inputs}
     links.new(light_path.outputs["Is Camera Ray"], by_id["Factor_Float"])
     links.new(color, by_id["A_Color"])

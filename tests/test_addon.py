@@ -146,6 +146,13 @@ def test_background_scope_wiring_and_region(small_hdri):
     blurred_node = inputs["B_Color"].links[0].from_node
     assert blurred_node.bl_idname == "ShaderNodeTexEnvironment" and blurred_node.image != env.image
     assert tree.nodes["Background"].inputs["Color"].links[0].from_node == mix
+    added = [mix, blurred_node, tree.nodes["cubefilt light path"]]
+    for node in added:  # artists' words in the node editor and Surface > Color; no node covers another
+        assert "cubefilt" not in node.label and node.label
+        for other in tree.nodes:
+            if other != node:
+                dx, dy = abs(node.location.x - other.location.x), abs(node.location.y - other.location.y)
+                assert dx >= 240 or dy >= 150, (node.name, other.name, tuple(node.location), tuple(other.location))
     record = record_of(world)
     assert 0.0 < record.computed_fraction < 0.5, "a 39.6 degree camera sees well under half the sky"
     # inside the camera's view the result is the full blur; outside it, a cheap coarse blur (the viewport
@@ -321,6 +328,108 @@ def test_errors_say_what_is_wrong(small_hdri, tmp_path):
     assert "hidden from camera rays" in run_op(alpha=ALPHA, scope="BACKGROUND")
     world.cycles_visibility.camera = True
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="BACKGROUND") == {"FINISHED"}
+
+
+def _float_image(name: str, rgb: np.ndarray):
+    """A generated float image in Blender holding `rgb` ((H, W, 3), row 0 at the top)."""
+    height, width = rgb.shape[:2]
+    image = bpy.data.images.new(name, width, height, float_buffer=True)
+    rgba = np.concatenate([rgb, np.ones((height, width, 1), np.float32)], axis=2)[::-1]
+    image.pixels.foreach_set(np.ascontiguousarray(rgba, dtype=np.float32).ravel())
+    return image
+
+
+def test_no_setting_shows_a_keyframe_dot(small_hdri):
+    world, _ = make_world(small_hdri)
+    props = [p for p in world.cubefilt.bl_rna.properties if p.identifier != "rna_type"]
+    assert len(props) >= 9
+    for prop in props:
+        assert not prop.is_animatable, prop.identifier
+
+
+def test_setup_problems_grey_the_button_before_the_click(small_hdri, tmp_path):
+    # each problem the click would refuse is known before it, in the click's own words, and reading it changes
+    # nothing; the button (its poll, from the panel) is greyed with it
+    def problem_and_click(world, **click):
+        before = tree_snapshot(world.node_tree)
+        problem = blurring.setup_problem(bpy.context)
+        assert tree_snapshot(world.node_tree) == before and "cubefilt" not in world
+        message = run_op(alpha=ALPHA, scope=world.cubefilt.scope, method=world.cubefilt.method,
+                         profile=world.cubefilt.profile, **click)
+        assert problem is not None and problem[0].isupper() and problem.endswith(".")
+        return problem, message
+
+    world, env = make_world(small_hdri)
+    assert blurring.setup_problem(bpy.context) is None
+
+    world.node_tree.links.remove(env.outputs["Color"].links[0])
+    problem, message = problem_and_click(world)
+    assert "no Environment Texture connected" in problem and problem[1:-1] in message
+
+    world, env = make_world(small_hdri, projection="MIRROR_BALL")
+    problem, message = problem_and_click(world)
+    assert "mirror ball projection" in problem and problem[1:-1] in message
+
+    gone = tmp_path / "gone.exr"
+    gone.write_bytes(open(small_hdri, "rb").read())
+    world, env = make_world(str(gone))
+    gone.unlink()
+    env.image.reload()
+    problem, message = problem_and_click(world)
+    assert "has no pixels" in problem and "gone.exr" in problem and problem[1:-1] in message
+
+    world, env = make_world(small_hdri)
+    env.image = _float_image("square", np.ones((64, 64, 3), np.float32))
+    problem, message = problem_and_click(world)
+    assert "64 x 64 pixels" in problem and "twice as wide as high" in problem and problem[1:-1] in message
+
+    world, env = make_world(small_hdri)
+    bpy.context.scene.render.film_transparent = True
+    problem, message = problem_and_click(world)
+    assert "Film > Transparent" in problem and problem[1:-1] in message
+    world.cubefilt.scope = "ALL"  # the lighting can still be blurred
+    assert blurring.setup_problem(bpy.context) is None
+    bpy.context.scene.render.film_transparent = False
+
+    world, env = make_world(small_hdri)
+    world.cubefilt.profile, world.cubefilt.method = "BRIGHT_RIM", "ANGULAR"
+    problem, message = problem_and_click(world)
+    assert problem == "The Bright Rim bokeh needs the Auto or Exact method, not Angular." and problem[1:-1] in message
+    world.cubefilt.method = "EXACT"
+    assert blurring.setup_problem(bpy.context) is None
+
+    world, env = make_world(small_hdri)
+    world.cubefilt.lens = "ANIMATED"
+    assert not bpy.data.filepath
+    problem = blurring.setup_problem(bpy.context)
+    assert problem.startswith("Save the .blend first")
+    with pytest.raises(RuntimeError, match=problem[1:-1]):
+        bpy.ops.world.cubefilt_blur(lens="ANIMATED")
+
+
+def test_invalid_pixels_are_refused_where_they_are_or_blurred_as_black(small_hdri):
+    world, env = make_world(small_hdri)
+    rgb = np.asarray(read_image(small_hdri)[0], np.float32).copy()
+    rgb[10, 17] = (np.inf, 1.0, 1.0)
+    rgb[40, 3, 1] = np.nan
+    env.image = _float_image("nan_sky", rgb)
+    before = tree_snapshot(world.node_tree)
+    message = run_op(alpha=ALPHA, scope="ALL", resolution=64)  # the place is the full image's, not the preview's
+    assert "2 pixels of 'nan_sky' are not a number (NaN) or infinite" in message
+    assert "column 17, row 10 from the top left" in message and "Invalid Pixels as Black" in message
+    assert "InvalidCubeError" not in message and "nonfinite" not in message
+    assert tree_snapshot(world.node_tree) == before
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", invalid_as_black=True) == {"FINISHED"}
+    record = record_of(world)
+    assert any("2 pixels of 'nan_sky' (NaN or infinite) blurred as black" in n for n in record.notes)
+    blurred = result_pixels(env.image)
+    black = rgb.copy()
+    black[10, 17] = black[40, 3] = 0.0
+    expected = cf.blur_equirect(black, ALPHA)
+    assert np.isfinite(blurred).all()
+    np.testing.assert_allclose(blurred, expected, rtol=1e-5, atol=1e-6)
+    source = bpy.data.images["nan_sky"]  # keeps its pixels
+    assert np.isinf(np.asarray(source.pixels[:]).reshape(128, 256, 4)[::-1][10, 17, 0])
 
 
 def test_reading_ray_visibility_leaves_no_property_on_the_world(small_hdri):
@@ -541,6 +650,7 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
 
     before = draw()
     assert "op world.cubefilt_blur" in before and "prop alpha_from_camera" in before and "prop blur_angle" in before
+    assert "prop invalid_as_black" in before
     world.cubefilt.alpha_from_camera = True
     scene.camera.data.dof.use_dof = True
     scene.camera.data.dof.aperture_fstop, scene.camera.data.dof.focus_distance = 1.4, 0.2  # alpha 10.2 degrees
@@ -559,6 +669,34 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
     bpy.context.view_layer.update()
     after = " | ".join(draw())
     assert "now gives" in after and "did not compute" in after
+    world.cubefilt.profile, world.cubefilt.method = "BRIGHT_RIM", "BLOCK"  # a setup problem: said before the click
+    after = " | ".join(draw())
+    assert "The Bright Rim bokeh needs the Auto or Exact method, not Block." in after
+
+
+def test_panel_says_when_the_settings_no_longer_match_the_blur(small_hdri):
+    from types import SimpleNamespace
+
+    world, env = make_world(small_hdri)
+    settings = world.cubefilt
+
+    def drawn():
+        log = []
+        panels.WORLD_PT_cubefilt.draw(SimpleNamespace(layout=_Layout(log)), SimpleNamespace(
+            world=world, scene=bpy.context.scene, region=SimpleNamespace(width=2000),
+            preferences=bpy.context.preferences))
+        return " | ".join(log)
+
+    settings.blur_angle, settings.resolution = math.radians(6.0), "HALF"
+    assert bpy.ops.world.cubefilt_blur(**settings.operator_values(bpy.context)) == {"FINISHED"}
+    assert "Changed since this blur" not in drawn()
+    settings.blur_angle = math.radians(9.0)
+    settings.scope = "ALL"
+    assert "Changed since this blur: Blur, Scope. Blur again to see it." in drawn()
+    settings.blur_angle, settings.scope = math.radians(6.0), "BACKGROUND"
+    assert "Changed since this blur" not in drawn()  # back as it was: nothing to do
+    settings.resolution = "QUARTER"
+    assert "Changed since this blur: Resolution." in drawn()
 
 
 def test_bokeh_profile_reaches_the_core(small_hdri):

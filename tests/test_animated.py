@@ -162,6 +162,10 @@ def test_cancelled_bake_leaves_nothing(small_hdri, tmp_path):
     scene, world, env = focus_pull_scene(small_hdri, tmp_path)
     bake = animated.prepare_bake(bpy.context, None, profile="UNIFORM", method="EXACT", tolerance=0.005,
                                  scope="ALL", resolution=0)
+    names = [animated.group_stage(bake, i).name for i in range(len(bake.groups))]
+    for i, (name, group) in enumerate(zip(names, bake.groups)):  # the status bar's words: frames, not groups
+        assert name.startswith(f"blur {i + 1} of {len(bake.groups)} (frame") and str(group.frames[0]) in name
+    assert len(set(names)) == len(names) and not any("group" in n for n in names)
     job = animated.InteractiveBake(bake).start()
     assert os.path.isdir(bake.folder + ".part")
     job.cancel()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -242,3 +243,25 @@ def test_record_of_an_animated_bake_round_trips_and_still_records_omit_it():
         BlurRecord.from_json(json.dumps(dict(data, sequence=[20, 43])))
     with pytest.raises(RecordError, match="'image_user_before'"):
         BlurRecord.from_json(json.dumps(dict(data, image_user_before=[1, 1, 0, "yes"])))
+
+
+def test_changed_settings_names_what_would_give_another_blur():
+    base = dict(source_name="sky.exr", source_size=(256, 128), method="AUTO", tolerance=0.005, scope="BACKGROUND")
+    wiring = NodeWiring(scope="BACKGROUND", node="Environment Texture", original="sky.exr")
+    record = BlurRecord.for_request(rq.prepare_request(12.0, **base, source_digest="d"), wiring, group="",
+                                    fake_user_before=False, result="r", notes=())
+    assert record.changed_settings(rq.prepare_request(12.0, **base)) == ()
+    assert record.changed_settings(rq.prepare_request(12.00001, **base)) == ()  # below the key's rounding
+    changes = {"Blur": dict(alpha_deg=9.0), "Bokeh": dict(profile="BRIGHT_RIM"), "Method": dict(method="EXACT"),
+               "Accuracy": dict(tolerance=0.02), "Scope": dict(scope="ALL"), "Resolution": dict(resolution=128)}
+    for name, change in changes.items():
+        asked = {**base, "alpha_deg": 12.0, **change}
+        assert record.changed_settings(rq.prepare_request(**asked)) == (name,), name
+    exact = BlurRecord.for_request(rq.prepare_request(12.0, **{**base, "method": "EXACT"}, source_digest="d"),
+                                   wiring, group="",
+                                   fake_user_before=False, result="r", notes=())
+    assert exact.changed_settings(rq.prepare_request(12.0, **{**base, "method": "EXACT", "tolerance": 0.02})) == ()
+    both = rq.prepare_request(9.0, **{**base, "scope": "ALL"})
+    assert record.changed_settings(both) == ("Blur", "Scope")
+    animated = dataclasses.replace(record, sequence=(1, 24, 5))  # its alpha is the shot's smallest: not compared
+    assert animated.changed_settings(rq.prepare_request(30.0, **base)) == ()

@@ -183,6 +183,28 @@ class BlurRecord:
         """A copy of this record with another wiring (the same result wired in again)."""
         return dataclasses.replace(self, **_wiring_fields(wiring))
 
+    def changed_settings(self, request: BlurRequest) -> tuple[str, ...]:
+        """The settings, by the panel's names, in which `request` asks for another blur than this record's.
+
+        "Blur" (the angle; not for an animated lens, whose record holds the
+        shot's smallest), "Bokeh", "Method", "Accuracy" (Auto only), "Scope",
+        "Resolution" (the output width). Empty: Blur would reuse this result.
+        """
+        changed = []
+        if self.sequence is None and request.alpha_deg != self.alpha:
+            changed.append("Blur")
+        if request.profile != self.profile:
+            changed.append("Bokeh")
+        if request.method != self.requested_method:
+            changed.append("Method")
+        elif request.method == "AUTO" and request.tolerance != self.tolerance:
+            changed.append("Accuracy")
+        if request.scope != self.scope:
+            changed.append("Scope")
+        if request.width != self.width:
+            changed.append("Resolution")
+        return tuple(changed)
+
     def summary(self, reused: bool = False) -> str:
         """One line for the artist (`request.blur_summary`); unknown figures count as 0 s, all the sky."""
         return blur_summary(self.alpha, self.seconds if self.seconds is not None else 0.0,
