@@ -21,6 +21,7 @@ from cubefilt_core.blur import BlurInfo
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
 from cubefilt_core.service import request as cf_request
+from cubefilt_core.service import setup as cf_setup
 from cubefilt_core.service.job import Stage
 from cubefilt_core.service.record import BlurRecord, RecordError
 
@@ -58,7 +59,7 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, **sett
     sized = cf_request.prepare_request(**settings, source_name=source.name, source_size=size)
     if sized.nothing_to_blur:
         raise NothingToDo(_sentence(sized.nothing_to_blur))
-    pixels, note = cf_request.invalid_pixels(image_pixels.read_equirect(source), source.name, invalid_as_black)
+    pixels, note = cf_setup.invalid_pixels(image_pixels.read_equirect(source), source.name, invalid_as_black)
     if note:
         notes.append(note)
     pixels = cf_request.reduce_to_width(pixels, sized.width)
@@ -129,8 +130,8 @@ def setup_problem(context: bpy.types.Context) -> str | None:
         return _sentence(str(exc).rstrip("."))
     except RecordError:
         return None  # the panel says the record cannot be read
-    problem = (cf_request.equirect_size_problem(source.name, width, height)
-               or cf_request.profile_method_problem(settings.profile, settings.method))
+    problem = (cf_setup.equirect_size_problem(source.name, width, height)
+               or cf_setup.profile_method_problem(settings.profile, settings.method))
     if problem:
         return _sentence(problem.rstrip("."))
     animated = settings.lens == "ANIMATED"

@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core.imageio import srgb_to_linear
-from cubefilt_core.service import request as cf_request
+from cubefilt_core.service import setup as cf_setup
 
 from .world_nodes import WorldSetupError
 
@@ -44,7 +44,7 @@ def read_equirect(image) -> np.ndarray:
     one that is not 2:1.
     """
     width, height = check_pixels(image)
-    problem = cf_request.equirect_size_problem(image.name, width, height)
+    problem = cf_setup.equirect_size_problem(image.name, width, height)
     if problem:
         raise WorldSetupError(problem)
     channels = image.channels

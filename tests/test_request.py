@@ -10,6 +10,7 @@ import pytest
 from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.resample import downsample_equirect
 from cubefilt_core.service import request as rq
+from cubefilt_core.service import setup
 
 
 def test_digest_sees_every_pixel_and_the_shape():
@@ -160,13 +161,13 @@ def test_prepare_request_invalid(changes, error, message):
 
 def test_invalid_pixels_counts_pixels_and_places_the_first_in_the_full_image():
     img = np.ones((8, 16, 3), np.float32)
-    assert rq.invalid_pixels(img, "sky.exr", False) == (img, None)  # all finite: the array itself, no note
+    assert setup.invalid_pixels(img, "sky.exr", False) == (img, None)  # all finite: the array itself, no note
     img[2, 5] = (np.nan, np.inf, 0.5)  # one pixel, two bad channels
     img[6, 1, 2] = -np.inf
     with pytest.raises(InvalidCubeError, match=r"2 pixels of 'sky.exr' are not a number \(NaN\) or infinite, "
                        r"the first at column 5, row 2 from the top left: turn on Invalid Pixels as Black"):
-        rq.invalid_pixels(img, "sky.exr", False)
-    clean, note = rq.invalid_pixels(img, "sky.exr", True)
+        setup.invalid_pixels(img, "sky.exr", False)
+    clean, note = setup.invalid_pixels(img, "sky.exr", True)
     assert note == "2 pixels of 'sky.exr' (NaN or infinite) blurred as black."
     assert clean.dtype == np.float32 and np.isfinite(clean).all()
     assert (clean[2, 5] == 0).all() and (clean[6, 1] == 0).all()  # every channel of a bad pixel: black
@@ -177,16 +178,16 @@ def test_invalid_pixels_counts_pixels_and_places_the_first_in_the_full_image():
     one = np.ones((4, 8, 3))
     one[3, 7, 0] = np.nan
     with pytest.raises(InvalidCubeError, match="1 pixel of 'a' is not a number"):
-        rq.invalid_pixels(one, "a", False)
+        setup.invalid_pixels(one, "a", False)
     huge = np.full((4, 8, 3), 1e308)  # finite float64 whose sum overflows: nothing to replace
-    assert rq.invalid_pixels(huge, "a", False)[1] is None
+    assert setup.invalid_pixels(huge, "a", False)[1] is None
 
 
 def test_setup_problems_in_an_artists_words():
-    assert rq.equirect_size_problem("sky.exr", 256, 128) is None
-    assert rq.equirect_size_problem("sky.exr", 300, 200) == (
+    assert setup.equirect_size_problem("sky.exr", 256, 128) is None
+    assert setup.equirect_size_problem("sky.exr", 300, 200) == (
         "image 'sky.exr' is 300 x 200 pixels; an equirectangular HDRI is twice as wide as high.")
-    assert rq.profile_method_problem("UNIFORM", "ANGULAR") is None
-    assert rq.profile_method_problem("bright_center", "EXACT") is None
-    assert rq.profile_method_problem("BRIGHT_CENTER", "IMITATION") == (
+    assert setup.profile_method_problem("UNIFORM", "ANGULAR") is None
+    assert setup.profile_method_problem("bright_center", "EXACT") is None
+    assert setup.profile_method_problem("BRIGHT_CENTER", "IMITATION") == (
         "the Bright Center bokeh needs the Auto or Exact method, not Imitation.")

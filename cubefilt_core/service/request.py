@@ -26,6 +26,7 @@ from ..profiles import PROFILES
 from ..progress import ProgressCallback
 from ..region import check_region, region_from_list, region_to_list
 from ..resample import downsample_equirect
+from .setup import profile_method_problem
 
 if TYPE_CHECKING:
     from ..blur import BlurInfo
@@ -48,9 +49,6 @@ __all__ = [
     "blur_summary",
     "ACCURACY_TOLERANCES",
     "resolution_widths",
-    "profile_method_problem",
-    "equirect_size_problem",
-    "invalid_pixels",
 ]
 
 #: The add-on's Accuracy choices: the relative L1 error ``auto`` must meet (the measure of `cubefilt_core.geometry`).
@@ -61,8 +59,6 @@ BLENDER_NAME_BYTES = 63
 
 #: The add-on's Method choices (`blur_equirect`'s methods, upper case).
 METHODS: tuple[str, ...] = ("AUTO", "EXACT", "ANGULAR", "BLOCK", "IMITATION")
-#: The methods that take a lens profile other than "uniform".
-PROFILE_METHODS: tuple[str, ...] = ("AUTO", "EXACT")
 #: The add-on's Scope choices: camera rays only, or the world texture itself.
 SCOPES: tuple[str, ...] = ("BACKGROUND", "ALL")
 
@@ -191,7 +187,7 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
     profile : str
         A name of `cubefilt_core.profiles.PROFILES`, any case ("BRIGHT_RIM").
     method : str
-        One of `METHODS`; a profile other than "uniform" needs one of `PROFILE_METHODS`.
+        One of `METHODS`; a profile other than "uniform" needs one of `setup.PROFILE_METHODS`.
     tolerance : float
         Auto's relative L1 error, > 0 (ignored by the other methods).
     scope : str
@@ -257,71 +253,6 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
         nothing_to_blur=nothing_to_blur(alpha if alpha > 0 else raw_alpha, width, from_lens),
         key=key,
     )
-
-
-def profile_method_problem(profile: str, method: str) -> str | None:
-    """Why this bokeh cannot be blurred with this method (for an artist), or None.
-
-    `profile` a name of `cubefilt_core.profiles.PROFILES` (any case), `method` one of `METHODS`.
-    """
-    name = str(profile).lower()
-    if name == "uniform" or method in PROFILE_METHODS:
-        return None
-    return f"the {name.replace('_', ' ').title()} bokeh needs the Auto or Exact method, not {method.title()}."
-
-
-def equirect_size_problem(image_name: str, width: int, height: int) -> str | None:
-    """Why an image of `width` x `height` pixels is not an equirect to blur (for an artist), or None."""
-    if width == 2 * height:
-        return None
-    return (f"image {image_name!r} is {width} x {height} pixels; an equirectangular HDRI is twice as wide "
-            "as high.")
-
-
-def invalid_pixels(pixels: np.ndarray, image_name: str, as_black: bool) -> tuple[np.ndarray, str | None]:
-    """The equirect with its NaN and infinite pixels dealt with, and a note saying how many there were.
-
-    Parameters
-    ----------
-    pixels : (H, W, C) ndarray of float
-        The source at full resolution, row 0 at the top; not modified.
-    image_name : str
-        For the messages.
-    as_black : bool
-        True: a pixel with any NaN or infinite channel becomes black (0 in every channel) in a copy.
-        False: such a pixel is an error.
-
-    Returns
-    -------
-    pixels : ndarray
-        `pixels` itself when all are finite, else (`as_black`) the copy.
-    note : str or None
-        None when all are finite; else how many pixels were blurred as black.
-
-    Raises
-    ------
-    InvalidCubeError
-        A pixel that is not finite and `as_black` false: their count, where the first is
-        (column and row from the top left of the full image), and the panel's way out.
-    """
-    with np.errstate(invalid="ignore", over="ignore"):
-        total = float(np.sum(pixels, dtype=np.float64)) if pixels.size else 0.0
-    if np.isfinite(total):  # one sum: float16/32 pixels cannot overflow it, a NaN or Inf anywhere shows
-        return pixels, None
-    finite = np.isfinite(pixels)
-    bad = ~finite.all(axis=-1)
-    count = int(np.count_nonzero(bad))
-    if count == 0:  # float64 values so large that their sum overflows: finite all the same
-        return pixels, None
-    what = "1 pixel" if count == 1 else f"{count} pixels"
-    if not as_black:
-        row, col = (int(i) for i in np.argwhere(bad)[0])
-        raise InvalidCubeError(
-            f"{what} of {image_name!r} {'is' if count == 1 else 'are'} not a number (NaN) or infinite, the first "
-            f"at column {col}, row {row} from the top left: turn on Invalid Pixels as Black, or fix the image."
-        )
-    return np.where(bad[..., None], 0, pixels).astype(pixels.dtype, copy=False), (
-        f"{what} of {image_name!r} (NaN or infinite) blurred as black.")
 
 
 def _unit_region(region: object) -> tuple[tuple[tuple[float, float, float], float], ...]:
