@@ -86,12 +86,13 @@ def test_nan_pixels_and_a_square_image_are_refused(small_hdri, tmp_path):
     write_image(tmp_path / "nan.exr", img, ImageMeta())
     world, env = make_world(str(tmp_path / "nan.exr"))
     before = scene_state(world)
-    assert "1 NaN/Inf value, the first (nan) at row 5, col 7" in run_failing(alpha=20.0, scope="ALL")
+    assert ("1 pixel of 'nan.exr' is not a number (NaN) or infinite, the first at column 7, row 5 from the top left"
+            in run_failing(alpha=20.0, scope="ALL"))
     assert scene_state(world) == before
     write_image(tmp_path / "square.exr", np.ones((32, 32, 3), np.float32), ImageMeta())
     world, env = make_world(str(tmp_path / "square.exr"))
     before = scene_state(world)
-    assert "is 32x32; an equirectangular HDRI is twice as wide as high" in run_failing(alpha=20.0)
+    assert "is 32 x 32 pixels; an equirectangular HDRI is twice as wide as high" in run_failing(alpha=20.0)
     assert scene_state(world) == before
 
 
