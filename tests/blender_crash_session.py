@@ -53,7 +53,7 @@ def setup():
 def start_blur():
     with override():
         bpy.ops.world.cubefilt_blur("INVOKE_DEFAULT", True, alpha=10.0 + len(log["blurs"]), scope="ALL",
-                                    method="ANGULAR")
+                                    method="ANGULAR", resolution=512)  # half: seconds each, also on a busy machine
     log["job"] = type(addon.interactive.InteractiveBlur.current.job).__name__
     log["blurs"].append(None)
 
