@@ -242,7 +242,8 @@ def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
         links.new(vector[1], blurred.inputs["Vector"])
     light_path = nodes.new("ShaderNodeLightPath")
     light_path.name, light_path.label = LIGHT_PATH_NODE, NODE_LABELS[LIGHT_PATH_NODE]
-    light_path.location = (env_node.location.x, env_node.location.y + 420)
+    highest = max([env_node.location.y] + [tree.nodes[t.node].location.y for t in targets])
+    light_path.location = (env_node.location.x, highest + 420)  # above the nodes it feeds, not over them
     mix = nodes.new("ShaderNodeMix")
     mix.name, mix.label = MIX_NODE, NODE_LABELS[MIX_NODE]
     mix.data_type = "RGBA"

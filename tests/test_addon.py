@@ -19,7 +19,7 @@ sys.path.insert(0, REPO)
 
 import addon  # noqa: E402
 import cubefilt_core as cf  # noqa: E402
-from addon import blurring, image_pixels, interactive, operators, panels  # noqa: E402
+from addon import blurring, image_pixels, interactive, operators, panels, world_record  # noqa: E402
 from cubefilt_core.data import EXAMPLE_HDRI  # noqa: E402
 from cubefilt_core.imageio import ImageMeta, read_image, srgb_to_linear, write_image  # noqa: E402
 from cubefilt_core.resample import downsample_equirect  # noqa: E402
@@ -353,7 +353,8 @@ def test_setup_problems_grey_the_button_before_the_click(small_hdri, tmp_path):
     def problem_and_click(world, **click):
         before = tree_snapshot(world.node_tree)
         problem = blurring.setup_problem(bpy.context)
-        assert tree_snapshot(world.node_tree) == before and "cubefilt" not in world
+        # (reading the settings makes the world's "cubefilt" property group under bpy 4.x: no record, though)
+        assert tree_snapshot(world.node_tree) == before and world_record.RECORD_KEY not in world
         message = run_op(alpha=ALPHA, scope=world.cubefilt.scope, method=world.cubefilt.method,
                          profile=world.cubefilt.profile, **click)
         assert problem is not None and problem[0].isupper() and problem.endswith(".")
