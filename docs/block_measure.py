@@ -11,8 +11,11 @@ Subcommands (each prints a markdown table):
 - ``levels``: the same for the quadtree's (lower, upper) levels at the
   default tiles, with the H1 share (the paper's figure of merit: the share
   of classified (tile, block) pairs that were partial).
+- ``growth``: how БМ's CPU time grows from N = 1024 to 2048 at alpha = 15 on
+  those rows (an eighth of the texels at both sizes), with the default levels
+  and with the upper level one lower.
 
-Run: ``.venv/bin/python docs/block_measure.py tiles|levels``.
+Run: ``.venv/bin/python docs/block_measure.py tiles|levels|growth``.
 """
 
 from __future__ import annotations
@@ -82,5 +85,18 @@ def levels() -> None:
     print(f"\nCPU seconds, one BLAS thread. Machine: {machine_description()}.")
 
 
+def growth() -> None:
+    print("| levels | N = 1024 (s) | N = 2048 (s) | growth |")
+    print("|---|---|---|---|")
+    for shift, name in ((0, "default"), (-1, "upper level one lower")):
+        seconds = []
+        for n in (1024, 2048):
+            faces, where = _setup(n)
+            lower, upper = default_levels(n, 15.0)
+            seconds.append(_cpu(lambda: block_filter(faces, 15.0, lower=lower, upper=upper + shift, where=where))[0])
+        print(f"| {name} | {seconds[0]:.1f} | {seconds[1]:.1f} | {seconds[1] / seconds[0]:.2f}× |", flush=True)
+    print(f"\nCPU seconds, one BLAS thread, alpha = 15. Machine: {machine_description()}.")
+
+
 if __name__ == "__main__":
-    {"tiles": tiles, "levels": levels}[sys.argv[1]]()
+    {"tiles": tiles, "levels": levels, "growth": growth}[sys.argv[1]]()
