@@ -100,7 +100,7 @@ def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, *,
     lenses = frame_lenses(scene, frames)
     alphas = cf_animation.frame_alphas(lenses)
     req = blurring.gather(context, alpha_deg=max(alphas.values()), from_lens=True, invalid_as_black=invalid_as_black,
-                          **settings)
+                          own_lens=False, **settings)
     width = req.blur.width
     groups = cf_animation.group_frames(alphas, req.blur.tolerance, smallest_deg=360.0 / width)
     margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))

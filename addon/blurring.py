@@ -18,6 +18,7 @@ import numpy as np
 
 from cubefilt_core import region as cf_region
 from cubefilt_core.blur import BlurInfo
+from cubefilt_core.camera import Camera
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
 from cubefilt_core.service import request as cf_request
@@ -27,7 +28,7 @@ from cubefilt_core.service.record import BlurRecord, RecordError
 
 from . import camera_view, image_pixels, properties, world_nodes
 from .scene_request import SceneRequest
-from .storage import IMAGE_KEY, storage_error  # IMAGE_KEY: on a blurred image, the request key it answers
+from .storage import IMAGE_KEY, PLATE_SUFFIX, find_plate, storage_error  # IMAGE_KEY: the request key it answers
 from .world_record import apply, forget, load_record, record_tree, stamp
 
 #: Lens Animated in a file never saved: the bake's frames are files beside the .blend.
@@ -42,13 +43,17 @@ def _sentence(text: str) -> str:
     return text[0].upper() + text[1:] + "."
 
 
-def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, **settings: Any) -> SceneRequest:
+def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_lens: bool = True,
+           **settings: Any) -> SceneRequest:
     """Find the source and everything the result depends on; raises CubefiltError with a user message.
 
     `settings`: the settings keywords of `cubefilt_core.service.request.prepare_request`
     (alpha_deg, from_lens, profile, method, tolerance, scope, resolution).
     `invalid_as_black`: NaN and infinite pixels of the source are blurred as
-    black (a note says how many); else they are an error.
+    black (a note says how many); else they are an error. `own_lens`: with
+    the angle from the lens and Scope Background, a static camera's frame is
+    blurred by its own lens (`cubefilt_core.thin_lens`: plane of focus,
+    blades, ratio); False: by the disk of the angle (the animated bake).
     Raises `NothingToDo` before reading any pixels when the blur is less than one.
     """
     scene = context.scene
@@ -63,21 +68,25 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, **sett
     if note:
         notes.append(note)
     pixels = cf_request.reduce_to_width(pixels, sized.width)
-    region = None
+    region = camera = None
     visible, why = camera_view.world_visible_to_camera(scene)
     if sized.scope == "BACKGROUND":
         if not visible:
             raise world_nodes.WorldSetupError(_background_hidden(why))
         if scene.camera is None:
             notes.append("the scene has no camera: the whole sky is blurred (what any camera would see).")
-        else:
+        elif settings.get("from_lens") and own_lens:
+            camera, note = _lens_camera(scene, env_node)
+            if note:
+                notes.append(note)
+        if scene.camera is not None and camera is None:
             region, note = _camera_region(scene, env_node, sized.width)
             if note:
                 notes.append(note)
     elif not visible:
         notes.append(f"{why} Only the lighting changes.")
     blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
-                                      source_digest=cf_request.pixels_digest(pixels), region=region)
+                                      source_digest=cf_request.pixels_digest(pixels), region=region, camera=camera)
     return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes))
 
 
@@ -214,6 +223,18 @@ def nothing_to_blur(context: bpy.types.Context) -> str | None:
     return cf_request.nothing_to_blur(alpha, width, from_lens=settings.alpha_from_camera)
 
 
+def _lens_camera(scene: bpy.types.Scene, env_node) -> tuple[Camera | None, str]:
+    """The scene camera for its own lens (`thin_lens.blur_for_camera`), or None and why the disk of alpha is used."""
+    if not camera_view.camera_is_static(scene):
+        return None, ("the camera moves or changes over the frame range: the sky it sees is blurred by the disk of "
+                      "its lens's angle, not its own lens (Lens Animated bakes a blur per frame).")
+    rotation = world_nodes.texture_rotation(env_node)
+    if rotation is None:
+        return None, ("the Environment Texture's Vector input is not a plain rotation: the sky is blurred by the "
+                      "disk of the lens's angle, not its own lens.")
+    return camera_view.scene_camera(scene, np.array(rotation)), ""
+
+
 def _camera_region(scene: bpy.types.Scene, env_node, width: int) -> tuple[tuple | None, str]:
     """The texture-space region the camera sees over the frame range, or None (compute everything) and why."""
     corners = camera_view.camera_corner_directions(scene)
@@ -263,15 +284,33 @@ def store(req: SceneRequest, pixels: np.ndarray) -> bpy.types.Image:
     return image
 
 
+def plate_stage(req: SceneRequest) -> Stage | None:
+    """The stage that computes the camera's plate (the camera's own lens, a perspective camera), or None."""
+    options = req.blur.plate_options()
+    return None if options is None else Stage("plate", int(req.pixels.shape[1]), options)
+
+
+def store_plate(req: SceneRequest, pixels: np.ndarray, info: BlurInfo) -> bpy.types.Image:
+    """The camera plate as a packed image, tagged as its result's plate, with its geometry (`storage.find_plate`)."""
+    image = image_pixels.store_result(cf_request.plate_image_name(req.blur.result_name), pixels)
+    image[IMAGE_KEY] = req.blur.key + PLATE_SUFFIX
+    image[world_nodes.PLATE_WINDOW] = list(info.plate_window)
+    return image
+
+
 def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
     """Blur (or reuse) and apply; returns (record, reused)."""
     cached = find_cached(req.blur.key)
-    if cached is not None:
-        return apply(req, cached), True
+    stage = plate_stage(req)
+    plate = None if stage is None else find_plate(req.blur.key)
+    if cached is not None and (stage is None or plate is not None):
+        return apply(req, cached, plate=plate), True
     pixels, info = compute(req)
     try:
         image = store(req, pixels)
+        if stage is not None:
+            plate = store_plate(req, *stage.run(req.pixels))
     except (OSError, RuntimeError) as exc:
         raise storage_error(exc) from exc
     stamp(image, info)
-    return apply(req, image, info), False
+    return apply(req, image, info, plate), False

@@ -5,9 +5,12 @@ Feeds `cubefilt_core.region.camera_region`; all geometry decisions are there.
 
 from __future__ import annotations
 
+import math
+
 import bpy
 import numpy as np
 
+from cubefilt_core.camera import CAMERA_TYPES, Camera
 from cubefilt_core.lens import camera_coc_angle_deg
 
 #: At most this many frames are sampled for an animated camera (evenly over the range).
@@ -130,18 +133,55 @@ def camera_corner_directions(scene, all_frames: bool = True) -> list[np.ndarray]
 
 
 def focus_distance(scene) -> float:
-    """The camera's focus distance in scene units, as Cycles takes it.
+    """The camera's focus distance in scene units, as Cycles takes it (``blender/camera.cpp``).
 
-    With a focus object: its distance along the camera's view axis (local -Z),
-    not the straight-line distance; otherwise `dof.focus_distance`.
+    With a focus object: the absolute value of its offset from the camera
+    along the camera's view axis, not the straight-line distance; with a
+    focus bone (``dof.focus_subtarget`` of an armature), that bone's head;
+    otherwise `dof.focus_distance`.
     """
     camera = scene.camera
     dof = camera.data.dof
-    if dof.focus_object is None:
+    target = dof.focus_object
+    if target is None:
         return dof.focus_distance
-    offset = dof.focus_object.matrix_world.translation - camera.matrix_world.translation
+    where = target.matrix_world
+    bone_name = getattr(dof, "focus_subtarget", "")
+    if bone_name and target.pose is not None and bone_name in target.pose.bones:
+        where = where @ target.pose.bones[bone_name].matrix
+    offset = where.translation - camera.matrix_world.translation
     forward = camera.matrix_world.to_3x3().normalized() @ _vector((0.0, 0.0, -1.0))
-    return offset.dot(forward)
+    return abs(offset.dot(forward))
+
+
+def scene_camera(scene, texture_rotation) -> Camera | None:
+    """The scene camera as `cubefilt_core.camera.Camera` in the texture's directions, or None (orthographic).
+
+    `texture_rotation`: the (3, 3) matrix from world to texture directions
+    (`world_nodes.texture_rotation`). The render size includes the
+    resolution percentage; the focus is `focus_distance`.
+    """
+    obj = scene.camera
+    data = obj.data
+    if data.type not in CAMERA_TYPES:
+        return None
+    render = scene.render
+    percent = render.resolution_percentage / 100.0
+    rotation = np.asarray(texture_rotation, dtype=np.float64) @ np.array(obj.matrix_world.to_3x3().normalized())
+    dof = data.dof
+    return Camera(
+        rotation, lens_mm=data.lens, sensor_width_mm=data.sensor_width, sensor_height_mm=data.sensor_height,
+        sensor_fit=data.sensor_fit, resolution_x=max(1, round(render.resolution_x * percent)),
+        resolution_y=max(1, round(render.resolution_y * percent)), pixel_aspect_x=render.pixel_aspect_x,
+        pixel_aspect_y=render.pixel_aspect_y, shift_x=data.shift_x, shift_y=data.shift_y,
+        focus_distance=focus_distance(scene), fstop=dof.aperture_fstop, blades=dof.aperture_blades,
+        blade_rotation_deg=math.degrees(dof.aperture_rotation), ratio=dof.aperture_ratio, type=data.type,
+    )
+
+
+def camera_is_static(scene) -> bool:
+    """No animation, constraint or marker moves or switches the scene camera over the frame range."""
+    return not _is_animated(scene, scene.camera)
 
 
 def camera_alpha_deg(scene) -> tuple[float | None, str]:
@@ -159,7 +199,7 @@ def camera_alpha_deg(scene) -> tuple[float | None, str]:
         return None, f"the camera is {data.type.lower()}; alpha from a lens needs a perspective camera."
     distance = focus_distance(scene)
     if not distance > 0.0:
-        return None, "the camera's focus is at or behind the camera: set Focus Distance or a Focus Object in front."
+        return None, "the camera's focus is at the camera: set Focus Distance or a Focus Object in front of it."
     try:
         return camera_coc_angle_deg(data.lens, data.dof.aperture_fstop, distance), ""
     except (TypeError, ValueError) as exc:

@@ -51,6 +51,9 @@ def make_job(req: SceneRequest) -> Job:
     blur = req.blur
     width = int(req.pixels.shape[1])
     stages = [Stage("final", width, blur.options())]
+    plate = blurring.plate_stage(req)
+    if plate is not None:  # before the final: with the final, everything is there
+        stages.insert(0, plate)
     if width > PREVIEW_WIDTH:
         stages.insert(0, Stage("preview", blur.preview_width(PREVIEW_WIDTH), blur.options(preview=True)))
     runner = cf_worker.ProcessBlurJob if cf_worker.python_interpreter() is not None else BlurJob
@@ -137,6 +140,7 @@ class InteractiveBlur(InteractiveJob):
         self.job = make_job(req)
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview: bpy.types.Image | None = None
+        self.plate: tuple | None = None  # the camera plate's (pixels, BlurInfo), once its stage is done
         self.record: BlurRecord | None = None
         self.active = False
 
@@ -144,8 +148,11 @@ class InteractiveBlur(InteractiveJob):
         finished = self.job.finished  # before taking results: a result that lands in between is not lost
         results = self.job.take_results()
         if any(stage == "final" for stage, _ in results):
-            results = [r for r in results if r[0] == "final"]  # the final is here already: no preview flicker
+            results = [r for r in results if r[0] != "preview"]  # the final is here already: no preview flicker
         for stage, (pixels, info) in results:
+            if stage == "plate":
+                self.plate = (pixels, info)
+                continue
             if stage == "preview":
                 self._drop_preview()
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
@@ -153,13 +160,14 @@ class InteractiveBlur(InteractiveJob):
                 continue
             try:
                 image = blurring.store(self.req, pixels)  # first: if writing fails, the world is as it was
+                plate = None if self.plate is None else blurring.store_plate(self.req, *self.plate)
             except (OSError, RuntimeError, MemoryError) as exc:
                 self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
                 self._restore()
                 return "failed"
             self._drop_preview()
             stamp(image, info)
-            self.record = apply(self.req, image, info)
+            self.record = apply(self.req, image, info, plate)
             return "done"
         if finished:
             self._restore()

@@ -19,9 +19,20 @@ from cubefilt_core.errors import CubefiltError
 from cubefilt_core.service import request as cf_request
 
 from . import image_pixels
+from .world_nodes import PLATE_WINDOW
 
 #: ID property on a blurred image: the request key it answers (`blurring`).
 IMAGE_KEY = "cubefilt_key"
+#: A camera plate's IMAGE_KEY is its result's key plus this (kept, written and dropped like a result).
+PLATE_SUFFIX = ":plate"
+
+
+def find_plate(key: str) -> bpy.types.Image | None:
+    """The camera plate made with the result answering `key`, or None."""
+    for image in bpy.data.images:
+        if image.get(IMAGE_KEY) == key + PLATE_SUFFIX and PLATE_WINDOW in image:
+            return image
+    return None
 
 
 class StorageError(CubefiltError, OSError):

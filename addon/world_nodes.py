@@ -16,8 +16,12 @@ from cubefilt_core.service.record import BlurRecord, LinkTarget, NodeWiring
 BLURRED_NODE = "cubefilt blurred background"
 LIGHT_PATH_NODE = "cubefilt light path"
 MIX_NODE = "cubefilt camera mix"
+PLATE_NODE = "cubefilt camera plate"
 #: What the node editor and Surface > Color show for them (the names above are for finding them again).
-NODE_LABELS = {BLURRED_NODE: "Blurred Background", LIGHT_PATH_NODE: "Light Path", MIX_NODE: "Blurred for Camera"}
+NODE_LABELS = {BLURRED_NODE: "Blurred Background", LIGHT_PATH_NODE: "Light Path", MIX_NODE: "Blurred for Camera",
+               PLATE_NODE: "Camera's Own Lens"}
+#: ID property on a camera plate image: its geometry (`cubefilt_core.thin_lens.WindowPlate.window`, 13 floats).
+PLATE_WINDOW = "cubefilt_plate_window"
 #: Custom property on the nodes cubefilt changed ("source") or added ("added"), so renaming them loses nothing.
 ROLE = "cubefilt_role"
 
@@ -201,11 +205,11 @@ def _added_nodes(tree, record: BlurRecord) -> list:
     return list({n.name: n for n in named + tagged if n is not None}.values())
 
 
-def wire(scope: str, tree, env_node, source_image, blurred_image) -> NodeWiring:
-    """`wire_all` for scope "ALL", else `wire_background`."""
+def wire(scope: str, tree, env_node, source_image, blurred_image, plate_image=None) -> NodeWiring:
+    """`wire_all` for scope "ALL", else `wire_background` (with the camera's plate, if any)."""
     if scope == "ALL":
         return wire_all(env_node, source_image, blurred_image)
-    return wire_background(tree, env_node, source_image, blurred_image)
+    return wire_background(tree, env_node, source_image, blurred_image, plate_image)
 
 
 def wire_all(env_node, source_image, blurred_image) -> NodeWiring:
@@ -216,14 +220,17 @@ def wire_all(env_node, source_image, blurred_image) -> NodeWiring:
     return wiring
 
 
-def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
+def wire_background(tree, env_node, source_image, blurred_image, plate_image=None) -> NodeWiring:
     """Scope BACKGROUND: camera rays see the blurred image, all other rays the original.
 
     Adds a copy of the Environment Texture (same projection, interpolation,
     texture and colour mapping, vector input) with the blurred image, a Light
     Path node and a Mix (Color) with Factor = Is Camera Ray, A = original,
     B = blurred, and moves the original Color's links (muted or not) onto the
-    mix. Returns what changed.
+    mix. With `plate_image` (a camera plate, `storage.PLATE_WINDOW` on it),
+    the blurred copy's colour passes through `_plate_lookup` first: the plate
+    where it covers the direction, the blurred equirect elsewhere. Returns
+    what changed.
     """
     color = env_node.outputs["Color"]
     targets = tuple(LinkTarget(link.to_node.name, link.to_socket.identifier, bool(getattr(link, "is_muted", False)))
@@ -255,18 +262,87 @@ def wire_background(tree, env_node, source_image, blurred_image) -> NodeWiring:
     by_id = {s.identifier: s for s in mix.inputs}
     links.new(light_path.outputs["Is Camera Ray"], by_id["Factor_Float"])
     links.new(color, by_id["A_Color"])
-    links.new(blurred.outputs["Color"], by_id["B_Color"])
+    plate_nodes = []
+    if plate_image is None:
+        links.new(blurred.outputs["Color"], by_id["B_Color"])
+    else:
+        camera_color, plate_nodes = _plate_lookup(tree, vector, blurred, plate_image)
+        links.new(camera_color, by_id["B_Color"])
     result = next(s for s in mix.outputs if s.identifier == "Result_Color")
     for node_name, socket_id, muted in targets:
         target = next(s for s in tree.nodes[node_name].inputs if s.identifier == socket_id)
         link = links.new(result, target)
         if muted:
             link.is_muted = True
-    for node in (blurred, light_path, mix):
+    for node in (blurred, light_path, mix, *plate_nodes):
         _tag(node, "added")
     _tag(env_node, "source")
     return NodeWiring(scope="BACKGROUND", node=env_node.name, original=source_image.name,
-                      added=(blurred.name, light_path.name, mix.name), targets=targets)
+                      added=(blurred.name, light_path.name, mix.name, *(n.name for n in plate_nodes)),
+                      targets=targets)
+
+
+def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
+    """Nodes that read the camera plate by the direction's window-plane point: (colour output, the nodes added).
+
+    The direction d is what the Environment Texture looks up (its Vector
+    input, else Generated: the ray direction). With the plate's geometry
+    (`cubefilt_core.thin_lens.WindowPlate.window`: bounds, right, up,
+    forward) x = d.right / d.forward and y = d.up / d.forward map to
+    u = (x - x_min) / (x_max - x_min), v = (y - y_min) / (y_max - y_min); an
+    Image Texture (Linear, Clip) reads the plate there, and a Mix takes it
+    where its alpha is 1 and d.forward > 0, the blurred equirect elsewhere.
+    """
+    window = [float(v) for v in plate_image[PLATE_WINDOW]]
+    x0, x1, y0, y1 = window[:4]
+    nodes, links = tree.nodes, tree.links
+    added = []
+    base_x, base_y = blurred.location.x - 900, blurred.location.y - 360
+
+    def place(node, column: int, row: int):
+        node.location = (base_x + 180 * column, base_y - 160 * row)
+        added.append(node)
+        return node
+
+    if vector is None:
+        coord = place(nodes.new("ShaderNodeTexCoord"), 0, 0)
+        vector = (coord, coord.outputs["Generated"])
+
+    def dot(axis, row: int):
+        node = place(nodes.new("ShaderNodeVectorMath"), 1, row)
+        node.operation = "DOT_PRODUCT"
+        links.new(vector[1], node.inputs[0])
+        node.inputs[1].default_value = axis
+        return node.outputs["Value"]
+
+    def math(operation: str, column: int, row: int, *inputs):
+        node = place(nodes.new("ShaderNodeMath"), column, row)
+        node.operation = operation
+        for socket, value in zip(node.inputs, inputs):
+            if isinstance(value, float):
+                socket.default_value = value
+            else:
+                links.new(value, socket)
+        return node.outputs[0]
+
+    x, y, z = dot(window[4:7], 0), dot(window[7:10], 1), dot(window[10:13], 2)
+    u = math("MULTIPLY_ADD", 3, 0, math("DIVIDE", 2, 0, x, z), 1.0 / (x1 - x0), -x0 / (x1 - x0))
+    v = math("MULTIPLY_ADD", 3, 1, math("DIVIDE", 2, 1, y, z), 1.0 / (y1 - y0), -y0 / (y1 - y0))
+    combine = place(nodes.new("ShaderNodeCombineXYZ"), 4, 0)
+    links.new(u, combine.inputs[0])
+    links.new(v, combine.inputs[1])
+    texture = place(nodes.new("ShaderNodeTexImage"), 5, 0)
+    texture.name, texture.label = PLATE_NODE, NODE_LABELS[PLATE_NODE]
+    texture.image, texture.interpolation, texture.extension = plate_image, "Linear", "CLIP"
+    links.new(combine.outputs[0], texture.inputs["Vector"])
+    inside = math("MULTIPLY", 4, 2, texture.outputs["Alpha"], math("GREATER_THAN", 3, 2, z, 0.0))
+    mix = place(nodes.new("ShaderNodeMix"), 6, 0)
+    mix.data_type, mix.blend_type, mix.clamp_factor = "RGBA", "MIX", True
+    by_id = {s.identifier: s for s in mix.inputs}
+    links.new(inside, by_id["Factor_Float"])
+    links.new(blurred.outputs["Color"], by_id["A_Color"])
+    links.new(texture.outputs["Color"], by_id["B_Color"])
+    return next(s for s in mix.outputs if s.identifier == "Result_Color"), added
 
 
 def image_user_settings(node) -> tuple[int, int, int, bool]:

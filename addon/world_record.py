@@ -15,6 +15,7 @@ from cubefilt_core.service.record import STAMPED_FIGURES, BlurRecord, run_figure
 
 from . import world_nodes
 from .scene_request import SceneRequest
+from .storage import find_plate
 
 if TYPE_CHECKING:
     from cubefilt_core.blur import BlurInfo
@@ -34,16 +35,18 @@ def record_tree(world: bpy.types.World, record: BlurRecord) -> bpy.types.NodeTre
     return world.node_tree if not record.group else bpy.data.node_groups.get(record.group)
 
 
-def apply(req: SceneRequest, image: bpy.types.Image, info: BlurInfo | None = None) -> BlurRecord:
+def apply(req: SceneRequest, image: bpy.types.Image, info: BlurInfo | None = None,
+          plate: bpy.types.Image | None = None) -> BlurRecord:
     """Wire `image` into the world for the request's scope (after reverting any earlier blur); record it.
 
     `info`: the run that made the image; without it (a preview, a reused
-    result) the figures stamped on the image are recorded, if any.
+    result) the figures stamped on the image are recorded, if any. `plate`:
+    the camera's plate (`storage.find_plate`), which camera rays read over the frame.
     """
     previous = load_record(req.world)
     fake_user_before = previous.fake_user_before if previous else req.source.use_fake_user
     unapply(req.world)
-    wiring = world_nodes.wire(req.blur.scope, req.tree, req.env_node, req.source, image)
+    wiring = world_nodes.wire(req.blur.scope, req.tree, req.env_node, req.source, image, plate)
     req.source.use_fake_user = True
     if info is not None:
         figures, notes = run_figures(info), req.notes + tuple(info.notes)
@@ -73,7 +76,7 @@ def rewire(req: SceneRequest, record: BlurRecord) -> bool:
     image = bpy.data.images.get(record.result)
     if image is None:
         return False
-    wiring = world_nodes.wire(record.scope, req.tree, req.env_node, req.source, image)
+    wiring = world_nodes.wire(record.scope, req.tree, req.env_node, req.source, image, find_plate(record.key))
     req.source.use_fake_user = True
     req.world[RECORD_KEY] = record.with_wiring(wiring).to_json()
     return True

@@ -103,8 +103,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--alpha", type=_float,
                         help="full angle of the circle of confusion on the sky, degrees (0 < alpha <= 180)")
     parser.add_argument("--alpha-from-camera", action="store_true",
-                        help="instead of --alpha: the angle the scene camera's lens gives "
-                             "(focal length, f-stop, focus)")
+                        help="instead of --alpha: the scene camera's lens (focal length, f-stop, focus); with "
+                             "--scope background and a camera that does not move, its frame as its own lens "
+                             "renders it (plane of focus, blades, rotation, ratio)")
     parser.add_argument("--animated", action="store_true",
                         help="instead of --alpha: every frame the blur of its own lens, baked as an image sequence")
     parser.add_argument("--frames", help="with --animated: the frames to bake, as 1-48 or 1-10,20 (default: the "

@@ -343,7 +343,9 @@ def blur_equirect(
         if region is not None:
             out = _keep_outside(img, out, region)
     if region is not None and outside == "coarse":
-        info = dataclasses.replace(info, outside_work_size=_blur_outside(img, out, alpha, region, threads, prof))
+        coarse, work = coarse_blur(img, alpha, prof, threads)
+        np.copyto(out, coarse, where=~equirect_region_mask(region, width, height)[:, :, None])
+        info = dataclasses.replace(info, outside_work_size=work)
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
     return (out, info) if return_info else out
@@ -356,9 +358,8 @@ OUTSIDE_POLICIES: tuple[str, ...] = ("source", "coarse")
 OUTSIDE_TOLERANCE = 0.05
 
 
-def _blur_outside(img: np.ndarray, out: np.ndarray, alpha: float, region: tuple, threads: int | None,
-                  profile: Profile) -> int:
-    """Fill `out` outside the region with exact at a low resolution, enlarged; returns its width.
+def coarse_blur(img: np.ndarray, alpha: float, profile: Profile, threads: int | None) -> tuple[np.ndarray, int]:
+    """The whole image blurred by exact at a low resolution, enlarged: (out (H, W, C), working width).
 
     The working width is the planner's for `OUTSIDE_TOLERANCE`, at most a
     quarter of the image's (so at most 1/16 of its pixels and 1/4 of its rows
@@ -373,8 +374,7 @@ def _blur_outside(img: np.ndarray, out: np.ndarray, alpha: float, region: tuple,
         small = _resampling.downsample_equirect(small)
     coarse = equirect_exact_filter(small, alpha, profile=profile, threads=threads)
     enlarged = coarse if work == width else _resampling.upsample_equirect(coarse, width, height, threads=threads)
-    np.copyto(out, enlarged, where=~equirect_region_mask(region, width, height)[:, :, None])
-    return work
+    return enlarged, work
 
 
 def _check_options(method: str, options: dict, allowed: tuple[str, ...]) -> None:

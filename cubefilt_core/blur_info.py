@@ -53,6 +53,11 @@ class BlurInfo:
     outside_work_size : int or None
         With ``outside="coarse"``: the width the sky beyond the region was
         blurred at (a cheap preview of it); None otherwise.
+    plate_window : tuple of 13 floats or None
+        A camera's plate (`cubefilt_core.thin_lens.WindowPlate`) the run
+        returned instead of an equirect: its bounds (x_min, x_max, y_min,
+        y_max) on the window plane, then the camera's right, up and forward
+        axes; None otherwise.
     """
 
     method: str
@@ -69,6 +74,7 @@ class BlurInfo:
     profile: Profile = UNIFORM
     grid: str = "cube"
     outside_work_size: int | None = None
+    plate_window: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict:
         """The info as plain JSON-able data (for a blur run in another process); inverse of `from_dict`."""
@@ -89,4 +95,6 @@ class BlurInfo:
                                                              for k, v in stats.items()})
         profile = data["profile"]
         data["profile"] = Profile(profile["name"], tuple(profile["weights"]))
+        window = data.get("plate_window")
+        data["plate_window"] = None if window is None else tuple(float(v) for v in window)
         return cls(**data)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,6 +80,10 @@ def _lens_alpha(args: argparse.Namespace) -> float:
 def _cmd_blur(args: argparse.Namespace) -> int:
     from .imageio import read_environment, write_environment
 
+    if args.camera is not None:
+        return _blur_for_camera(args)
+    if args.plate is not None:
+        args.usage_error("--plate goes with --camera")
     args.alpha = _lens_alpha(args)
     pixels, meta = read_environment(args.input, layout=args.layout)
     bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
@@ -115,6 +120,63 @@ def _cmd_blur(args: argparse.Namespace) -> int:
             work = info.outside_work_size
             print(f"outside the region: blurred at {work} x {work // 2} (a cheap preview of the rest of the sky)")
     return 0
+
+
+def _blur_for_camera(args: argparse.Namespace) -> int:
+    """`blur --camera FILE`: the background the camera's thin lens renders (`thin_lens.blur_for_camera`)."""
+    from .camera import load_camera
+    from .imageio import read_environment, write_environment
+    from .thin_lens import blur_for_camera
+
+    given = [flag for flag, value in (("--alpha", args.alpha), ("--lens", args.lens), ("--fstop", args.fstop),
+                                      ("--focus", args.focus), ("--size", args.size)) if value is not None]
+    if args.method != "auto":
+        given.append("--method")
+    if given:
+        args.usage_error(f"--camera takes the lens from its file; drop {', '.join(given)}")
+    if args.plate is not None and os.path.abspath(args.plate) in {os.path.abspath(args.input),
+                                                                os.path.abspath(args.output)}:
+        args.usage_error("--plate must name a new file, not IN or OUT")
+    camera = load_camera(args.camera)
+    pixels, meta = read_environment(args.input, layout=args.layout)
+    if meta.layout != "equirect":
+        raise CubefiltError(f"--camera needs an equirect input (a world texture); {args.input} is a {meta.layout}.")
+    bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
+    out, info = blur_for_camera(pixels, camera, profile=args.profile, nonfinite=args.nonfinite, threads=args.threads,
+                                progress=bar, return_info=True, plate=args.plate is not None)
+    protect = _input_paths(args.input, meta.layout)
+    write_environment(args.output, out, meta, meta.layout, protect=protect)
+    if args.plate is not None:
+        _write_plate(args.plate, info.plate, protect + [args.output])
+    if not args.quiet:
+        where = ("the cap of its on-axis blur everywhere (a panoramic camera)" if info.path == "cap" else
+                 f"its frame ({info.window_fraction:.1%} of the pixels) as its thin lens renders it, the rest with "
+                 f"the cap of its on-axis blur")
+        print(f"{args.output}: {camera.describe()} focused at {camera.focus_distance:g}, alpha {info.alpha_deg:.4g} "
+              f"deg on the axis; {where}; {info.seconds:.2f} s")
+        for note in info.notes:
+            print(f"note: {note}")
+    return 0
+
+
+def _write_plate(path: str, plate, protect: list[str]) -> None:
+    """The camera's plate as an image, and its geometry beside it (PATH + ".json"), both atomically."""
+    import json
+    import os
+    import tempfile
+
+    from .imageio import write_image
+
+    write_image(path, plate.pixels, protect=protect)
+    geometry = {"bounds": list(plate.bounds), "right": plate.right.tolist(), "up": plate.up.tolist(),
+                "forward": plate.forward.tolist(),
+                "lookup": "x = d.right / d.forward, y = d.up / d.forward; u = (x - x_min) / (x_max - x_min), "
+                          "v = (y - y_min) / (y_max - y_min), row 0 of the image at v = 1; only where d.forward > 0"}
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, temporary = tempfile.mkstemp(dir=folder, suffix=".json.tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        json.dump(geometry, handle, indent=1)
+    os.replace(temporary, path + ".json")
 
 
 def _resolution(info, out: np.ndarray) -> str:
@@ -344,6 +406,15 @@ def build_parser() -> argparse.ArgumentParser:
     blur.add_argument("--focus", type=_positive("metres"), default=None, metavar="M",
                       help="instead of --alpha: focus distance in metres, beyond the focal length; "
                            "alpha = 2 atan(f / (2 N s))")
+    blur.add_argument("--camera", default=None, metavar="FILE",
+                      help="instead of --alpha: a camera as JSON (cubefilt_core.camera.Camera's fields: rotation or "
+                           "rotation_euler_deg, lens_mm, sensor, resolution, shift, focus_distance, fstop, blades, "
+                           "blade_rotation_deg, ratio, type); blurs its frame as Cycles' thin lens renders it, "
+                           "aperture shape included")
+    blur.add_argument("--plate", default=None, metavar="PLATE",
+                      help="with --camera: also write the frame's plate (the blur on the camera's window plane, "
+                           "finer than the equirect, for the camera's rays to read) to PLATE, its geometry to "
+                           "PLATE.json")
     blur.add_argument("--method", choices=METHODS, default="auto",
                       help="filter method (default: auto). exact: the continuous cap mean, on the equirect grid itself "
                            "for an equirect (on the faces for a cube); auto: exact at the lowest resolution that meets "

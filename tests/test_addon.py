@@ -593,9 +593,14 @@ def test_alpha_from_the_camera_lens(small_hdri):
 
     alpha, _ = camera_view.camera_alpha_deg(scene)
     assert alpha == pytest.approx(2 * math.degrees(math.atan(50e-3 / 1.4 / 2 / 2.0)))
+    # Cycles takes the distance's absolute value: an object 2 units behind focuses at 2
     target.location = (0.0, -2.0, 0.0)
     bpy.context.view_layer.update()
-    assert "behind the camera" in run_op(alpha_from_camera=True)
+    alpha_behind, _ = camera_view.camera_alpha_deg(scene)
+    assert alpha_behind == pytest.approx(alpha)
+    target.location = (0.0, 0.0, 0.0)  # at the camera: no focus distance
+    bpy.context.view_layer.update()
+    assert "focus is at the camera" in run_op(alpha_from_camera=True)
 
 
 def test_dof_setups(small_hdri):
@@ -860,3 +865,115 @@ def test_region_covers_marker_cameras_and_short_held_shots(small_hdri):
     region = cf.region.region_from_list(record_of(world).region)
     for forward in ([0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]):
         assert cf.region.region_contains(region, np.array(forward)), forward
+
+
+def test_from_camera_blurs_the_frame_with_the_camera_s_own_lens(small_hdri):
+    # From Camera + Scope Background with a static camera: the frame is the thin lens's background,
+    # blades, rotation, ratio and shift read from the camera (compared with the core fed the same
+    # numbers written out here); Scope All or a manual angle keep the disk of alpha
+    from cubefilt_core.camera import Camera, euler_xyz_matrix
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 300, 200, 50
+    data = scene.camera.data
+    data.lens, data.shift_x = 24.0, 0.1
+    dof = data.dof
+    dof.focus_distance, dof.aperture_fstop = 0.2, 1.4
+    dof.aperture_blades, dof.aperture_rotation, dof.aperture_ratio = 6, math.radians(20.0), 1.6
+    scene.camera.rotation_euler = (math.radians(90), 0.0, math.radians(30))
+    bpy.context.view_layer.update()
+    original = tree_snapshot(world.node_tree)
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+    record = record_of(world)
+    result = result_pixels(bpy.data.images[record.result])
+    source = result_pixels(env.image)
+    camera = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, shift_x=0.1, resolution_x=150, resolution_y=100,
+                    focus_distance=0.2, fstop=1.4, blades=6, blade_rotation_deg=20, ratio=1.6)
+    expected = blur_for_camera(source, camera)
+    np.testing.assert_allclose(result, expected, rtol=2e-5, atol=1e-6)
+    assert record.method == "camera"
+    # camera rays read the camera's plate over the frame: the core's own, with its geometry
+    from addon import storage, world_nodes
+
+    plate = storage.find_plate(record.key)
+    _, info = blur_for_camera(source, camera, plate=True, return_info=True)
+    width, height = plate.size
+    plate_rgb = np.array(plate.pixels[:], dtype=np.float32).reshape(height, width, 4)[::-1, :, :3]  # rows bottom first
+    np.testing.assert_allclose(plate_rgb, info.plate.pixels, rtol=2e-5, atol=1e-6)
+    np.testing.assert_allclose(list(plate[world_nodes.PLATE_WINDOW]), info.plate.window, rtol=1e-6, atol=1e-7)
+    lookup = world.node_tree.nodes[world_nodes.PLATE_NODE]
+    assert lookup.image == plate and lookup.extension == "CLIP" and lookup.name in record.added
+    disk = cf.blur_equirect(source, camera.alpha_deg, "exact")
+    assert np.abs(result - disk).max() > 0.05 * np.abs(disk).max()  # the shape shows
+    # Revert takes every node away again; an unchanged request reuses both images
+    before = tree_snapshot(world.node_tree)
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    assert tree_snapshot(world.node_tree) == original
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+    assert tree_snapshot(world.node_tree) == before and storage.find_plate(record.key) == plate
+    # a manual angle: the disk, as before
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=False, alpha=3.0, scope="BACKGROUND") == {"FINISHED"}
+    assert record_of(world).method != "camera" and world_nodes.PLATE_NODE not in world.node_tree.nodes
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_cycles_renders_the_camera_s_own_lens_as_its_depth_of_field(tmp_path):
+    """The add-on's world (From Camera, Background: its plate over the frame), rendered without depth of field,
+    against Cycles rendering the sharp world with the camera's depth of field: within the renders' noise,
+    where the disk of the lens's angle is many times off (a 6-blade squeezed aperture, the sun in the frame)."""
+    world, env = make_world(EXAMPLE_HDRI)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    cycles = scene.cycles
+    cycles.device, cycles.use_denoising, cycles.use_adaptive_sampling = "CPU", False, False
+    cycles.pixel_filter_type, cycles.filter_width, cycles.max_bounces = "BOX", 1.0, 0
+    world.cycles.sampling_method = "NONE"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 90, 60, 100
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_depth = "OPEN_EXR", "32"
+    img = read_image(EXAMPLE_HDRI)[0][..., :3]
+    row, col = np.unravel_index(int(np.argmax(img.sum(axis=-1))), img.shape[:2])
+    sun = cf.equirect_directions(img.shape[1], img.shape[0])[row, col]
+    heading = math.atan2(sun[1], sun[0]) + math.radians(10)  # the sun off the axis, in the frame
+    camera = scene.camera
+    camera.location = (0.0, 0.0, 0.0)
+    camera.rotation_euler = (math.radians(90) + math.asin(sun[2]) - math.radians(4), 0.0, heading - math.pi / 2)
+    data = camera.data
+    data.lens = 24.0
+    dof = data.dof
+    dof.focus_distance, dof.aperture_fstop = 0.3, 1.4
+    dof.aperture_blades, dof.aperture_rotation, dof.aperture_ratio = 6, math.radians(20.0), 1.6
+    bpy.context.view_layer.update()
+
+    def render(name: str, samples: int, seed: int = 0) -> np.ndarray:
+        cycles.samples, cycles.seed = samples, seed
+        return _render(str(tmp_path / f"{name}.exr"))[..., :3].astype(np.float64)
+
+    dof.use_dof = True
+    seeds = [render(f"dof{seed}", 1024, seed) for seed in (0, 1)]
+    dof.use_dof = False
+    yy, xx = np.mgrid[0:60, 0:90]
+    edge = np.hypot((xx + 0.5 - 45) / 45, (yy + 0.5 - 30) / 30) > 0.7 * math.sqrt(2)  # the frame's outer 30 %
+    whole = np.ones_like(edge)
+
+    def l1(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+        return float(np.abs(a[mask] - b[mask]).sum() / np.abs(b[mask]).sum())
+
+    noise = {name: l1(seeds[0], seeds[1], mask) / math.sqrt(2.0) for name, mask in (("whole", whole), ("edge", edge))}
+
+    def error(prefiltered: np.ndarray) -> dict:
+        return {name: float(np.mean([l1(prefiltered, s, mask) for s in seeds]))
+                for name, mask in (("whole", whole), ("edge", edge))}
+
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+    own_lens = error(render("own_lens", 256))
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=False, alpha=record_of(world).alpha,
+                                       scope="BACKGROUND") == {"FINISHED"}
+    disk = error(render("disk", 256))
+    print(f"\nrelative L1 against Cycles' DOF (whole frame, outer 30 %): own lens {own_lens}, disk {disk}, "
+          f"noise {noise}")
+    for part in ("whole", "edge"):
+        assert own_lens[part] < 1.4 * noise[part] and disk[part] > 5 * own_lens[part], part

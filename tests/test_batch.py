@@ -250,6 +250,7 @@ source, target = argv
 bpy.ops.wm.open_mainfile(filepath=source)
 camera = bpy.context.scene.camera
 camera.data.dof.aperture_fstop = 0.05  # a very wide aperture: the sky blurs by several degrees
+camera.data.dof.aperture_blades = 6  # the frame gets the camera's own hexagonal bokeh
 forward = camera.matrix_world.to_3x3().normalized() @ Vector((0.0, 0.0, -1.0))
 depth = (camera.data.dof.focus_object.matrix_world.translation - camera.matrix_world.translation).dot(forward)
 bpy.ops.wm.save_as_mainfile(filepath=target)
@@ -257,21 +258,27 @@ print("EXPECTED " + json.dumps(math.degrees(2 * math.atan(camera.data.lens * 1e-
 '''
 
 
-def test_batch_blur_alpha_from_camera(scenes, tmp_path):
+@pytest.mark.parametrize("runner", RUNNERS)
+def test_batch_blur_alpha_from_camera(scenes, runner, tmp_path):
     script = tmp_path / "wide_open.py"
     script.write_text(WIDE_OPEN)
     scene = tmp_path / "wide.blend"
-    proc = run("bpy", script, [str(scenes["bpy"]), str(scene)], tmp_path)
+    proc = run(runner, script, [str(scenes[runner]), str(scene)], tmp_path)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("EXPECTED ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
     expected = json.loads(lines[-1][len("EXPECTED "):])  # thin lens, focus object's depth along the view axis
     assert 3.0 < expected < 12.0
     output = tmp_path / "out" / "blurred.blend"
-    proc = run("bpy", BATCH, ["--alpha-from-camera", "--output", str(output)], tmp_path, blend=scene)
+    proc = run(runner, BATCH, ["--alpha-from-camera", "--output", str(output)], tmp_path, blend=scene)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"batch_blur: wrote {output}" in proc.stdout
-    record = inspect("bpy", output, tmp_path)["record"]
+    found = inspect(runner, output, tmp_path)
+    record = found["record"]
     assert record["alpha"] == pytest.approx(expected, abs=1e-4)
+    # the camera's own lens (a static camera, Scope Background): its plate is wired in for camera rays
+    assert record["method"] == "camera" and "cubefilt camera plate" in found["nodes"]
+    plate = found["nodes"]["cubefilt camera plate"][1]
+    assert found["images"][plate]["packed"] or found["images"][plate]["filepath"]
 
 
 NO_CAMERA = r'''

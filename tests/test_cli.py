@@ -111,3 +111,43 @@ def test_demo_writes_three_files(tmp_path):
     assert blurred.shape == (512, 1024, 3) and np.isfinite(blurred).all()
     sheet, _ = read_image(out / "forest_before_after.png")
     assert sheet.shape == (2 * 512 + 8, 1024, 3)
+
+
+def test_blur_for_a_camera_file_writes_its_frame_and_its_plate(small_equirect, tmp_path, capsys):
+    import json
+
+    from cubefilt_core.camera import Camera, euler_xyz_matrix
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    path, img = small_equirect
+    values = {"rotation_euler_deg": [90, 0, 30], "lens_mm": 24, "fstop": 1.4, "focus_distance": 0.05,
+              "blades": 5, "blade_rotation_deg": 10, "ratio": 1.6, "resolution_x": 60, "resolution_y": 40}
+    camera_file = tmp_path / "camera.json"
+    camera_file.write_text(json.dumps(values))
+    out, plate = tmp_path / "out.exr", tmp_path / "plate.exr"
+    assert main(["blur", str(path), str(out), "--camera", str(camera_file), "--plate", str(plate)]) == 0
+    assert "24 mm f/1.4, 5 blades, ratio 1.6" in capsys.readouterr().out
+    camera = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, fstop=1.4, focus_distance=0.05, blades=5,
+                    blade_rotation_deg=10, ratio=1.6, resolution_x=60, resolution_y=40)
+    expected, info = blur_for_camera(img, camera, plate=True, return_info=True)
+    np.testing.assert_allclose(read_image(out)[0], expected, rtol=1e-6)
+    np.testing.assert_allclose(read_image(plate)[0], info.plate.pixels, rtol=1e-6)
+    geometry = json.loads((tmp_path / "plate.exr.json").read_text())
+    np.testing.assert_allclose(geometry["bounds"], info.plate.bounds)
+    np.testing.assert_allclose(geometry["forward"], info.plate.forward)
+
+
+@pytest.mark.parametrize("extra, text", [
+    (["--alpha", "3"], "--camera takes the lens from its file; drop --alpha"),
+    (["--method", "exact"], "drop --method"),
+])
+def test_camera_file_usage_errors(small_equirect, tmp_path, capsys, extra, text):
+    path, _ = small_equirect
+    camera_file = tmp_path / "camera.json"
+    camera_file.write_text('{"rotation_euler_deg": [90, 0, 0]}')
+    with pytest.raises(SystemExit) as exit_info:
+        main(["blur", str(path), str(tmp_path / "o.exr"), "--camera", str(camera_file), *extra])
+    assert exit_info.value.code == 2 and text in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["blur", str(path), str(tmp_path / "o.exr"), "--alpha", "3", "--plate", str(tmp_path / "p.exr")])
+    assert "--plate goes with --camera" in capsys.readouterr().err

@@ -21,10 +21,11 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from .. import _validate
+from ..camera import Camera
 from ..errors import InvalidCubeError
-from ..profiles import PROFILES
+from ..profiles import PROFILES, check_profile
 from ..progress import ProgressCallback
-from ..region import check_region, region_from_list, region_to_list
+from ..region import camera_margin_deg, camera_region, check_region, region_from_list, region_to_list
 from ..resample import downsample_equirect
 from .setup import profile_method_problem
 
@@ -40,6 +41,7 @@ __all__ = [
     "pixels_digest",
     "request_key",
     "result_image_name",
+    "plate_image_name",
     "result_file_path",
     "format_alpha",
     "output_shape",
@@ -89,7 +91,9 @@ class BlurRequest:
     region : tuple of ((x, y, z), half_deg) or None
         The cones to compute (scope BACKGROUND with a camera), unit axes as
         tuples of floats (a `cubefilt_core.region` region; the request
-        compares and hashes); None: the whole sphere.
+        compares and hashes); None: the whole sphere. With `camera`: the
+        cone its frame sees (kept in the record; the camera path decides
+        what it computes itself).
     outside : str
         `blur_equirect`'s ``outside=``: "coarse" with a region (the rest of
         the sky blurred cheaply, for the viewport), else "source".
@@ -100,6 +104,10 @@ class BlurRequest:
     key : str or None
         `request_key` of the source digest and every parameter that changes
         the result; None when made without a source digest.
+    camera : Camera or None
+        Scope BACKGROUND with the camera's own lens: the scene camera
+        (`cubefilt_core.camera`), whose frame is blurred as its thin lens
+        renders it (`thin_lens.blur_for_camera`); None: the disk of alpha.
     """
 
     alpha_deg: float
@@ -116,6 +124,7 @@ class BlurRequest:
     result_name: str
     nothing_to_blur: str | None
     key: str | None
+    camera: Camera | None = None
 
     @property
     def core_method(self) -> str:
@@ -130,7 +139,15 @@ class BlurRequest:
     def options(self, *, preview: bool = False) -> BlurOptions:
         """The `blur_equirect` arguments this request means; a preview runs "exact" (no self-check)."""
         method = "exact" if preview else self.core_method
-        return BlurOptions(self.alpha_deg, method, self.profile, self.tolerance, self.region_list, self.outside)
+        camera = None if self.camera is None else self.camera.to_dict()
+        return BlurOptions(self.alpha_deg, method, self.profile, self.tolerance, self.region_list, self.outside,
+                           camera)
+
+    def plate_options(self) -> BlurOptions | None:
+        """The arguments that compute the camera's `WindowPlate` (a perspective camera's own lens), or None."""
+        if self.camera is None or self.camera.type != "PERSP":
+            return None
+        return self.options()._replace(plate=True)
 
     def preview_width(self, most: int) -> int:
         """The width a quick preview is computed at, for a preview at most `most` wide: half that with a
@@ -152,11 +169,28 @@ class BlurOptions(NamedTuple):
     tolerance: float = ACCURACY_TOLERANCES["FINAL"]
     region: list[list[float]] | None = None
     outside: str = "source"
+    camera: dict | None = None
+    plate: bool = False
 
     def blur(self, pixels: np.ndarray, progress: ProgressCallback | None = None) -> tuple[np.ndarray, BlurInfo]:
-        """`blur_equirect` of `pixels` (H, W, C) with these options: (result, BlurInfo)."""
+        """`blur_equirect` of `pixels` (H, W, C) with these options: (result, BlurInfo).
+
+        With `camera` (`Camera.to_dict`): the camera's own lens instead
+        (`thin_lens.blur_for_camera`; the alpha, method and region are its);
+        with `plate` too, the result is the camera's `WindowPlate` pixels
+        (rows, cols, C), its geometry in ``info.plate_window``.
+        """
         from ..blur import blur_equirect
 
+        if self.camera is not None:
+            from ..camera import Camera
+            from ..thin_lens import blur_for_camera
+
+            camera = Camera(**self.camera)
+            out, info = blur_for_camera(pixels, camera, profile=self.profile, progress=progress, return_info=True,
+                                        plate=self.plate, outside="source" if self.plate else "coarse")
+            blur_info = info.as_blur_info(camera, pixels.shape[1], check_profile(self.profile))
+            return (info.plate.pixels if self.plate else out), blur_info
         where = None if self.region is None else region_from_list(self.region)
         return blur_equirect(pixels, self.alpha_deg, self.method, profile=self.profile, tolerance=self.tolerance,
                              where=where, outside=self.outside, progress=progress, return_info=True)
@@ -170,7 +204,7 @@ class BlurOptions(NamedTuple):
 def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str = "UNIFORM", method: str = "AUTO",
                     tolerance: float = ACCURACY_TOLERANCES["FINAL"], scope: str = "BACKGROUND", resolution: int = 0,
                     source_name: str, source_size: tuple[int, int], source_digest: str | None = None,
-                    region: object = None) -> BlurRequest:
+                    region: object = None, camera: Camera | None = None) -> BlurRequest:
     """Validate a blur request and decide everything about it that needs no pixels.
 
     Made in two steps by the add-on: first from the source's size alone, to
@@ -203,6 +237,10 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
     region : sequence of Cone or None
         Scope BACKGROUND only: the cones the camera sees (`cubefilt_core.region`).
         A cone of 180 degrees or more covers the sphere: no region.
+    camera : Camera or None
+        Scope BACKGROUND only: blur with this camera's own lens (its frame as
+        its thin lens renders it, the rest with the cap of its on-axis
+        alpha); `region` must then be None.
 
     Returns
     -------
@@ -233,7 +271,16 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
     source_width, source_height = (_validate.check_size(name, value) for name, value in
                                    zip(("source width", "source height"), source_size))
     width, height = output_shape(source_width, source_height, resolution)
-    if region is not None:
+    if camera is not None:
+        if not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a cubefilt_core.camera.Camera; got {type(camera).__name__}.")
+        if scope != "BACKGROUND" or region is not None:
+            raise InvalidCubeError("camera is for scope BACKGROUND only, without a region (the camera decides what "
+                                   f"it sees); got scope {scope!r}" + (" and a region." if region is not None else "."))
+    if camera is not None and camera.type == "PERSP":
+        # what the record keeps of what the camera saw (the panel warns when it turns away)
+        region = _unit_region(camera_region([camera.corner_directions()], camera_margin_deg(width)))
+    elif region is not None:
         if scope != "BACKGROUND":
             raise InvalidCubeError(f"region is for scope BACKGROUND only; got scope {scope!r} with a region.")
         region = _unit_region(region)
@@ -244,14 +291,15 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
         key = request_key(
             source_digest, alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None,
             scope=scope, profile=profile, region=None if region is None else np.round(region_to_list(region), 6),
+            **({} if camera is None else {"camera": camera.to_dict()}),
         )
     return BlurRequest(
         alpha_deg=alpha, from_lens=bool(from_lens), profile=profile, method=method, tolerance=tolerance,
         scope=scope, resolution=int(resolution), width=width, height=height, region=region,
-        outside="coarse" if region is not None else "source",
+        outside="coarse" if region is not None or camera is not None else "source",
         result_name=result_image_name(source_name, alpha, profile),
         nothing_to_blur=nothing_to_blur(alpha if alpha > 0 else raw_alpha, width, from_lens),
-        key=key,
+        key=key, camera=camera,
     )
 
 
@@ -311,6 +359,13 @@ def format_alpha(alpha_deg: float) -> str:
     """Alpha for names and labels: up to two decimals, no trailing zeros ("15", "2.5", "0.25")."""
     text = f"{float(alpha_deg):.2f}".rstrip("0").rstrip(".")
     return text or "0"
+
+
+def plate_image_name(result_name: str) -> str:
+    """Name of a result's camera plate: "<result name> plate", the result's name shortened to fit 63 bytes."""
+    suffix = " plate"
+    room = BLENDER_NAME_BYTES - len(suffix)
+    return result_name.encode("utf-8")[:room].decode("utf-8", errors="ignore") + suffix
 
 
 def result_image_name(source_name: str, alpha_deg: float, profile: str = "uniform") -> str:

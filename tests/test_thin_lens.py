@@ -1,0 +1,197 @@
+"""The thin lens's background (`blur_for_camera`) against an independent quadrature over the aperture.
+
+The reference (`cubefilt_core.tools.thin_lens_reference`) is written from the formula alone
+(SPEC.md, "The camera's own lens") and shares no code with the engine: a pixel whose chief ray
+meets the window plane at p sees the directions (p - u / F, 1) for u uniform over the aperture
+(Cycles' own samplers), each read from the source bilinearly (`sample_equirect`, what the
+renderer's Linear reads); the background is their mean. It is evaluated at output pixel centres
+inside the frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import cubefilt_core as cf
+from cubefilt_core.camera import Camera, euler_xyz_matrix
+from cubefilt_core.data import EXAMPLE_HDRI
+from cubefilt_core.imageio import read_image
+from cubefilt_core.thin_lens import blur_for_camera
+from cubefilt_core.tools.thin_lens_reference import thin_lens_background
+
+FRAME = dict(resolution_x=150, resolution_y=100)
+CAMERAS = {
+    "24mm round": Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, focus_distance=0.3, fstop=1.4, **FRAME),
+    "24mm 6 blades ratio 1.6": Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, focus_distance=0.3, fstop=1.4,
+                                      blades=6, blade_rotation_deg=20, ratio=1.6, **FRAME),
+    "18mm 5 blades ratio 0.5 shifted": Camera(euler_xyz_matrix((100, 0, -60)), lens_mm=18, focus_distance=0.4,
+                                               fstop=2, blades=5, blade_rotation_deg=-35, ratio=0.5, shift_x=0.1,
+                                               **FRAME),
+    "100mm 3 blades": Camera(euler_xyz_matrix((80, 0, 200)), lens_mm=100, focus_distance=1.0, fstop=2,
+                             blades=3, blade_rotation_deg=90, **FRAME),
+    "50mm at the nadir, vertical fit": Camera(np.eye(3), lens_mm=50, focus_distance=0.25, fstop=1.4,
+                                              sensor_fit="VERTICAL", resolution_x=100, resolution_y=150),
+}
+
+
+@pytest.fixture(scope="module")
+def forest() -> np.ndarray:
+    return read_image(EXAMPLE_HDRI)[0][..., :3].astype(np.float32)
+
+
+def frame_pixels(img: np.ndarray, cam: Camera, count: int, seed: int = 0):
+    """`count` random output pixels whose centre lies in the frame: rows, cols, window points (count, 2)."""
+    height, width = img.shape[:2]
+    right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
+    dirs = cf.equirect_directions(width, height)
+    z = dirs @ forward
+    x = np.where(z > 0, dirs @ right / np.where(z > 0, z, 1), np.inf)
+    y = np.where(z > 0, dirs @ up / np.where(z > 0, z, 1), np.inf)
+    x0, x1, y0, y1 = cam.window()
+    rows, cols = np.nonzero((x > x0) & (x < x1) & (y > y0) & (y < y1))
+    pick = np.random.default_rng(seed).choice(len(rows), count, replace=False)
+    rows, cols = rows[pick], cols[pick]
+    return rows, cols, np.stack([x[rows, cols], y[rows, cols]], axis=1)
+
+
+def quadrature(img: np.ndarray, cam: Camera, points: np.ndarray) -> np.ndarray:
+    """The thin lens's background at window points (K, 2): (K, C) float64 (`tools.thin_lens_reference`)."""
+    return thin_lens_background(img, cam, points, n=240)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", CAMERAS)
+def test_the_frame_matches_a_quadrature_over_the_aperture(forest, name):
+    cam = CAMERAS[name]
+    rows, cols, points = frame_pixels(forest, cam, 60)
+    reference = quadrature(forest, cam, points)
+    out = blur_for_camera(forest, cam)
+    error = np.abs(out[rows, cols] - reference).sum() / np.abs(reference).sum()
+    assert error < 0.006, f"{name}: relative L1 {error:.4g} against the quadrature"
+    # against the disk of the on-axis angle (today's path) the difference is many times larger
+    cap = cf.blur_equirect(forest, cam.alpha_deg, "exact")
+    cap_error = np.abs(cap[rows, cols] - reference).sum() / np.abs(reference).sum()
+    print(f"{name}: {error:.4g} (the cap of alpha: {cap_error:.4g})")
+    assert cap_error > 1.5 * error
+
+
+@pytest.mark.slow
+def test_a_finer_grid_comes_closer(forest):
+    cam = CAMERAS["24mm 6 blades ratio 1.6"]
+    rows, cols, points = frame_pixels(forest, cam, 60, seed=3)
+    reference = quadrature(forest, cam, points)
+    errors = [np.abs(blur_for_camera(forest, cam, radius_nodes=n, outside="source")[rows, cols] - reference).sum()
+              / np.abs(reference).sum() for n in (5.5, 11.0)]
+    assert errors[0] > 2.5 * errors[1], errors  # the spacing halved: the error about a quarter
+
+
+@pytest.mark.parametrize("name", ["24mm 6 blades ratio 1.6", "50mm at the nadir, vertical fit"])
+def test_a_constant_sky_stays_constant_everywhere(name):
+    sky = np.full((64, 128, 3), 0.37, np.float32)
+    out = blur_for_camera(sky, CAMERAS[name])
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out, 0.37, rtol=1e-6)
+
+
+def test_a_sun_beside_a_dark_sky_gives_no_negative_and_no_nan():
+    sky = np.full((128, 256, 3), 1e-3, np.float32)
+    cam = CAMERAS["24mm round"]
+    rows, cols, _ = frame_pixels(sky, cam, 1, seed=5)
+    sky[rows[0], cols[0]] = 1e5
+    out = blur_for_camera(sky, cam)
+    assert np.isfinite(out).all() and out.min() >= 0.0
+    assert out.max() > 1.0  # the sun is spread, not lost
+
+
+def test_outside_the_frame_is_the_cap_or_the_source(forest):
+    cam = CAMERAS["100mm 3 blades"]
+    out, info = blur_for_camera(forest, cam, outside="source", return_info=True)
+    changed = np.any(out != forest, axis=-1)
+    assert 0 < changed.mean() <= info.window_fraction < 0.05  # a 100 mm frame is a small part of the sphere
+    exact = blur_for_camera(forest, cam, outside="exact")
+    cap = cf.blur_equirect(forest, cam.alpha_deg, "exact")
+    untouched = ~changed
+    np.testing.assert_array_equal(exact[untouched], cap[untouched])
+
+
+def test_a_panoramic_camera_is_the_cap_of_its_angle(forest):
+    import dataclasses
+
+    cam = dataclasses.replace(CAMERAS["24mm round"], type="PANO")
+    small = forest[::4, ::4].copy()
+    out, info = blur_for_camera(small, cam, return_info=True)
+    assert info.path == "cap" and not info.notes
+    np.testing.assert_array_equal(out, cf.blur_equirect(small, cam.alpha_deg))
+    bladed = dataclasses.replace(cam, blades=6)
+    _, info = blur_for_camera(small, bladed, return_info=True)
+    assert info.alpha_deg < cam.alpha_deg and "round blur of the same area" in info.notes[0]
+
+
+def test_bad_arguments_are_named(forest):
+    cam = CAMERAS["24mm round"]
+    with pytest.raises(TypeError, match="Camera"):
+        blur_for_camera(forest, {"lens_mm": 50})
+    with pytest.raises(cf.InvalidCubeError, match="interpolation"):
+        blur_for_camera(forest, cam, interpolation="Smart")
+    with pytest.raises(cf.InvalidCubeError, match="outside"):
+        blur_for_camera(forest, cam, outside="coarse preview")
+    with pytest.raises(cf.InvalidCubeError, match="radius_nodes"):
+        blur_for_camera(forest, cam, radius_nodes=0)
+    before = forest.copy()
+    out = blur_for_camera(forest, cam)
+    np.testing.assert_array_equal(forest, before)  # the input is not modified
+    np.testing.assert_array_equal(blur_for_camera(forest, cam, threads=1), out)  # nor the result by the threads
+
+
+@pytest.mark.parametrize("name", list(CAMERAS) + ["straight up", "across the seam"])
+def test_the_pixels_read_back_are_all_the_window_holds(name):
+    # every output pixel whose centre is in the window takes the window's value: found here by brute force
+    from cubefilt_core.thin_lens import _pixel_span, _widened_window
+
+    extra = {"straight up": Camera(euler_xyz_matrix((180, 0, 0)), lens_mm=18, **FRAME),
+             "across the seam": Camera(euler_xyz_matrix((90, 0, 90)), lens_mm=35, **FRAME)}
+    cam = CAMERAS.get(name) or extra[name]
+    width, height = 512, 256
+    bounds = _widened_window(cam, width)
+    right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
+    dirs = cf.equirect_directions(width, height)
+    z = dirs @ forward
+    x = np.where(z > 0, dirs @ right / np.where(z > 0, z, 1), np.inf)
+    y = np.where(z > 0, dirs @ up / np.where(z > 0, z, 1), np.inf)
+    inside = (x >= bounds[0]) & (x <= bounds[1]) & (y >= bounds[2]) & (y <= bounds[3])
+    rows, cols = _pixel_span(cam, bounds, width, height)
+    spanned = np.zeros_like(inside)
+    spanned[np.ix_(rows, cols)] = True
+    assert inside.any() and not (inside & ~spanned).any()
+    assert spanned.sum() < 0.5 * inside.size or name == "straight up"
+
+
+def test_a_lens_focused_at_the_camera_gets_the_cap_of_its_angle():
+    import dataclasses
+
+    sky = np.random.default_rng(2).random((32, 64, 3)).astype(np.float32)
+    cam = dataclasses.replace(CAMERAS["24mm round"], focus_distance=1e-4)  # a blur of about 180 degrees
+    out, info = blur_for_camera(sky, cam, return_info=True)
+    assert info.path == "cap" and "far out of focus" in info.notes[0]
+    np.testing.assert_array_equal(out, cf.blur_equirect(sky, cam.alpha_deg))
+
+
+def test_the_plate_holds_the_background_at_its_pixel_centres(forest):
+    # a plate pixel's centre, from the plate's bounds (row 0 at the top), is a window point: its value
+    # is the quadrature's there; outside the plate's bounds nothing is claimed
+    cam = CAMERAS["24mm 6 blades ratio 1.6"]
+    _, info = blur_for_camera(forest, cam, plate=True, return_info=True)
+    plate = info.plate
+    rows, cols = plate.pixels.shape[:2]
+    x0, x1, y0, y1 = plate.bounds
+    wx0, wx1, wy0, wy1 = cam.window()
+    assert x0 < wx0 and x1 > wx1 and y0 < wy0 and y1 > wy1  # the frame and its margin
+    np.testing.assert_allclose([plate.right, plate.up, plate.forward],
+                               [cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]])
+    rng = np.random.default_rng(4)
+    r, c = rng.integers(0, rows, 40), rng.integers(0, cols, 40)
+    points = np.stack([x0 + (c + 0.5) * (x1 - x0) / cols, y1 - (r + 0.5) * (y1 - y0) / rows], axis=1)
+    reference = quadrature(forest, cam, points)
+    error = np.abs(plate.pixels[r, c] - reference).sum() / np.abs(reference).sum()
+    assert error < 0.003, error
