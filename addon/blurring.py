@@ -232,7 +232,10 @@ def _lens_camera(scene: bpy.types.Scene, env_node) -> tuple[Camera | None, str]:
     if rotation is None:
         return None, ("the Environment Texture's Vector input is not a plain rotation: the sky is blurred by the "
                       "disk of the lens's angle, not its own lens.")
-    return camera_view.scene_camera(scene, np.array(rotation)), ""
+    camera = camera_view.scene_camera(scene, np.array(rotation))
+    if camera is not None and camera.type == "PERSP":
+        return camera, "reflections and the lighting keep the sharp sky, as through a real lens."
+    return camera, ""
 
 
 def _camera_region(scene: bpy.types.Scene, env_node, width: int) -> tuple[tuple | None, str]:

@@ -189,14 +189,16 @@ def camera_alpha_deg(scene) -> tuple[float | None, str]:
 
     Reads focal length, f-stop and focus (distance or object) whether or not
     the camera's own depth of field is switched on; `cubefilt_core.lens`
-    turns them into alpha the way Cycles renders them.
+    turns them into alpha the way Cycles renders them (a panoramic camera's
+    aperture is the same, focused on a sphere).
     """
     camera = scene.camera
     if camera is None:
         return None, "the scene has no camera."
     data = camera.data
-    if data.type != "PERSP":
-        return None, f"the camera is {data.type.lower()}; alpha from a lens needs a perspective camera."
+    if data.type not in CAMERA_TYPES:
+        return None, (f"the camera is {data.type.lower()}; alpha from a lens needs a perspective or panoramic "
+                      "camera.")
     distance = focus_distance(scene)
     if not distance > 0.0:
         return None, "the camera's focus is at the camera: set Focus Distance or a Focus Object in front of it."

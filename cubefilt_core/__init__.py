@@ -4,7 +4,9 @@ Blurs an environment map on the sphere with a uniform disk, a cone of full
 opening angle alpha (the circle of confusion of a lens focused near), for cube
 maps (6, N, N, C) and Blender equirect images (H, W, C); an equirect is
 filtered on its own grid ("exact", "auto"), or through a cube by the paper's
-methods. No Blender needed; OpenImageIO is only needed by `cubefilt_core.imageio`.
+methods. `blur_for_camera` blurs what a `Camera` sees as its own thin lens
+renders it (plane of focus, aperture blades and ratio). No Blender needed;
+OpenImageIO is only needed by `cubefilt_core.imageio`.
 
 Conventions: `cubefilt_core.geometry`. Error types: `cubefilt_core.errors`.
 """
@@ -12,6 +14,7 @@ Conventions: `cubefilt_core.geometry`. Error types: `cubefilt_core.errors`.
 from __future__ import annotations
 
 from .blur import EQUIRECT_METHODS, METHODS, BlurInfo, blur_cube, blur_equirect, default_face_size
+from .camera import Camera
 from .errors import Cancelled, CubefiltError, ImageIOError, InsufficientMemoryError, InvalidCubeError
 from .geometry import (
     Face,
@@ -25,6 +28,7 @@ from .geometry import (
 from .lens import camera_coc_angle_deg, coc_angle_deg, f_number_for_coc, focus_distance_for_coc
 from .profiles import PROFILES, Profile, check_profile
 from .resample import cube_to_equirect, downsample_cube, equirect_to_cube, sample_cube, sample_equirect
+from .thin_lens import blur_for_camera
 
 __version__ = "0.1.0"
 
@@ -33,6 +37,7 @@ __all__ = [
     "METHODS",
     "PROFILES",
     "BlurInfo",
+    "Camera",
     "Cancelled",
     "CubefiltError",
     "Face",
@@ -42,6 +47,7 @@ __all__ = [
     "Profile",
     "blur_cube",
     "blur_equirect",
+    "blur_for_camera",
     "camera_coc_angle_deg",
     "check_profile",
     "coc_angle_deg",

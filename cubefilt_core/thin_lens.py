@@ -14,32 +14,39 @@ a convolution with the aperture's own shape, the same at every p
 1. the window (`Camera.window`, widened by `MARGIN_PIXELS` render pixels and
    two source texels for the pixel filter and the readback) gets a grid of
    spacing h = r / `RADIUS_NODES` (r the kernel's smaller half-axis on the
-   plane), kept between `FINEST_SPACING` (an eighth) and a half of a
-   source texel (2 pi / W, W the source's width: coarser aliases the
-   texels),
+   plane), kept between `FINEST_SPACING` (an eighth) and a half of a source
+   texel (2 pi / W, W the source's width: coarser aliases the texels), and
    widened by the kernel's half-extent;
 2. the source is read at the grid's nodes as the renderer reads it
-   (``interpolation``: "Linear" bilinear at pixel centres, "Closest" the
-   nearest pixel), `cubefilt_core.resample.sample_equirect`;
+   (``interpolation``: "Linear" bilinear at pixel centres, as
+   `cubefilt_core.resample.sample_equirect`; "Closest" the pixel itself);
 3. the kernel is the exact share of the aperture in each cell
    (`cubefilt_core.aperture.cell_weights`): B at the nodes is one FFT
    convolution (float64, complex128);
 4. every equirect pixel whose centre direction falls in the widened window
    takes B there, bilinear between nodes; the others (what the camera cannot
    see: reflections, the viewport beyond the frame) get the cap blur of the
-   on-axis angle alpha = 2 atan(R / F) (``outside``).
+   on-axis angle alpha = 2 atan(R / F) (``outside``);
+5. with ``plate=True`` the grid itself is returned as a `WindowPlate`, which
+   camera rays read instead of the equirect: the renderer then interpolates
+   the values computed rather than an equirect at the source's resolution
+   (docs/camera.md measures both against Cycles).
 
 A panoramic camera focuses on a sphere: for a round aperture the cap of
 alpha around every chief ray is exact, and `blur_for_camera` runs
 `blur_equirect` with it. A bladed panoramic lens turns its polygon with every
-chief ray; it gets the round cap of the polygon's area (a note says so).
+chief ray; it gets the round cap of the polygon's area (a note says so). So
+does a lens so far out of focus that its kernel reaches past
+`MAX_KERNEL_RADIUS` on the plane.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -314,17 +321,51 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
     Returns
     -------
     _Grid
-        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values.
+        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values
+        (read-only). The last grid is kept: the same request again (the
+        add-on's equirect and then its plate, two stages) gets it back
+        without computing, recognised by every value it depends on and a
+        digest of the pixels.
     """
     prof = profile if isinstance(profile, Profile) else check_profile(profile)
+    width = img.shape[1]
+    if bounds is None:
+        bounds = _widened_window(camera, width)
+    key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+    with _LAST_GRID_LOCK:
+        if _LAST_GRID and _LAST_GRID[0] == key:
+            return _LAST_GRID[1]
+    grid = _compute_grid(img, camera, prof, radius_nodes, interpolation, bounds, threads)
+    with _LAST_GRID_LOCK:
+        _LAST_GRID[:] = [key, grid]
+    return grid
+
+
+#: The last grid computed, with its key: a request's equirect and its plate (two stages) share it.
+_LAST_GRID: list = []
+_LAST_GRID_LOCK = threading.Lock()
+
+
+def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, radius_nodes: float, interpolation: str,
+              bounds: tuple[float, float, float, float]) -> str:
+    """Everything `_compute_grid`'s result depends on, hashed (the pixels byte for byte: BLAKE2b)."""
+    h = hashlib.blake2b(digest_size=16)
+    data = np.ascontiguousarray(img)
+    h.update(f"{data.shape}|{data.dtype.str}|{camera.to_dict()}|{profile.weights}|{radius_nodes!r}|{interpolation}|"
+             f"{tuple(map(float, bounds))}|".encode())
+    h.update(memoryview(data).cast("B"))
+    return h.hexdigest()
+
+
+def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
+                  bounds: tuple[float, float, float, float], threads: int | None) -> _Grid:
+    """`window_values` without its cache."""
     width = img.shape[1]
     aperture = camera.aperture
     radius = camera.kernel_radius
     hx, hy = aperture.half_extent
     texel = 2.0 * math.pi / width
     h = min(max(radius * min(hx, hy) / radius_nodes, texel * FINEST_SPACING), texel / 2.0)
-    if bounds is None:
-        bounds = _widened_window(camera, width)
     x_lo, x_hi, y_lo, y_hi = bounds
     # the source's nodes: the window and the kernel's half-extent beyond it on each side
     span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
@@ -340,6 +381,7 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
     ys = y_lo + (np.arange(-ky, ny + ky)) * h
     source = _sample(img, camera, xs, ys, interpolation, threads)
     values = np.maximum(_convolve(source, kernel), 0.0)
+    values.setflags(write=False)
     return _Grid(x_lo, y_lo, h, values)
 
 
@@ -519,7 +561,12 @@ def blur_for_camera(
     count = _read_back(grid, camera, out, bounds)
     window = window_plate(grid, camera, img.dtype) if plate else None
     report(progress, 1.0)
+    texels = grid.spacing / (2.0 * math.pi / img.shape[1])
+    if texels > 0.5:  # `MAX_NODES` spread over a very wide frame
+        notes = (f"The frame is so wide that its grid of {MAX_NODES:,} nodes is {texels:.2g} source pixels apart, "
+                 f"coarser than the half pixel that keeps the sky's detail: a narrower lens, or a smaller source, "
+                 f"is more accurate.",)
     info = CameraBlurInfo("window", alpha, grid.spacing, grid.values.shape[:2], count / (out.shape[0] * out.shape[1]),
-                          time.perf_counter() - start, plate=window, outside_work_size=work)
+                          time.perf_counter() - start, notes, plate=window, outside_work_size=work)
     return (out, info) if return_info else out
 

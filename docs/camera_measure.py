@@ -50,6 +50,20 @@ CASES = {
     "100mm f/2.8 round, the sun in the frame": ("forest", (2, 1), dict(lens_mm=100, fstop=2.8, focus_distance=0.6)),
     "100mm f/2 5 blades, night": ("night", (2, 1), dict(lens_mm=100, fstop=2, focus_distance=1.0, blades=5,
                                                          blade_rotation_deg=15)),
+    "50mm f/1.4 8 blades 10°, forest": ("forest", (6, 3), dict(lens_mm=50, fstop=1.4, focus_distance=0.4, blades=8,
+                                                               blade_rotation_deg=10)),
+    "135mm f/2 3 blades 45°, night": ("night", (1, 0.5), dict(lens_mm=135, fstop=2, focus_distance=1.5, blades=3,
+                                                              blade_rotation_deg=45)),
+    "24mm f/1.4 round ratio 0.5, night": ("night", (10, -5), dict(lens_mm=24, fstop=1.4, focus_distance=0.3,
+                                                                  ratio=0.5)),
+    "24mm f/1.4 round ratio 2, forest": ("forest", (12, -6), dict(lens_mm=24, fstop=1.4, focus_distance=0.3,
+                                                                  ratio=2.0)),
+    "35mm f/2 5 blades, shift 0.1 / -0.05, vertical fit 100 × 150, forest": ("forest", (8, 4), dict(
+        lens_mm=35, fstop=2, focus_distance=0.3, blades=5, shift_x=0.1, shift_y=-0.05, sensor_fit="VERTICAL",
+        resolution_x=100, resolution_y=150)),
+    "panoramic equirect f/1.4 round, forest": ("forest", (0, 0), dict(lens_mm=50, fstop=1.4, focus_distance=0.5,
+                                                                      type="PANO", resolution_x=160,
+                                                                      resolution_y=80)),
 }
 
 
@@ -99,6 +113,9 @@ class Stage:
         data.lens = camera.lens_mm
         data.sensor_width, data.sensor_height = camera.sensor_width_mm, camera.sensor_height_mm
         data.sensor_fit, data.shift_x, data.shift_y = camera.sensor_fit, camera.shift_x, camera.shift_y
+        if camera.type == "PANO":
+            data.type = "PANO"
+            data.panorama_type = "EQUIRECTANGULAR"
         dof = data.dof
         dof.focus_distance, dof.aperture_fstop = camera.focus_distance, camera.fstop
         dof.aperture_blades, dof.aperture_rotation = camera.blades, math.radians(camera.blade_rotation_deg)
@@ -194,7 +211,11 @@ class Stage:
 
 
 def _weights(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel solid-angle weights of the frame, and the mask of its outer 30 %."""
+    """Per-pixel solid-angle weights of the frame, and the mask of its outer 30 % (a panorama: beyond 45°)."""
+    if camera.type == "PANO":  # an equirect panorama: rows of cos(latitude), the "outer" part near the poles
+        lat = (0.5 - (np.arange(camera.resolution_y) + 0.5) / camera.resolution_y) * np.pi
+        weights = np.repeat(np.cos(lat)[:, None], camera.resolution_x, axis=1)
+        return weights, np.abs(lat)[:, None].repeat(camera.resolution_x, axis=1) > np.pi / 4
     x0, x1, y0, y1 = camera.window()
     x = x0 + (np.arange(camera.resolution_x) + 0.5) / camera.resolution_x * (x1 - x0)
     y = y1 - (np.arange(camera.resolution_y) + 0.5) / camera.resolution_y * (y1 - y0)
@@ -219,7 +240,7 @@ def measure(name: str, samples: int, folder: Path) -> dict:
 
     hdri, (yaw, pitch), values = CASES[name]
     img = read_image(studio_hdri(hdri))[0][..., :3].astype(np.float32)
-    camera = Camera(_aim(img, yaw, pitch), **FRAME, **values)
+    camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values})
     stage = Stage(bpy, camera, folder)
     weights, outer = _weights(camera)
     whole = np.ones_like(outer)
@@ -246,8 +267,7 @@ def measure(name: str, samples: int, folder: Path) -> dict:
             stage.set_plate(plate)
         sharp = stage.render(f"prefiltered_{label}", False, max(64, samples // 8))
         stage.clear_plate()
-        if plate is not None:
-            row[f"{label}_pixels"] = plate.pixels.shape[:2]
+        row[f"{label}_pixels"] = None if plate is None else plate.pixels.shape[:2]
         for part, mask in (("whole", whole), ("outer", outer)):
             row[f"{label}_{part}"] = float(np.mean([_l1(sharp, s, weights, mask) for s in seeds]))
     return row

@@ -977,3 +977,22 @@ def test_cycles_renders_the_camera_s_own_lens_as_its_depth_of_field(tmp_path):
           f"noise {noise}")
     for part in ("whole", "edge"):
         assert own_lens[part] < 1.4 * noise[part] and disk[part] > 5 * own_lens[part], part
+
+
+def test_from_camera_with_a_panoramic_camera_is_the_cap_of_its_angle(small_hdri):
+    # a panoramic camera focuses on a sphere: the cap of alpha around every ray is its own lens
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    data = scene.camera.data
+    data.type = "PANO"
+    if hasattr(data, "panorama_type"):
+        data.panorama_type = "EQUIRECTANGULAR"
+    data.lens, data.dof.aperture_fstop, data.dof.focus_distance = 50.0, 1.4, 0.5
+    bpy.context.view_layer.update()
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+    record = record_of(world)
+    alpha = 2 * math.degrees(math.atan(50e-3 / 1.4 / 2 / 0.5))
+    assert record.alpha == pytest.approx(alpha, abs=1e-4) and record.method == "camera"
+    source = result_pixels(env.image)
+    expected = cf.blur_equirect(source, cf.Camera(np.eye(3), lens_mm=50, fstop=1.4, focus_distance=0.5).alpha_deg)
+    np.testing.assert_allclose(result_pixels(bpy.data.images[record.result]), expected, rtol=2e-5, atol=1e-6)

@@ -10,6 +10,8 @@ inside the frame.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -195,3 +197,31 @@ def test_the_plate_holds_the_background_at_its_pixel_centres(forest):
     reference = quadrature(forest, cam, points)
     error = np.abs(plate.pixels[r, c] - reference).sum() / np.abs(reference).sum()
     assert error < 0.003, error
+
+
+def test_a_frame_too_wide_for_the_grid_says_so(monkeypatch):
+    import cubefilt_core.thin_lens as thin_lens
+
+    monkeypatch.setattr(thin_lens, "MAX_NODES", 20_000)
+    sky = np.random.default_rng(3).random((128, 256, 3)).astype(np.float32)
+    out, info = blur_for_camera(sky, Camera(euler_xyz_matrix((90, 0, 0)), lens_mm=8, **FRAME), return_info=True)
+    assert np.isfinite(out).all() and "so wide" in info.notes[0]
+    _, info = blur_for_camera(sky, CAMERAS["100mm 3 blades"], return_info=True)
+    assert not info.notes
+
+
+def test_the_same_request_twice_reuses_its_grid(forest, monkeypatch):
+    import cubefilt_core.thin_lens as thin_lens
+
+    cam = CAMERAS["100mm 3 blades"]
+    _, info = blur_for_camera(forest, cam, plate=True, return_info=True)
+    compute, calls = thin_lens._compute_grid, []
+    monkeypatch.setattr(thin_lens, "_compute_grid", lambda *a: calls.append(1) or compute(*a))
+    _, again = blur_for_camera(forest, cam, plate=True, outside="source", return_info=True)
+    np.testing.assert_array_equal(again.plate.pixels, info.plate.pixels)
+    assert calls == []  # the plate of the same request: no second grid
+    changed = forest.copy()
+    changed[200, 300, 1] += 1.0  # one value differs: computed again
+    blur_for_camera(changed, cam)
+    blur_for_camera(forest, dataclasses.replace(cam, blades=4))
+    assert calls == [1, 1]
