@@ -996,3 +996,38 @@ def test_from_camera_with_a_panoramic_camera_is_the_cap_of_its_angle(small_hdri)
     source = result_pixels(env.image)
     expected = cf.blur_equirect(source, cf.Camera(np.eye(3), lens_mm=50, fstop=1.4, focus_distance=0.5).alpha_deg)
     np.testing.assert_allclose(result_pixels(bpy.data.images[record.result]), expected, rtol=2e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri):
+    # the worker computes the plate stage and the final (the camera and the plate's geometry through JSON);
+    # the same images as the blocking blur, the plate wired in for camera rays
+    import time
+
+    from addon import storage, world_nodes
+
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    dof = scene.camera.data.dof
+    scene.camera.data.lens, dof.focus_distance, dof.aperture_fstop, dof.aperture_blades = 24.0, 0.2, 1.4, 5
+    bpy.context.view_layer.update()
+    alpha, _ = blurring.camera_view.camera_alpha_deg(scene)
+    req = blurring.gather(bpy.context, alpha_deg=alpha, from_lens=True, method="AUTO", tolerance=0.005,
+                          scope="BACKGROUND", resolution=0)
+    blur = interactive.InteractiveBlur(req).start()
+    deadline, state = time.monotonic() + 120, "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "done", blur.job.error
+    record = record_of(world)
+    plate = storage.find_plate(record.key)
+    assert record.method == "camera" and plate is not None
+    assert world.node_tree.nodes[world_nodes.PLATE_NODE].image == plate
+    interactive_pixels = result_pixels(bpy.data.images[record.result])
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    for image in (bpy.data.images[record.result], plate):
+        bpy.data.images.remove(image)
+    assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+    blocking = record_of(world)
+    np.testing.assert_array_equal(result_pixels(bpy.data.images[blocking.result]), interactive_pixels)
