@@ -308,11 +308,12 @@ def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
     plate = None if stage is None else find_plate(req.blur.key)
     if cached is not None and (stage is None or plate is not None):
         return apply(req, cached, plate=plate), True
+    plate_result = None if stage is None else stage.run(req.pixels)  # first: the final reuses its grid
     pixels, info = compute(req)
     try:
         image = store(req, pixels)
-        if stage is not None:
-            plate = store_plate(req, *stage.run(req.pixels))
+        if plate_result is not None:
+            plate = store_plate(req, *plate_result)
     except (OSError, RuntimeError) as exc:
         raise storage_error(exc) from exc
     stamp(image, info)

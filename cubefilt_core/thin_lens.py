@@ -301,7 +301,8 @@ def window_plate(grid: _Grid, camera: Camera, dtype: np.dtype) -> WindowPlate:
 
 def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "uniform",
                   radius_nodes: float = RADIUS_NODES, interpolation: str = "Linear",
-                  bounds: tuple[float, float, float, float] | None = None, threads: int | None = None) -> _Grid:
+                  bounds: tuple[float, float, float, float] | None = None, threads: int | None = None,
+                  keep: bool = False) -> _Grid:
     """B, the thin lens's background, on a grid over the (widened) window of a perspective camera.
 
     Parameters
@@ -317,31 +318,39 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
         widened by the margins.
     threads : int, optional
         Worker threads reading the source (None: every core).
+    keep : bool
+        Keep the grid for one reuse by the next call (see Returns).
 
     Returns
     -------
     _Grid
         Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values
-        (read-only). The last grid is kept: the same request again (the
-        add-on's equirect and then its plate, two stages) gets it back
-        without computing, recognised by every value it depends on and a
-        digest of the pixels.
+        (read-only). With `keep`, it is kept for the next call: the same
+        request then (the add-on's plate and then its equirect, two stages)
+        gets it back without computing, recognised by every value it depends
+        on and a digest of the pixels; any next call drops it.
     """
     prof = profile if isinstance(profile, Profile) else check_profile(profile)
     width = img.shape[1]
     if bounds is None:
         bounds = _widened_window(camera, width)
-    key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+    key = None
     with _LAST_GRID_LOCK:
-        if _LAST_GRID and _LAST_GRID[0] == key:
-            return _LAST_GRID[1]
+        if _LAST_GRID:  # a grid kept for one reuse: taken if it is this one, dropped either way
+            kept_key, kept = _LAST_GRID
+            _LAST_GRID.clear()
+            key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+            if kept_key == key:
+                return kept
     grid = _compute_grid(img, camera, prof, radius_nodes, interpolation, bounds, threads)
-    with _LAST_GRID_LOCK:
-        _LAST_GRID[:] = [key, grid]
+    if keep:
+        key = key or _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+        with _LAST_GRID_LOCK:
+            _LAST_GRID[:] = [key, grid]
     return grid
 
 
-#: The last grid computed, with its key: a request's equirect and its plate (two stages) share it.
+#: A grid kept for the next call (``keep=True``): a request's plate, then its equirect (two stages), share it.
 _LAST_GRID: list = []
 _LAST_GRID_LOCK = threading.Lock()
 
@@ -548,7 +557,7 @@ def blur_for_camera(
         return (out, info) if return_info else out
     bounds = _widened_window(camera, img.shape[1])
     grid = window_values(img, camera, profile=prof, radius_nodes=radius_nodes, interpolation=interpolation,
-                         bounds=bounds, threads=threads)
+                         bounds=bounds, threads=threads, keep=plate)
     report(progress, 0.5)
     work = None
     if outside == "source":
