@@ -28,6 +28,7 @@ import numpy as np
 
 from cubefilt_core import region as cf_region
 from cubefilt_core.errors import CubefiltError
+from cubefilt_core.exr import FAST_LEVEL, write_exr
 from cubefilt_core.service import animation as cf_animation
 from cubefilt_core.service import request as cf_request
 from cubefilt_core.service import worker as cf_worker
@@ -56,6 +57,7 @@ class Bake:
     key: str  # the whole bake's request key
     folder: str  # absolute: cubefilt/<world>/<key[:8]>
     stem: str  # file names: <stem>_0001.exr ...
+    alpha_range: tuple[float, float]  # degrees: the smallest and largest of the frames' blurs
 
 
 def frame_lenses(scene: bpy.types.Scene, frames: list[int]) -> list[cf_animation.FrameLens]:
@@ -122,7 +124,7 @@ def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, *,
     folder = os.path.join(os.path.dirname(os.path.abspath(bpy.path.abspath(bpy.data.filepath))), "cubefilt",
                           _safe(req.world.name), key[:8])
     return Bake(dataclasses.replace(req, blur=requests[0]), tuple(frames), tuple(groups), tuple(requests), key,
-                folder, stem)
+                folder, stem, (min(alphas.values()), max(alphas.values())))
 
 
 def group_pixels_are_source(bake: Bake, index: int) -> bool:
@@ -138,7 +140,12 @@ def group_stage(bake: Bake, index: int) -> Stage:
         f"frames {frames[0]}-{frames[-1]}" if len(frames) == frames[-1] - frames[0] + 1
         else f"{len(frames)} frames, {frames[0]} to {frames[-1]}")
     return Stage(f"blur {index + 1} of {len(bake.groups)} ({which})", request.width,
-                 request.options()._replace(outside="source"))
+                 request.options()._replace(outside="source"), group_paths(bake, index)[0])
+
+
+def group_paths(bake: Bake, index: int) -> list[str]:
+    """The files of group `index`'s frames in the part folder; the first is the EXR, the others link to it."""
+    return [cf_animation.sequence_path(bake.folder + ".part", bake.stem, f) for f in bake.groups[index].frames]
 
 
 def compute_group(bake: Bake, index: int, progress=None) -> np.ndarray:
@@ -149,16 +156,12 @@ def compute_group(bake: Bake, index: int, progress=None) -> np.ndarray:
     return pixels
 
 
-def write_group(bake: Bake, index: int, pixels: np.ndarray) -> int:
-    """Write group `index`'s frames into the part folder: one EXR, the other frames links to it. Returns bytes."""
-    part = bake.folder + ".part"
-    frames = bake.groups[index].frames
-    paths = [cf_animation.sequence_path(part, bake.stem, f) for f in frames]
-    image = image_pixels.new_float_image("cubefilt (writing)", pixels)
-    try:
-        image_pixels.save_exr(image, paths[0])
-    finally:
-        bpy.data.images.remove(image)
+def write_group(bake: Bake, index: int, pixels: np.ndarray | None) -> int:
+    """Group `index`'s frames in the part folder: one EXR (written from `pixels` here unless the worker wrote it
+    already: `group_stage`), the other frames links to it. Returns the bytes written."""
+    paths = group_paths(bake, index)
+    if not os.path.isfile(paths[0]):
+        write_exr(paths[0], pixels, level=FAST_LEVEL)
     return os.path.getsize(paths[0]) + cf_animation.place_frames(paths[0], paths[1:])
 
 
@@ -212,11 +215,10 @@ def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
     # image number = clamp(frame - first + 1, 0, count) + first - 1: frame f plays the file of frame f
     world_nodes.set_image_user(node, first, last - first + 1, first - 1, True)
     where = os.path.relpath(bake.folder, os.path.dirname(os.path.abspath(bpy.data.filepath)))
-    notes = record.notes + (f"{cf_animation.bake_summary(len(bake.frames), len(bake.groups))}, "
-                            f"{disk_bytes / 1e6:.1f} MB written to {where}.",)
+    written = f"{disk_bytes / 1e6:.1f} MB written to {where}." if disk_bytes else f"The frames are in {where}."
     record = dataclasses.replace(record, key=bake.key, sequence=(first, last, len(bake.groups)),
                                  image_user_before=before, seconds=round(seconds, 3), method="exact",
-                                 grid="equirect", notes=notes)
+                                 grid="equirect", notes=record.notes + (written,), alpha_range=bake.alpha_range)
     bake.req.world[RECORD_KEY] = record.to_json()
     _drop_older_bakes(bake)
     return record

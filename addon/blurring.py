@@ -10,7 +10,9 @@ steps with the computation in a worker.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import time
 from typing import Any
 
 import bpy
@@ -21,6 +23,7 @@ from cubefilt_core.blur import BlurInfo
 from cubefilt_core.camera import Camera
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
+from cubefilt_core.service import estimate as cf_estimate
 from cubefilt_core.service import request as cf_request
 from cubefilt_core.service import setup as cf_setup
 from cubefilt_core.service.job import Stage
@@ -56,6 +59,7 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
     blades, ratio); False: by the disk of the angle (the animated bake).
     Raises `NothingToDo` before reading any pixels when the blur is less than one.
     """
+    asked_at = time.perf_counter()
     scene = context.scene
     world = scene.world
     notes = []
@@ -87,7 +91,7 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
         notes.append(f"{why} Only the lighting changes.")
     blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
                                       source_digest=cf_request.pixels_digest(pixels), region=region, camera=camera)
-    return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes))
+    return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes), asked_at)
 
 
 def _source(world: bpy.types.World, notes: list[str]) -> tuple:
@@ -176,6 +180,56 @@ def settings_changed(context: bpy.types.Context, record: BlurRecord) -> tuple[st
     except CubefiltError:
         return ()
     return record.changed_settings(request)
+
+
+#: The session's blurs against the estimate (`cubefilt_core.service.estimate`): this machine's speed.
+SPEED = cf_estimate.SpeedCalibration()
+
+#: The panel shows the estimate from this many seconds (smaller blurs are done before it could be read).
+ESTIMATE_FROM_SECONDS = 3.0
+
+
+def blur_estimate(context: bpy.types.Context,
+                  resolution: str | None = None) -> tuple[cf_estimate.BlurEstimate, float] | None:
+    """What Blur would cost with the panel's settings (seconds scaled to this machine: `SPEED`), and the error
+    the blur would have at half that width (`cf_estimate.half_resolution_error`); or None.
+
+    None where the settings cannot make a request (a setup problem says why), for a cube method, or for
+    Lens Animated (a bake is many blurs). From Camera is estimated as the disk of its angle. `resolution`:
+    another Resolution choice than the panel's ("HALF": what the hint offers).
+    """
+    settings = context.scene.world.cubefilt
+    width = properties.source_width(context)
+    if not width or settings.lens == "ANIMATED" or setup_problem(context):
+        return None
+    alpha = settings.alpha_deg()
+    if settings.alpha_from_camera:
+        alpha, _ = camera_view.camera_alpha_deg(context.scene)
+        if alpha is None:
+            return None
+    size = (width, max(1, width // 2))
+    try:
+        request = cf_request.prepare_request(
+            alpha, profile=settings.profile, method=settings.method, tolerance=settings.tolerance(),
+            scope=settings.scope, resolution=properties.choice_width(resolution or settings.resolution, context),
+            source_name="estimate", source_size=size)
+    except CubefiltError:
+        return None
+    if request.nothing_to_blur:
+        return None
+    estimate = cf_estimate.estimate_blur(request, size)
+    if estimate is None:
+        return None
+    return (dataclasses.replace(estimate, seconds=SPEED.scale(estimate.seconds)),
+            cf_estimate.half_resolution_error(request))
+
+
+def learn_speed(req: SceneRequest, info: BlurInfo) -> None:
+    """After a blur of the disk (not the camera's own lens: another engine), compare its wait with the estimate."""
+    if req.blur.camera is None:
+        estimate = cf_estimate.estimate_blur(req.blur, tuple(req.source.size))
+        if estimate is not None:
+            SPEED.update(estimate.seconds, info.seconds)
 
 
 def _current_source(world: bpy.types.World) -> bpy.types.Image | None:
@@ -280,29 +334,39 @@ def find_cached(key: str) -> bpy.types.Image | None:
     return None
 
 
-def store(req: SceneRequest, pixels: np.ndarray) -> bpy.types.Image:
-    """The blurred pixels as a packed image tagged with the request key (written to disk only on save: `storage`)."""
-    image = image_pixels.store_result(req.blur.result_name, pixels)
+def store(req: SceneRequest, pixels: np.ndarray | None, exr_path: str | None = None) -> bpy.types.Image:
+    """The blurred pixels (or the EXR a worker wrote: `image_pixels.store_result`) as a packed image tagged with
+    the request key (written to disk only on save: `storage`)."""
+    image = image_pixels.store_result(req.blur.result_name, pixels, exr_path)
     image[IMAGE_KEY] = req.blur.key
     return image
 
 
-def plate_stage(req: SceneRequest) -> Stage | None:
-    """The stage that computes the camera's plate (the camera's own lens, a perspective camera), or None."""
+def plate_stage(req: SceneRequest, exr_path: str | None = None) -> Stage | None:
+    """The stage that computes the camera's plate (the camera's own lens, a perspective camera), or None.
+
+    `exr_path`: where the job writes it (`Stage.exr_path`)."""
     options = req.blur.plate_options()
-    return None if options is None else Stage("plate", int(req.pixels.shape[1]), options)
+    return None if options is None else Stage("plate", int(req.pixels.shape[1]), options, exr_path)
 
 
-def store_plate(req: SceneRequest, pixels: np.ndarray, info: BlurInfo) -> bpy.types.Image:
+def store_plate(req: SceneRequest, pixels: np.ndarray | None, info: BlurInfo,
+                exr_path: str | None = None) -> bpy.types.Image:
     """The camera plate as a packed image, tagged as its result's plate, with its geometry (`storage.find_plate`)."""
-    image = image_pixels.store_result(cf_request.plate_image_name(req.blur.result_name), pixels)
+    image = image_pixels.store_result(cf_request.plate_image_name(req.blur.result_name), pixels, exr_path)
     image[IMAGE_KEY] = req.blur.key + PLATE_SUFFIX
     image[world_nodes.PLATE_WINDOW] = list(info.plate_window)
     return image
 
 
+def waited(req: SceneRequest, info: BlurInfo) -> BlurInfo:
+    """The run's figures with its seconds as the artist's wait: from the click (`SceneRequest.asked_at`) to now,
+    the result stored (reading the pixels, a preview, the plate and keeping the image included)."""
+    return dataclasses.replace(info, seconds=time.perf_counter() - req.asked_at)
+
+
 def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
-    """Blur (or reuse) and apply; returns (record, reused)."""
+    """Blur (or reuse) and apply; returns (record, reused). The recorded seconds are the wait (`waited`)."""
     cached = find_cached(req.blur.key)
     stage = plate_stage(req)
     plate = None if stage is None else find_plate(req.blur.key)
@@ -316,5 +380,7 @@ def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
             plate = store_plate(req, *plate_result)
     except (OSError, RuntimeError) as exc:
         raise storage_error(exc) from exc
+    info = waited(req, info)
+    learn_speed(req, info)
     stamp(image, info)
     return apply(req, image, info, plate), False

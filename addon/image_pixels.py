@@ -8,11 +8,14 @@ as sRGB-encoded values and are linearised; float images are scene linear.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 
 import bpy
 import numpy as np
 
+from cubefilt_core.atomic_file import write_atomically
+from cubefilt_core.exr import FAST_LEVEL, write_exr
 from cubefilt_core.imageio import srgb_to_linear
 from cubefilt_core.service import setup as cf_setup
 
@@ -95,71 +98,31 @@ def new_float_image(name: str, pixels: np.ndarray):
     return image
 
 
-def save_exr(image, path: str) -> None:
-    """Write a float image as a 32-bit float, ZIP-compressed OpenEXR at `path`, atomically.
-
-    Uses `Image.save_render` with a throw-away scene's output settings
-    (`Image.save()` would write what the image's colour space says, not the
-    float buffer). The file appears at `path` only when complete.
-    """
-    scene = bpy.data.scenes.new("cubefilt exr settings")
-    try:
-        settings = scene.render.image_settings
-        if hasattr(settings, "media_type"):
-            settings.media_type = "IMAGE"
-        settings.file_format = "OPEN_EXR"
-        settings.color_depth = "32"
-        settings.exr_codec = "ZIP"
-        settings.color_mode = "RGB"
-        _write_atomically(path, lambda temp: image.save_render(temp, scene=scene))
-    finally:
-        bpy.data.scenes.remove(scene)
-
-
-def _write_atomically(path: str, write) -> None:
-    """``write(temp)`` into a temporary file beside `path`, then rename it to `path` (the folder is made)."""
-    folder = os.path.dirname(path)
-    os.makedirs(folder, exist_ok=True)
-    fd, temp = tempfile.mkstemp(suffix=".exr", dir=folder)
-    os.close(fd)
-    try:
-        write(temp)
-        umask = os.umask(0)  # mkstemp made the file 0600: give it the permissions of a normal new file
-        os.umask(umask)
-        os.chmod(temp, 0o666 & ~umask)
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.remove(temp)
-        raise
-
-
-def store_result(name: str, pixels: np.ndarray):
+def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | None = None):
     """The blurred image, packed into the .blend: nothing is left on disk (until the .blend is saved).
 
-    The pixels go through a temporary 32-bit float EXR (removed at once), so
-    the packed data is that EXR: undo, saving and reloading keep the floats
-    exactly. `write_external` later moves it to a file beside the saved
-    .blend when the preferences ask for that.
+    The packed data is a 32-bit float EXR, so undo, saving and reloading keep
+    the floats exactly: `exr_path` where the worker wrote it already (a stage's
+    ``exr_path``: this thread then only loads and packs the file; the caller
+    removes it), else the (H, W, 3) `pixels` written to a temporary EXR here
+    (`cubefilt_core.exr.write_exr`), removed at once. `write_external` later
+    moves it to a file beside the saved .blend when the preferences ask for that.
     """
-    generated = new_float_image("cubefilt (writing)", pixels)
-    folder = tempfile.mkdtemp(prefix="cubefilt_")
-    path = os.path.join(folder, "result.exr")
+    folder = None
+    if exr_path is None:
+        folder = tempfile.mkdtemp(prefix="cubefilt_")
+        exr_path = os.path.join(folder, "result.exr")
     try:
-        save_exr(generated, path)
-        bpy.data.images.remove(generated)
-        generated = None
-        image = bpy.data.images.load(path, check_existing=False)
+        if folder is not None:
+            write_exr(exr_path, pixels, level=FAST_LEVEL)
+        image = bpy.data.images.load(exr_path, check_existing=False)
         image.name = name
         image.colorspace_settings.name = linear_colorspace()
         image.pack()
         image.filepath = ""
     finally:
-        if generated is not None:
-            bpy.data.images.remove(generated)
-        if os.path.exists(path):
-            os.remove(path)
-        os.rmdir(folder)
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
     return image
 
 
@@ -171,7 +134,7 @@ def write_external(image, path: str) -> None:
         with open(temp, "wb") as handle:
             handle.write(data)
 
-    _write_atomically(path, write)
+    write_atomically(path, write, make_folder=True)
     try:
         image.filepath = bpy.path.relpath(path)
     except ValueError:  # another drive on Windows

@@ -11,13 +11,23 @@ One runs at a time (a second would take the first's preview for the world's
 earlier blur): `InteractiveJob.current` is the one running (a blur, or an
 animated bake: `animated.InteractiveBake`), and `blur_running()` tells the
 other operators to wait.
+
+An undo or redo while one runs, however it is asked for (Ctrl Z, the Edit
+menu, ``bpy.ops.ed.undo()`` from a script), cancels it first
+(`cancel_for_undo`, an undo/redo handler): the undo would free the world
+and images the blur holds, and wiring its result into them afterwards would
+fail and leave an orphan image.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from typing import ClassVar
 
 import bpy
+from bpy.app.handlers import persistent
 
 from cubefilt_core.service import worker as cf_worker
 from cubefilt_core.service.job import BlurJob, Stage
@@ -40,8 +50,10 @@ def blur_running() -> bool:
     return InteractiveJob.current is not None and InteractiveJob.current.active
 
 
-def make_job(req: SceneRequest) -> Job:
-    """The interactive blur's job: a preview stage (when the image is wider than it) and the final one.
+def make_job(req: SceneRequest, folder: str) -> Job:
+    """The interactive blur's job: a preview stage (when the image is wider than it), the camera's plate (its own
+    lens), and the final one; the plate and the final are written as EXR files into `folder` by the job, so
+    Blender's main thread only loads and packs them.
 
     In a child process (`cubefilt_core.service.worker`) wherever a Python with NumPy
     is found to run it: a Python thread computing beside Blender's main thread
@@ -50,8 +62,8 @@ def make_job(req: SceneRequest) -> Job:
     """
     blur = req.blur
     width = int(req.pixels.shape[1])
-    stages = [Stage("final", width, blur.options())]
-    plate = blurring.plate_stage(req)
+    stages = [Stage("final", width, blur.options(), os.path.join(folder, "final.exr"))]
+    plate = blurring.plate_stage(req, os.path.join(folder, "plate.exr"))
     if plate is not None:  # before the final: with the final, everything is there
         stages.insert(0, plate)
     if width > PREVIEW_WIDTH:
@@ -75,6 +87,8 @@ class InteractiveJob:
     preview: bpy.types.Image | None = None
     record: BlurRecord | None = None
     active = False
+    #: Why it was cancelled from outside its operator (an undo), for the operator to say; None otherwise.
+    cancelled_by: str | None = None
 
     def _starting(self) -> None:
         """Called on the main thread just before the worker starts."""
@@ -115,6 +129,30 @@ class InteractiveJob:
         raise NotImplementedError
 
 
+@persistent
+def cancel_for_undo(*args) -> None:
+    """An undo or redo is about to load another state: cancel the running blur first, world unchanged by it."""
+    running = InteractiveJob.current
+    if running is not None and running.active:
+        running.cancel()
+        running.cancelled_by = "undo"
+
+
+_UNDO_HANDLERS = ("undo_pre", "redo_pre")
+
+
+def register() -> None:
+    for name in _UNDO_HANDLERS:
+        getattr(bpy.app.handlers, name).append(cancel_for_undo)
+
+
+def unregister() -> None:
+    for name in _UNDO_HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if cancel_for_undo in handlers:
+            handlers.remove(cancel_for_undo)
+
+
 class InteractiveBlur(InteractiveJob):
     """A blur for the UI: the worker computes, a quick preview is wired in first, then the final result.
 
@@ -137,7 +175,8 @@ class InteractiveBlur(InteractiveJob):
 
     def __init__(self, req: SceneRequest) -> None:
         self.req = req
-        self.job = make_job(req)
+        self._files = tempfile.mkdtemp(prefix="cubefilt-result-")  # the job's EXR files, removed at the end
+        self.job = make_job(req, self._files)
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview: bpy.types.Image | None = None
         self.plate: tuple | None = None  # the camera plate's (pixels, BlurInfo), once its stage is done
@@ -158,14 +197,17 @@ class InteractiveBlur(InteractiveJob):
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
                 apply(self.req, self.preview)
                 continue
-            try:
-                image = blurring.store(self.req, pixels)  # first: if writing fails, the world is as it was
-                plate = None if self.plate is None else blurring.store_plate(self.req, *self.plate)
+            try:  # first: if keeping it fails, the world is as it was
+                image = blurring.store(self.req, None, os.path.join(self._files, "final.exr"))
+                plate = None if self.plate is None else blurring.store_plate(
+                    self.req, None, self.plate[1], os.path.join(self._files, "plate.exr"))
             except (OSError, RuntimeError, MemoryError) as exc:
                 self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
                 self._restore()
                 return "failed"
             self._drop_preview()
+            info = blurring.waited(self.req, info)
+            blurring.learn_speed(self.req, info)
             stamp(image, info)
             self.record = apply(self.req, image, info, plate)
             return "done"
@@ -173,6 +215,10 @@ class InteractiveBlur(InteractiveJob):
             self._restore()
             return "failed"
         return "running"
+
+    def end(self) -> None:
+        super().end()
+        shutil.rmtree(self._files, ignore_errors=True)
 
     def _undo(self) -> None:
         self._restore()

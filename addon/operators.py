@@ -18,13 +18,14 @@ import bpy
 
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.service.animation import parse_frames
+from cubefilt_core.service.request import ACCURACY_TOLERANCES
 
-from . import animated, camera_view
+from . import animated, camera_view, interactive
 from .blurring import NothingToDo, find_cached, gather, nothing_to_blur, run_blocking, setup_problem
 from .interactive import InteractiveBlur, blur_running
-from .properties import BlurOperatorSettings
+from .properties import BlurOperatorSettings, choice_width
 from .scene_request import SceneRequest
-from .world_record import RECORD_KEY, unapply
+from .world_record import RECORD_KEY, revert
 
 
 def redraw_panels() -> None:
@@ -41,14 +42,23 @@ def redraw_panels() -> None:
                 area.tag_redraw()
 
 
+def say(operator: bpy.types.Operator, level: str, text: str) -> None:
+    """Report `text` as a sentence ("cubefilt: The original world is restored."): the core's messages begin in
+    lower case, to be read after a colon."""
+    text = text.strip()
+    if text and text[-1] not in ".!?":
+        text += "."
+    operator.report({level}, f"cubefilt: {text[:1].upper()}{text[1:]}")
+
+
 def report_failure(operator: bpy.types.Operator, exc: BaseException) -> None:
     """Report a failed blur: a `CubefiltError` (or running out of memory) is the artist's to act on, said as it
     is; anything else is a bug in cubefilt, said so, with the traceback in the console."""
     if isinstance(exc, (CubefiltError, MemoryError)):
-        operator.report({"ERROR"}, f"cubefilt: {exc}")
+        say(operator, "ERROR", str(exc))
         return
     traceback.print_exception(type(exc), exc, exc.__traceback__)
-    operator.report({"ERROR"}, f"cubefilt: internal error, a bug ({type(exc).__name__}: {exc}); the details are "
+    say(operator, "ERROR", f"internal error, a bug ({type(exc).__name__}: {exc}); the details are "
                                "in the system console.")
 
 
@@ -81,11 +91,29 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
                 return False
         return True
 
-    def draw(self, context):  # the Adjust Last Operation panel
+    def draw(self, context):  # the Adjust Last Operation panel: the panel's settings, by the panel's names
         layout = self.layout
         layout.use_property_split = True
-        for name in ("lens", "angle", "alpha_from_camera", "profile", "method", "tolerance", "scope", "resolution"):
+        layout.row().prop(self, "lens", expand=True)
+        for name in ("angle", "alpha_from_camera", "profile", "method"):
             layout.prop(self, name)
+        # a script's tolerance or width where it set one, else the choices the panel shows
+        layout.prop(self, "tolerance" if self.properties.is_property_set("tolerance") else "accuracy")
+        layout.row().prop(self, "scope", expand=True)
+        layout.prop(self, "resolution" if self.properties.is_property_set("resolution") else "size")
+        layout.prop(self, "invalid_as_black")
+
+    def _tolerance(self) -> float:
+        """Auto's tolerance: a script's `tolerance` where set, else what Accuracy means."""
+        if self.properties.is_property_set("tolerance"):
+            return self.tolerance
+        return ACCURACY_TOLERANCES[self.accuracy]
+
+    def _width(self, context) -> int:
+        """The output width: a script's `resolution` (pixels) where set, else what the Resolution choice means."""
+        if self.properties.is_property_set("resolution"):
+            return self.resolution
+        return choice_width(self.size, context)
 
     def _alpha_deg(self) -> float:
         """The angle asked for: `angle` (radians, from the panel) when set, else `alpha` (degrees, scripts)."""
@@ -100,15 +128,15 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         if self.alpha_from_camera:
             alpha, why = camera_view.camera_alpha_deg(context.scene)
             if alpha is None:
-                self.report({"ERROR"}, f"cubefilt: no blur angle from the camera: {why}")
+                say(self, "ERROR", f"no blur angle from the camera: {why}")
                 return None
         try:
             return gather(context, alpha_deg=alpha, from_lens=self.alpha_from_camera, profile=self.profile,
-                          method=self.method, tolerance=self.tolerance, scope=self.scope,
-                          resolution=self.resolution, invalid_as_black=self.invalid_as_black)
+                          method=self.method, tolerance=self._tolerance(), scope=self.scope,
+                          resolution=self._width(context), invalid_as_black=self.invalid_as_black)
         except NothingToDo as exc:  # an expected outcome: the status bar, not a popup over the buttons
             type(self).last_reason = str(exc)  # for scripts (blend_examples/batch_blur.py says it)
-            self.report({"INFO"}, f"cubefilt: {exc}")
+            say(self, "INFO", str(exc))
             return None
         except Exception as exc:  # noqa: BLE001 - a CubefiltError for the artist, else a bug (report_failure)
             report_failure(self, exc)
@@ -120,11 +148,12 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         try:
             frames = parse_frames(self.frames) if self.frames.strip() else None
             return animated.prepare_bake(context, frames, profile=self.profile, method=self.method,
-                                         tolerance=self.tolerance, scope=self.scope, resolution=self.resolution,
+                                         tolerance=self._tolerance(), scope=self.scope,
+                                         resolution=self._width(context),
                                          invalid_as_black=self.invalid_as_black)
         except NothingToDo as exc:
             type(self).last_reason = str(exc)
-            self.report({"INFO"}, f"cubefilt: {exc}")
+            say(self, "INFO", str(exc))
             return None
         except Exception as exc:  # noqa: BLE001 - see report_failure
             report_failure(self, exc)
@@ -144,12 +173,12 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         finally:
             wm.progress_end()
         for note in record.notes:
-            self.report({"INFO"}, f"cubefilt: {note}")
+            say(self, "INFO", note)
         return {"FINISHED"}
 
     def _busy(self) -> bool:
         if blur_running():
-            self.report({"INFO"}, "cubefilt: a blur is running: wait for it, or press Esc to cancel it.")
+            say(self, "INFO", "a blur is running: wait for it, or press Esc to cancel it.")
             return True
         return False
 
@@ -167,8 +196,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             report_failure(self, exc)
             return {"CANCELLED"}
         for note in record.notes:
-            self.report({"INFO"}, f"cubefilt: {note}")
-        self.report({"INFO"}, f"cubefilt: {record.summary(reused)}.")
+            say(self, "INFO", note)
+        say(self, "INFO", f"{record.summary(reused)}.")
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -204,23 +233,24 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
 
     def modal(self, context, event):
         blur = self._blur
+        if blur.cancelled_by is not None:  # an undo or redo cancelled it (`interactive.cancel_for_undo`)
+            self._finish(context)
+            say(self, "INFO", f"The blur was cancelled by the {blur.cancelled_by}, before it "
+                                  "changed the world.")
+            return {"CANCELLED"}
         if event.type == "ESC":
             blur.cancel()
             self._finish(context)
-            self.report({"INFO"}, "cubefilt: cancelled; the world is unchanged.")
+            say(self, "INFO", "Cancelled; the world is unchanged.")
             return {"CANCELLED"}
-        if event.type == "Z" and (event.ctrl or event.oskey):
-            # undo would remove the world and images this blur holds: not while it runs
-            self.report({"WARNING"}, "cubefilt: undo waits until the blur ends (Esc cancels it).")
-            return {"RUNNING_MODAL"}
         if event.type != "TIMER":
-            return {"PASS_THROUGH"}
+            return {"PASS_THROUGH"}  # Ctrl Z too: the undo handler cancels the blur before the undo loads
         try:
             state = blur.poll()
         except (ReferenceError, KeyError, RuntimeError) as exc:  # the scene changed under the blur (file loaded...)
             blur.job.cancel()
             self._finish(context)
-            self.report({"ERROR"}, f"cubefilt: the scene changed while blurring; cancelled ({exc}).")
+            say(self, "ERROR", f"the scene changed while blurring; cancelled ({exc}).")
             return {"CANCELLED"}
         context.window_manager.progress_update(int(blur.job.fraction * 100))
         context.workspace.status_text_set(f"cubefilt: {blur.job.stage} {blur.job.fraction:.0%} (Esc to cancel)")
@@ -232,7 +262,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         self._finish(context)
         if state == "done":
             extra = f" ({blur.record.notes[-1].rstrip('.')})" if blur.record.sequence is not None else ""
-            self.report({"INFO"}, f"cubefilt: {blur.record.summary()}{extra}.")
+            say(self, "INFO", f"{blur.record.summary()}{extra}.")
             return {"FINISHED"}
         report_failure(self, blur.job.error or RuntimeError("the blur stopped without a result"))
         return {"CANCELLED"}
@@ -270,11 +300,11 @@ class WORLD_OT_cubefilt_revert(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            unapply(context.scene.world)
+            revert(context.scene.world)
         except CubefiltError as exc:
-            self.report({"ERROR"}, f"cubefilt: {exc}")
+            say(self, "ERROR", str(exc))
             return {"CANCELLED"}
-        self.report({"INFO"}, "cubefilt: the original world is restored.")
+        say(self, "INFO", "the original world is restored.")
         return {"FINISHED"}
 
 
@@ -307,9 +337,9 @@ class WORLD_OT_cubefilt_dof_setup(bpy.types.Operator):
             dof.use_dof = False
         else:
             try:
-                unapply(context.scene.world)
+                revert(context.scene.world)
             except CubefiltError as exc:
-                self.report({"ERROR"}, f"cubefilt: {exc}")
+                say(self, "ERROR", str(exc))
                 return {"CANCELLED"}
             dof.use_dof = True
         return {"FINISHED"}
@@ -317,7 +347,17 @@ class WORLD_OT_cubefilt_dof_setup(bpy.types.Operator):
 
 CLASSES = (WORLD_OT_cubefilt_blur, WORLD_OT_cubefilt_revert, WORLD_OT_cubefilt_dof_setup)
 
-register, unregister = bpy.utils.register_classes_factory(CLASSES)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
+
+
+def register() -> None:
+    _register_classes()
+    interactive.register()
+
+
+def unregister() -> None:
+    interactive.unregister()
+    _unregister_classes()
 
 
 __all__ = ["WORLD_OT_cubefilt_blur", "WORLD_OT_cubefilt_revert", "WORLD_OT_cubefilt_dof_setup"]

@@ -135,23 +135,29 @@ class BlurSettings:
         description="Blur pixels that are not a number (NaN) or infinite as black; off, such an HDRI is refused",
         default=False, options=set(),
     )
+    accuracy: EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
+                           "is slower", items=ACCURACY_ITEMS, default="FINAL", options=set())
+
+
+#: The Resolution choice (the panel's ``resolution``, the operator's ``size``: one declaration, two names).
+RESOLUTION = EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
+                          "quarter of it (a blurred sky shows no fine detail)", items=RESOLUTION_ITEMS,
+                          default="ORIGINAL", options=set())
 
 
 class WorldBlurSettings(BlurSettings):
-    """The panel's settings: the shared ones, the angle with its °, Accuracy and Resolution by name."""
+    """The panel's settings: the shared ones, the angle with its °, Resolution by name."""
 
     blur_angle: ANGLE
-    accuracy: EnumProperty(name="Accuracy", description="How close Auto must come to the exact blur; more accurate "
-                           "is slower", items=ACCURACY_ITEMS, default="FINAL", options=set())
-    resolution: EnumProperty(name="Resolution", description="Size of the blurred image: the HDRI's, or half or a "
-                             "quarter of it (a blurred sky shows no fine detail)", items=RESOLUTION_ITEMS,
-                             default="ORIGINAL", options=set())
+    resolution: RESOLUTION
 
 
 class BlurOperatorSettings(BlurSettings):
-    """The operator's settings: the shared ones, and the angle, accuracy and resolution in script terms."""
+    """The operator's settings: the shared ones (Accuracy by name), Resolution by name as ``size``, and the
+    script forms: the angle in degrees, a tolerance and a width, each used where a script sets it."""
 
     angle: ANGLE
+    size: RESOLUTION
     alpha: FloatProperty(
         name="Blur Angle (degrees)",
         description="For scripts: the angle of the circle of confusion in degrees (the panel sets Blur instead)",
@@ -159,13 +165,14 @@ class BlurOperatorSettings(BlurSettings):
     )
     tolerance: FloatProperty(
         name="Tolerance",
-        description="For scripts: the largest error Auto accepts, as a fraction (0.005 = 0.5 %); lower is slower",
+        description="For scripts: the largest error Auto accepts, as a fraction (0.005 = 0.5 %); lower is slower. "
+                    "Where set, it replaces Accuracy",
         default=ACCURACY_TOLERANCES["FINAL"], min=1e-4, max=0.2, soft_max=0.05, precision=4, step=0.1,
     )
     resolution: IntProperty(
         name="Width",
         description="For scripts: width of the blurred image in pixels; 0 keeps the HDRI's, else its width "
-                    "divided by a power of two",
+                    "divided by a power of two. Where set, it replaces Resolution",
         default=0, min=0,
     )
     frames: StringProperty(
@@ -193,9 +200,7 @@ class CubefiltWorldSettings(WorldBlurSettings, bpy.types.PropertyGroup):
 
     def width(self, context: bpy.types.Context) -> int:
         """The output width the Resolution choice means (0: the HDRI's own, also where it cannot be halved)."""
-        if self.resolution == "ORIGINAL":
-            return 0
-        return resolution_widths(source_width(context) or 0).get(self.resolution, 0)
+        return choice_width(self.resolution, context)
 
     def resolution_label(self, context: bpy.types.Context) -> str:
         """The output width for the panel, beside Resolution ("512 px"; "" without an HDRI)."""
@@ -203,10 +208,19 @@ class CubefiltWorldSettings(WorldBlurSettings, bpy.types.PropertyGroup):
         return f"{width} px" if width else ""
 
     def operator_values(self, context: bpy.types.Context) -> dict[str, object]:
-        """These settings as the Blur operator's properties (`BlurOperatorSettings`), by name."""
+        """These settings as the Blur operator's properties (`BlurOperatorSettings`), by name: Accuracy and
+        Resolution as choices (so Adjust Last Operation shows them as the panel does), not as numbers."""
         values = {name: getattr(self, name) for name in SHARED_SETTINGS}
-        values.update(angle=self.blur_angle, tolerance=self.tolerance(), resolution=self.width(context))
+        values.update(angle=self.blur_angle, size=self.resolution)
         return values
+
+
+def choice_width(choice: str, context: bpy.types.Context) -> int:
+    """The output width a Resolution choice means for the world's HDRI (0: its own, also where it cannot be
+    halved)."""
+    if choice == "ORIGINAL":
+        return 0
+    return resolution_widths(source_width(context) or 0).get(choice, 0)
 
 
 def register() -> None:

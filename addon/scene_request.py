@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import bpy
 import numpy as np
@@ -25,3 +26,6 @@ class SceneRequest:
     pixels: np.ndarray  # (H, W, 3) float32 linear, reduced to blur.width
     blur: BlurRequest
     notes: tuple[str, ...]  # for the artist, about what was gathered
+    #: When the artist asked (`time.perf_counter`, as gathering began): a result's recorded seconds count from
+    #: here, so the artist is told the time they waited, not only the computation's.
+    asked_at: float = dataclasses.field(default_factory=time.perf_counter)

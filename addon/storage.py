@@ -93,8 +93,10 @@ def externalise_results(blend_path: str, gather: bool = False) -> list[str]:
     return written
 
 
-def drop_unused_results() -> list[str]:
-    """Remove results no longer used (a re-blur replaced them) and the files only they referred to."""
+def drop_unused_results(files: bool = True) -> list[str]:
+    """Remove results no longer used (a re-blur replaced them) and, with `files`, the files only they referred to.
+
+    Returns the files removed."""
     removed = []
     used = {bpy.path.abspath(image.filepath) for image in bpy.data.images
             if image.filepath and (image.users > 0 or IMAGE_KEY not in image)}
@@ -103,7 +105,8 @@ def drop_unused_results() -> list[str]:
             continue
         path = bpy.path.abspath(image.filepath) if image.filepath else ""
         bpy.data.images.remove(image)
-        if path and path not in used and os.path.basename(os.path.dirname(path)) == "cubefilt" and os.path.isfile(path):
+        if (files and path and path not in used and os.path.basename(os.path.dirname(path)) == "cubefilt"
+                and os.path.isfile(path)):
             os.remove(path)
             removed.append(path)
     return removed

@@ -15,7 +15,7 @@ from cubefilt_core.service.record import STAMPED_FIGURES, BlurRecord, run_figure
 
 from . import world_nodes
 from .scene_request import SceneRequest
-from .storage import find_plate
+from .storage import IMAGE_KEY, drop_unused_results, find_plate
 
 if TYPE_CHECKING:
     from cubefilt_core.blur import BlurInfo
@@ -92,6 +92,25 @@ def unapply(world: bpy.types.World) -> None:
         raise world_nodes.WorldSetupError(f"the node group {record.group!r} that cubefilt changed is gone.")
     world_nodes.revert(tree, record)
     _drop_record(world, record)
+
+
+def revert(world: bpy.types.World) -> None:
+    """The artist's Revert (and Renderer DOF): `unapply`, then remove every blurred image nothing uses any more
+    (this blur's result, its camera plate or image sequence, and the results earlier re-blurs replaced), so the
+    file keeps no orphan. Files beside the .blend (external storage, a bake's frames) stay: an undo of the
+    Revert brings the images back and reads them.
+
+    A re-blur replacing a result keeps the old one instead (`unapply` alone), so going back to earlier
+    settings reuses it until a Revert or a save.
+    """
+    record = load_record(world)
+    unapply(world)
+    if record is None:
+        return
+    image = bpy.data.images.get(record.result)
+    if image is not None and IMAGE_KEY in image and image.users == 0 and not image.use_fake_user:
+        bpy.data.images.remove(image)  # an image sequence (not among `drop_unused_results`' stills)
+    drop_unused_results(files=False)
 
 
 def forget(world: bpy.types.World, record: BlurRecord) -> None:

@@ -77,7 +77,7 @@ def find_button(command: str):
     area = area_of("PROPERTIES")
     region = next(r for r in area.regions if r.type == "WINDOW")
     wm = bpy.context.window_manager
-    for x in (region.x + region.width // 4, region.x + region.width // 2):
+    for x in (region.x + region.width // 4, region.x + region.width // 2, region.x + 3 * region.width // 4):
         for y in range(region.y + region.height - 8, region.y, -8):
             wm.clipboard = ""
             window().event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
@@ -121,6 +121,30 @@ def redraw():
     """After settings changed from Python: an artist's change comes through the UI, which redraws the panel."""
     for area in window().screen.areas:
         area.tag_redraw()
+
+
+class StallMeter:
+    """The longest the main thread went without running a 10 ms timer while on: a stall the artist feels."""
+
+    def __init__(self):
+        self.on, self.last, self.longest = False, None, 0.0
+        bpy.app.timers.register(self._tick, first_interval=0.01, persistent=True)
+
+    def _tick(self):
+        now = time.monotonic()
+        if self.on and self.last is not None:
+            self.longest = max(self.longest, now - self.last)
+            if now - self.last > 0.2:
+                log.setdefault("stalls", []).append([round(self.last - t0, 2), round(now - self.last, 3)])
+        self.last = now
+        return 0.01
+
+    def start(self):
+        self.on, self.last, self.longest = True, None, 0.0
+
+    def stop(self) -> float:
+        self.on = False
+        return round(self.longest, 3)
 
 
 def result_alpha():
@@ -228,6 +252,57 @@ def steps():
     log["cancelled"] = world_state() == before and not running()
     yield 3.0
     log["later"] = world_state() == before
+
+    # Ctrl Z while a blur computes: the blur is cancelled (once, by the undo handler) and the undo is done
+    # (back to the first blur, 4 degrees); nothing appears later, no orphan image
+    yield from click(blur)
+    yield from until(running, 10, "the blur to undo to start")
+    yield 0.5
+    window().event_simulate(type="Z", value="PRESS", ctrl=True)
+    window().event_simulate(type="Z", value="RELEASE", ctrl=True)
+    yield 0.5
+    log["ctrl_z_running"] = running()
+    log["ctrl_z_alpha"] = result_alpha()
+    log["ctrl_z_now"] = world_state()
+    yield 3.0
+    log["ctrl_z_later"] = world_state()
+    # the same through a script's undo, which no key map sees
+    settings = world().cubefilt  # undo replaced the data, the settings with it: the 7 degree blur again
+    settings.method = "ANGULAR"
+    settings.blur_angle = math.radians(7.0)
+    redraw()
+    yield 0.5
+    yield from click(blur)
+    yield from until(running, 10, "the blur to undo from a script to start")
+    yield 0.5
+    with override():
+        bpy.ops.ed.undo()
+    yield 0.5
+    log["script_undo_running"] = running()
+    log["script_undo_now"] = world_state()
+    yield 3.0
+    log["script_undo_later"] = world_state()
+    for _ in range(4):  # back to the second blur (a reused blur is an undo step of its own)
+        if result_alpha() == 5.0:
+            break
+        with override():
+            bpy.ops.ed.redo()
+    settings = world().cubefilt
+    log["after_redos"] = result_alpha()
+    settings.method = "ANGULAR"
+
+    # a setup problem greys the button before the click, and a click changes nothing
+    settings.profile = "BRIGHT_RIM"  # with a cube method: only Auto and Exact blur a lens profile
+    redraw()
+    yield 0.5
+    with override():
+        log["poll_bright_rim_angular"] = bpy.ops.world.cubefilt_blur.poll()
+    before = world_state()
+    yield from click(blur)
+    yield 1.0
+    log["click_bright_rim_angular"] = world_state() == before and not running()
+    screenshot("panel_setup_problem.png")
+    settings.profile = "UNIFORM"
     settings.method = "AUTO"
     redraw()
 
@@ -237,18 +312,40 @@ def steps():
     settings.blur_angle = math.radians(20.0)
     redraw()
     yield 0.5
+    meter = StallMeter()
+    yield 0.2
+    meter.start()
     start = time.monotonic()
+    note("whole sky click")
     yield from click(blur)
     preview_s = None
     while not (result_alpha() == 20.0 and not running()):
         if preview_s is None and any(i.name.startswith("cubefilt preview") for i in bpy.data.images):
             preview_s = round(time.monotonic() - start, 2)  # the preview is wired in (the viewport shows it)
+            note("whole sky preview")
         if time.monotonic() - start > 60:
             raise RuntimeError("timed out waiting for the whole-sky blur")
         yield 0.02
     log["whole_sky_s"] = round(time.monotonic() - start, 2)
+    log["whole_sky_longest_stall_s"] = meter.stop()
+    note("whole sky final")
     log["whole_sky_preview_s"] = preview_s
     log["whole_sky"] = world_state()["record"]
+    # a setting changed after the blur: the panel says the result no longer matches it
+    settings.blur_angle = math.radians(9.0)
+    redraw()
+    yield 0.5
+    with override():
+        log["changed_settings"] = list(addon.blurring.settings_changed(bpy.context, addon.world_record.load_record(
+            world())))
+    screenshot("panel_changed.png")
+    settings.blur_angle = math.radians(20.0)
+    redraw()
+    # Revert from its button: the sharp world, and no orphan image left in the file
+    revert = yield from find_button("bpy.ops.world.cubefilt_revert(")
+    yield from click(revert)
+    yield 0.5
+    log["reverted"] = world_state()
 
     # Lens Animated: the shot (one frame here) baked through the worker into an image sequence; the lens
     # opened up and focused near (35 mm f/1 at 1 m: 2.0 degrees), the scene's own gives less than a pixel

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 
 import bpy
 import numpy as np
@@ -188,6 +189,21 @@ def test_revert_restores_the_tree_exactly(small_hdri, scope, in_group):
     assert [tree_snapshot(t) for t in trees] == before
     assert env.image.use_fake_user == fake_before
     assert "cubefilt" not in world
+    # no orphan: the result Revert took away is gone from the file, the original is kept
+    assert not [image.name for image in bpy.data.images if "cubefilt_key" in image]
+    assert env.image.name in bpy.data.images
+
+
+def test_revert_keeps_a_result_something_else_uses(small_hdri):
+    world, env = make_world(small_hdri)
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    result = record_of(world).result
+    material = bpy.data.materials.new("Uses the blur")
+    if bpy.app.version < (5, 0, 0):
+        material.use_nodes = True
+    material.node_tree.nodes.new("ShaderNodeTexImage").image = bpy.data.images[result]
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    assert result in bpy.data.images and env.image.name != result
 
 
 def test_rerun_with_other_parameters_starts_from_the_original(small_hdri):
@@ -214,13 +230,35 @@ def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
     monkeypatch.setattr(blurring, "compute", fail)
     assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
     assert env.image == first and len(bpy.data.images) == count
-    # after a revert, the same request is still answered from the kept image
-    bpy.ops.world.cubefilt_revert()
-    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
-    assert env.image == first
     # a different request does compute
     with pytest.raises(RuntimeError, match="recomputed"):
         bpy.ops.world.cubefilt_blur(alpha=ALPHA + 1.0, scope="ALL")
+    # going back to the first settings reuses the first result, which the second blur left unused
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL") == {"FINISHED"}
+    assert env.image == first
+    # Revert removes it (no orphan in the file): the same request afterwards computes again
+    bpy.ops.world.cubefilt_revert()
+    with pytest.raises(RuntimeError, match="recomputed"):
+        bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+
+
+def test_a_stored_result_holds_the_floats_exactly(tmp_path):
+    # the packed EXR (cubefilt_core.exr, or the worker's file) as Blender reads it: every float bit for bit,
+    # a 35 000 sun and a 1e-3 night included; nothing left on disk
+    rng = np.random.default_rng(5)
+    pixels = (rng.random((32, 64, 3)) ** 4 * 3).astype(np.float32)
+    pixels[3, 5], pixels[20, 40] = (35000.0, 1e-3, 0.0), (1e5, 7e-4, 2.5)
+    before = set(os.listdir(tempfile.gettempdir()))
+    image = image_pixels.store_result("exact floats", pixels)
+    assert image.packed_file is not None and image.filepath == ""
+    np.testing.assert_array_equal(result_pixels(image), pixels)
+    assert set(os.listdir(tempfile.gettempdir())) <= before
+    from cubefilt_core.exr import write_exr
+
+    path = str(tmp_path / "from_the_worker.exr")
+    write_exr(path, pixels[::-1].copy())
+    image = image_pixels.store_result("from a file", exr_path=path)
+    np.testing.assert_array_equal(result_pixels(image), pixels[::-1])
 
 
 def test_nothing_is_written_before_saving_and_saving_packs_it(small_hdri, tmp_path):
@@ -574,6 +612,34 @@ def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
     assert sorted(i.name for i in bpy.data.images) == images
 
 
+def test_an_undo_while_a_blur_runs_cancels_it_first():
+    # an undo or redo however asked for (Ctrl Z, the Edit menu, bpy.ops.ed.undo() in a script) runs the
+    # undo/redo handlers first: they cancel the blur, with the world restored and nothing left behind
+    import time
+
+    world, env = make_world(EXAMPLE_HDRI)
+    bpy.ops.world.cubefilt_blur(alpha=40.0, scope="BACKGROUND")
+    before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt_record"]
+    images = sorted(i.name for i in bpy.data.images)
+    for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
+        assert interactive.cancel_for_undo in handlers
+        blur = _interactive(5.0, "ALL")
+        deadline = time.monotonic() + 60
+        while blur.preview is None and time.monotonic() < deadline:
+            assert blur.poll() == "running"
+            time.sleep(0.01)
+        for handler in list(handlers):
+            handler(bpy.context.scene)
+        assert not interactive.blur_running() and blur.cancelled_by == "undo"
+        assert tree_snapshot(world.node_tree) == before_tree
+        assert blur.job.wait(30) and blur.job.take_results() == []
+        assert BlurRecord.from_json(world["cubefilt_record"]) == BlurRecord.from_json(before_record)
+        assert sorted(i.name for i in bpy.data.images) == images
+    # with nothing running, an undo changes nothing here
+    interactive.cancel_for_undo(bpy.context.scene)
+    assert tree_snapshot(world.node_tree) == before_tree
+
+
 def test_alpha_from_the_camera_lens(small_hdri):
     world, env = make_world(small_hdri)
     scene = bpy.context.scene
@@ -678,6 +744,83 @@ def test_panel_draws_the_settings_the_last_run_and_warnings(small_hdri):
     world.cubefilt.profile, world.cubefilt.method = "BRIGHT_RIM", "BLOCK"  # a setup problem: said before the click
     after = " | ".join(draw())
     assert "The Bright Rim bokeh needs the Auto or Exact method, not Block." in after
+
+
+def test_the_panel_puts_blur_first_and_the_methods_in_a_closed_advanced_subpanel(small_hdri):
+    from types import SimpleNamespace
+
+    world, env = make_world(small_hdri)
+    log = []
+    context = SimpleNamespace(world=world, scene=bpy.context.scene, region=SimpleNamespace(width=2000),
+                              preferences=bpy.context.preferences)
+    panels.WORLD_PT_cubefilt.draw(SimpleNamespace(layout=_Layout(log)), context)
+    # Blur and Revert before any setting, so they are in sight however long the panel is
+    assert log[:2] == ["op world.cubefilt_blur", "op world.cubefilt_revert"]
+    assert "prop method" not in log and "prop accuracy" not in log
+    advanced = panels.WORLD_PT_cubefilt_advanced
+    assert advanced.bl_parent_id == panels.WORLD_PT_cubefilt.__name__ and "DEFAULT_CLOSED" in advanced.bl_options
+    log = []
+    advanced.draw(SimpleNamespace(layout=_Layout(log)), context)
+    assert log == ["prop method", "prop accuracy"]
+
+
+def test_a_long_blur_says_its_time_and_memory_before_the_click(small_hdri, monkeypatch):
+    from types import SimpleNamespace
+
+    from addon import properties
+
+    world, env = make_world(small_hdri)
+    context = SimpleNamespace(world=world, scene=bpy.context.scene, region=SimpleNamespace(width=2000),
+                              preferences=bpy.context.preferences)
+
+    def drawn():
+        log = []
+        panels.WORLD_PT_cubefilt.draw(SimpleNamespace(layout=_Layout(log)), context)
+        return " | ".join(log)
+
+    assert "This blur" not in drawn()  # 256 px: done before it could be read
+    monkeypatch.setattr(properties, "source_width", lambda context: 8192)  # what an 8K HDRI's size says
+    world.cubefilt.scope, world.cubefilt.blur_angle = "ALL", math.radians(4.0)
+    text = drawn()
+    assert "This blur: about " in text and " GB of memory" in text and "Resolution Half: about " in text, text
+    world.cubefilt.scope = "BACKGROUND"  # the camera's part is not known before the click
+    assert "This blur: up to about " in drawn()
+    world.cubefilt.resolution = "HALF"
+    assert "Resolution Half" not in drawn()
+    world.cubefilt.method = "ANGULAR"  # the paper's methods are not estimated
+    assert "This blur" not in drawn()
+
+
+def test_adjust_last_operation_shows_accuracy_and_resolution_by_name(small_hdri):
+    from types import SimpleNamespace
+
+    world, env = make_world(small_hdri)
+
+    def f9(*set_by_script):
+        log = []
+        names = {p.identifier: None for p in bpy.ops.world.cubefilt_blur.get_rna_type().properties
+                 if p.identifier != "rna_type"}
+        fake = SimpleNamespace(**names)
+        fake.layout = _Layout(log)
+        fake.properties = SimpleNamespace(is_property_set=lambda name: name in set_by_script)
+        operators.WORLD_OT_cubefilt_blur.draw(fake, bpy.context)
+        return log
+
+    panel = f9("angle", "accuracy", "size")  # what the panel's button sets
+    assert "prop accuracy" in panel and "prop size" in panel
+    assert "prop tolerance" not in panel and "prop resolution" not in panel
+    script = f9("alpha", "tolerance", "resolution")
+    assert "prop tolerance" in script and "prop resolution" in script and "prop accuracy" not in script
+    size = bpy.ops.world.cubefilt_blur.get_rna_type().properties["size"]
+    assert size.name == "Resolution" and [i.identifier for i in size.enum_items] == ["ORIGINAL", "HALF", "QUARTER"]
+    # the choices mean what the panel's do; a script's number, where set, wins
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", accuracy="DRAFT", size="HALF") == {"FINISHED"}
+    record = record_of(world)
+    assert record.tolerance == 0.02 and record.width == 128
+    assert bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL", accuracy="DRAFT", tolerance=0.001, size="HALF",
+                                       resolution=64) == {"FINISHED"}
+    record = record_of(world)
+    assert record.tolerance == 0.001 and record.width == 64
 
 
 def test_panel_says_when_the_settings_no_longer_match_the_blur(small_hdri):
@@ -907,12 +1050,13 @@ def test_from_camera_blurs_the_frame_with_the_camera_s_own_lens(small_hdri):
     assert lookup.image == plate and lookup.extension == "CLIP" and lookup.name in record.added
     disk = cf.blur_equirect(source, camera.alpha_deg, "exact")
     assert np.abs(result - disk).max() > 0.05 * np.abs(disk).max()  # the shape shows
-    # Revert takes every node away again; an unchanged request reuses both images
+    # Revert takes every node away again, and both images (no orphans); the same request then makes them again
     before = tree_snapshot(world.node_tree)
     assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
     assert tree_snapshot(world.node_tree) == original
+    assert storage.find_plate(record.key) is None and record.result not in bpy.data.images
     assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
-    assert tree_snapshot(world.node_tree) == before and storage.find_plate(record.key) == plate
+    assert tree_snapshot(world.node_tree) == before and storage.find_plate(record.key) is not None
     # a manual angle: the disk, as before
     assert bpy.ops.world.cubefilt_blur(alpha_from_camera=False, alpha=3.0, scope="BACKGROUND") == {"FINISHED"}
     assert record_of(world).method != "camera" and world_nodes.PLATE_NODE not in world.node_tree.nodes
@@ -1025,9 +1169,8 @@ def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri)
     assert record.method == "camera" and plate is not None
     assert world.node_tree.nodes[world_nodes.PLATE_NODE].image == plate
     interactive_pixels = result_pixels(bpy.data.images[record.result])
-    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
-    for image in (bpy.data.images[record.result], plate):
-        bpy.data.images.remove(image)
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}  # removes both images: the blur below computes
+    assert record.result not in bpy.data.images and storage.find_plate(record.key) is None
     assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
     blocking = record_of(world)
     np.testing.assert_array_equal(result_pixels(bpy.data.images[blocking.result]), interactive_pixels)

@@ -149,11 +149,11 @@ def test_bake_refuses_an_unsaved_file_and_a_panoramic_frame(small_hdri, tmp_path
     bpy.ops.wm.read_homefile(use_empty=True)  # unsaved now
     scene = bpy.context.scene
     scene.world = bpy.data.worlds.new("World")
-    with pytest.raises(RuntimeError, match="save the .blend first"):
+    with pytest.raises(RuntimeError, match="Save the .blend first"):
         bpy.ops.world.cubefilt_blur(lens="ANIMATED")
     scene, world, env = focus_pull_scene(small_hdri, tmp_path)
     scene.camera.data.type = "ORTHO"
-    with pytest.raises(RuntimeError, match="frame 1: the camera is ortho"):
+    with pytest.raises(RuntimeError, match="Frame 1: the camera is ortho"):
         bpy.ops.world.cubefilt_blur(lens="ANIMATED")
     assert "cubefilt_record" not in world
 

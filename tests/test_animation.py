@@ -16,7 +16,6 @@ from cubefilt_core.metrics import relative_l1
 from cubefilt_core.region import region_contains
 from cubefilt_core.service.animation import (
     FrameLens,
-    bake_summary,
     frame_alphas,
     group_frames,
     group_region,
@@ -123,8 +122,3 @@ def test_parse_frames(text, frames):
 def test_parse_frames_refuses_with_what_is_allowed(text):
     with pytest.raises(InvalidCubeError, match="1-48|ends before"):
         parse_frames(text)
-
-
-def test_bake_summary_counts_in_words():
-    assert bake_summary(24, 21) == "24 frames, 21 distinct blurs"
-    assert bake_summary(1, 1) == "1 frame, 1 distinct blur"

@@ -28,7 +28,8 @@ from cubefilt_core.lens import coc_angle_deg
 REPO = Path(__file__).resolve().parents[1]
 SESSION = Path(__file__).with_name("blender_ui_session.py")
 SCREENSHOTS = ("panel_before.png", "panel_nothing_to_blur.png", "panel_during.png", "panel_after_first.png",
-               "panel_after.png", "viewport_after.png", "panel_no_camera.png", "panel_animated.png")
+               "panel_after.png", "viewport_after.png", "panel_setup_problem.png", "panel_changed.png",
+               "panel_no_camera.png", "panel_animated.png")
 
 pytestmark = [pytest.mark.blender, pytest.mark.ui, pytest.mark.slow]
 
@@ -46,6 +47,7 @@ def test_the_world_panel_through_its_buttons(tmp_path):
          "--window-geometry", "0", "0", "1920", "1080", "--enable-event-simulate", str(scene),
          "--python", str(SESSION), "--", str(tmp_path)],
         capture_output=True, text=True, timeout=600, env=env,
+        cwd=tmp_path,  # not the repository: the worker process must find the core as an artist's Blender does
     )
     out = tmp_path / "ui.json"
     assert out.exists(), (
@@ -67,9 +69,28 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     assert log["undone_alpha"] == 4.0 and log["redone"]
     # Esc while computing: the world as it was, and it stays so
     assert log["cancelled"] and log["later"]
+    # Ctrl Z while computing: the blur is cancelled and the undo done, once (back to the first blur); nothing
+    # arrives later and no image is left behind; the same for a script's undo, which no key map sees
+    assert log["ctrl_z_running"] is False and log["ctrl_z_alpha"] == 4.0
+    for how in ("ctrl_z", "script_undo"):
+        now, later = log[f"{how}_now"], log[f"{how}_later"]
+        assert later == now, how  # the cancelled worker's result never arrives
+        # neither the cancelled 7 degree blur's preview nor its result is left in the file
+        assert not [i for i in now["images"] if i.startswith("cubefilt preview") or "blur 7deg" in i], now
+    assert log["script_undo_running"] is False
+    assert log["after_redos"] == 5.0
+    # a setup problem (Bright Rim with a cube method): the button greyed before the click, a click does nothing
+    assert log["poll_bright_rim_angular"] is False and log["click_bright_rim_angular"]
     # the default method on the whole sky, on the equirect grid
     whole = log["whole_sky"]
     assert whole["method"] == "exact" and whole["grid"] == "equirect" and whole["computed_fraction"] == 1.0
+    # the time reported is the wait from the click to the final image (the timer polls every 0.1 s)
+    assert abs(whole["seconds"] - log["whole_sky_s"]) < 0.5, (whole["seconds"], log["whole_sky_s"])
+    # a changed angle after the blur is named; Revert by its button: the sharp world, no image left over
+    assert log["changed_settings"] == ["Blur"]
+    reverted = log["reverted"]
+    assert reverted["record"] is None and reverted["images"] == sharp["images"] and reverted["nodes"] == sharp["nodes"]
+    assert reverted["links"] == sharp["links"]
     # Lens Animated: the frame range baked into an image sequence, through the worker, from the real button
     animated = log["animated"]
     assert animated["sequence"] == [1, 1, 1] and animated["scope"] == "ALL", animated
@@ -84,7 +105,8 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     for name in SCREENSHOTS:
         assert (tmp_path / name).is_file(), name
     print(f"\nUI: whole sky, alpha 20, auto: preview {log['whole_sky_preview_s']} s, final image "
-          f"{log['whole_sky_s']} s after the click "
+          f"{log['whole_sky_s']} s after the click, longest main-thread stall {log['whole_sky_longest_stall_s']} s "
+          f"(stalls over 0.2 s at [s, length]: {log.get('stalls')}) "
           f"(blur {whole['seconds']} s); buttons found at {log['buttons']}")
     if os.environ.get("CUBEFILT_UPDATE_SCREENSHOTS", "") not in ("", "0"):
         for name in SCREENSHOTS:

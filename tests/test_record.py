@@ -245,6 +245,30 @@ def test_record_of_an_animated_bake_round_trips_and_still_records_omit_it():
         BlurRecord.from_json(json.dumps(dict(data, image_user_before=[1, 1, 0, "yes"])))
 
 
+def test_record_of_an_animated_bake_keeps_its_blur_range():
+    baked = full_record(scope="ALL", added=(), targets=(), sequence=(1, 24, 22), alpha_range=(0.34, 4.1))
+    assert json.loads(baked.to_json())["alpha_range"] == [0.34, 4.1]
+    assert BlurRecord.from_json(baked.to_json()) == baked
+    assert "alpha_range" not in json.loads(full_record().to_json())
+    data = json.loads(baked.to_json())
+    for bad in ([4.1, 0.34], [0.34], [-1.0, 2.0], ["0.34", 4.1]):
+        with pytest.raises(RecordError, match="'alpha_range'"):
+            BlurRecord.from_json(json.dumps(dict(data, alpha_range=bad)))
+
+
+def test_record_headline_says_what_the_shown_image_is():
+    assert full_record().headline() == "forest.exr: the background blurred 15°, bright rim bokeh"
+    assert full_record(scope="ALL", profile="uniform").headline() == "forest.exr: the world blurred 15°"
+    baked = full_record(profile="uniform", sequence=(1, 24, 22), alpha_range=(0.34, 4.1))
+    headline = baked.headline()
+    # the range of the shot's blur, once; the frames and the image count once
+    assert headline == "forest.exr: the background blurred 0.34° to 4.1°, frames 1-24 in 22 distinct blurs"
+    constant = full_record(profile="uniform", sequence=(5, 5, 1), alpha_range=(4.0, 4.0)).headline()
+    assert constant == "forest.exr: the background blurred 4°, frame 5 in 1 distinct blur"
+    # a record written before the range was kept: its one angle
+    assert "blurred 15°, frames 1-24" in full_record(profile="uniform", sequence=(1, 24, 22)).headline()
+
+
 def test_changed_settings_names_what_would_give_another_blur():
     base = dict(source_name="sky.exr", source_size=(256, 128), method="AUTO", tolerance=0.005, scope="BACKGROUND")
     wiring = NodeWiring(scope="BACKGROUND", node="Environment Texture", original="sky.exr")

@@ -60,6 +60,16 @@ def test_the_child_runs_this_python_with_its_numpy_and_this_core():
     assert out.stdout.strip() == f"{sys.version_info[:2]} {np.__version__} {cf.__file__}"
 
 
+def test_the_child_is_pointed_at_the_folder_holding_this_core():
+    # what PYTHONPATH gets: the entry that holds the package (here the repository), not the package itself;
+    # an editable install or a start in the repository would hide a wrong one, an installed extension not
+    from pathlib import Path
+
+    from cubefilt_core.service.worker import _package_root
+
+    assert Path(_package_root()) / "cubefilt_core" == Path(cf.__file__).resolve().parent
+
+
 def test_stages_give_what_blur_equirect_gives_in_process():
     img = sky()
     region = [[1.0, 0.0, 0.0, 40.0]]
@@ -75,6 +85,30 @@ def test_stages_give_what_blur_equirect_gives_in_process():
     np.testing.assert_array_equal(final, expected)
     assert info.profile == expected_info.profile and info.grid == "equirect"
     assert info.computed_fraction == expected_info.computed_fraction
+
+
+@pytest.mark.parametrize("runner", ["process", "thread"])
+def test_a_stage_with_a_file_is_written_by_the_job_exactly(tmp_path, runner):
+    # the final's EXR is written off the caller's thread, before the result is handed over; a child process
+    # hands over no second copy of the pixels
+    import OpenImageIO as oiio
+
+    from cubefilt_core.service.job import BlurJob
+
+    img = sky()
+    path = str(tmp_path / "final.exr")
+    stages = [Stage("preview", 64, BlurOptions(20.0, "exact")), Stage("final", 128, BlurOptions(20.0), path)]
+    job = (ProcessBlurJob if runner == "process" else BlurJob)(img, stages).start()
+    results = run_to_end(job)
+    assert job.error is None and set(results) == {"preview", "final"}
+    assert results["preview"][0] is not None
+    if runner == "process":
+        assert results["final"][0] is None
+    image = oiio.ImageInput.open(path)
+    written = image.read_image(format=oiio.FLOAT)
+    image.close()
+    np.testing.assert_array_equal(written, cf.blur_equirect(img, 20.0).astype(np.float32))
+    assert sorted(os.listdir(tmp_path)) == ["final.exr"]
 
 
 def test_cancel_kills_the_child_and_leaves_nothing():

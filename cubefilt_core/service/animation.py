@@ -42,7 +42,6 @@ from ..region import Cone, camera_region
 __all__ = [
     "FrameGroup",
     "FrameLens",
-    "bake_summary",
     "frame_alphas",
     "group_frames",
     "group_region",
@@ -223,10 +222,3 @@ def relative_alpha_spread(group: FrameGroup) -> float:
     if group.alpha_deg == 0.0:
         return 0.0
     return max(group.highest_deg / group.alpha_deg - 1.0, 1.0 - group.lowest_deg / group.alpha_deg)
-
-
-def bake_summary(frame_count: int, image_count: int) -> str:
-    """What a bake made, in words: ``"24 frames, 21 distinct blurs"``, ``"1 frame, 1 distinct blur"``."""
-    frames = "frame" if frame_count == 1 else "frames"
-    blurs = "blur" if image_count == 1 else "blurs"
-    return f"{frame_count} {frames}, {image_count} distinct {blurs}"

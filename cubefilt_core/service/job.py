@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import Cancelled
+from ..exr import FAST_LEVEL, write_exr
 from .request import BlurOptions, reduce_to_width
 
 __all__ = ["BlurJob", "Stage"]
@@ -36,15 +37,24 @@ class Stage(NamedTuple):
         The input is halved (`reduce_to_width`) to this width first.
     options : BlurOptions
         The blur's arguments.
+    exr_path : str or None
+        Where the job also writes the result as a float EXR (`cubefilt_core.exr.write_exr`, fast
+        compression), before the result is ready: the caller's thread then only loads the file. None: no file.
     """
 
     name: str
     width: int
     options: BlurOptions
+    exr_path: str | None = None
 
     def run(self, pixels: np.ndarray, progress=None) -> tuple[np.ndarray, Any]:
-        """The stage's (result, BlurInfo) for the full-resolution input `pixels`."""
+        """The stage's (result, BlurInfo) for the full-resolution input `pixels` (no file: see `finish`)."""
         return self.options.blur(reduce_to_width(np.asarray(pixels), self.width), progress)
+
+    def finish(self, result: np.ndarray) -> None:
+        """What the job does with a result before handing it over: write it to `exr_path`, if any."""
+        if self.exr_path is not None:
+            write_exr(self.exr_path, result, level=FAST_LEVEL)
 
 
 class BlurJob:
@@ -120,6 +130,7 @@ class BlurJob:
                 if self._cancel.is_set():
                     raise Cancelled("cancelled before the stage started.")
                 result = stage.run(self._pixels, progress)
+                stage.finish(result[0])
             except Cancelled:
                 return
             except BaseException as exc:  # handed to the polling thread

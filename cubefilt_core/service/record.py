@@ -27,7 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 from ..errors import CubefiltError
-from .request import SCOPES, blur_summary
+from .request import SCOPES, blur_summary, format_degrees
 
 if TYPE_CHECKING:  # only for annotations: importing the blur here would load every filter
     from ..blur import BlurInfo
@@ -110,8 +110,11 @@ class BlurRecord:
     sequence : (first_frame, last_frame, images) or None
         An animated lens (`cubefilt_core.service.animation`): the result is an image
         sequence covering those frames, with that many distinct blurs;
-        `alpha` is then the smallest blur of the shot and `key` the whole
+        `alpha` is then the first group's blur and `key` the whole
         bake's. None for one still image.
+    alpha_range : (smallest, largest) or None
+        With `sequence`: the blur angles in degrees the shot's frames run
+        between (their lenses', before grouping). None for one still image.
     image_user_before : (frame_start, frame_duration, frame_offset, auto_refresh) or None
         With `sequence` and scope ALL: the node's image-user settings before
         (restored on revert).
@@ -141,6 +144,7 @@ class BlurRecord:
     targets: tuple[LinkTarget, ...] = ()
     sequence: tuple[int, int, int] | None = None
     image_user_before: tuple[int, int, int, bool] | None = None
+    alpha_range: tuple[float, float] | None = None
     method: str | None = None
     seconds: float | None = None
     work_size: int | None = None
@@ -205,6 +209,21 @@ class BlurRecord:
             changed.append("Resolution")
         return tuple(changed)
 
+    def headline(self) -> str:
+        """What the result is, for the panel: "forest.exr: the background blurred 4°, bright rim bokeh", or for an
+        animated lens "forest.exr: the background blurred 0.34° to 4.1°, frames 1-24 in 22 distinct blurs"."""
+        what = "the background" if self.scope == "BACKGROUND" else "the world"
+        bokeh = "" if self.profile == "uniform" else f", {self.profile.replace('_', ' ')} bokeh"
+        if self.sequence is None:
+            return f"{self.original}: {what} blurred {format_degrees(self.alpha)}{bokeh}"
+        first, last, images = self.sequence
+        low, high = self.alpha_range if self.alpha_range is not None else (self.alpha, self.alpha)
+        blur = format_degrees(high) if format_degrees(low) == format_degrees(high) else \
+            f"{format_degrees(low)} to {format_degrees(high)}"
+        frames = f"frame {first}" if first == last else f"frames {first}-{last}"
+        return (f"{self.original}: {what} blurred {blur}{bokeh}, {frames} in {images} distinct "
+                f"blur{'' if images == 1 else 's'}")
+
     def summary(self, reused: bool = False) -> str:
         """One line for the artist (`request.blur_summary`); unknown figures count as 0 s, all the sky."""
         return blur_summary(self.alpha, self.seconds if self.seconds is not None else 0.0,
@@ -228,6 +247,8 @@ class BlurRecord:
             data["sequence"] = list(self.sequence)
         if self.image_user_before is not None:
             data["image_user_before"] = list(self.image_user_before)
+        if self.alpha_range is not None:
+            data["alpha_range"] = list(self.alpha_range)
         data.update({name: getattr(self, name) for name in _FIGURES if getattr(self, name) is not None})
         return json.dumps(data)
 
@@ -343,6 +364,17 @@ def _sequence(name: str, value: object) -> tuple[int, int, int] | None:
     return first, last, images
 
 
+def _alpha_range(name: str, value: object) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    if not (isinstance(value, list) and len(value) == 2):
+        raise _fail(name, "null or [smallest_deg, largest_deg]", value)
+    low, high = (_number(name, v) for v in value)
+    if not 0.0 <= low <= high:
+        raise _fail(name, "null or [smallest_deg, largest_deg] with 0 <= smallest <= largest", value)
+    return low, high
+
+
 def _image_user(name: str, value: object) -> tuple[int, int, int, bool] | None:
     if value is None:
         return None
@@ -393,6 +425,7 @@ _READERS: dict[str, tuple[Callable[[str, object], object], bool]] = {
     "profile": (_string, False),
     "sequence": (_sequence, False),
     "image_user_before": (_image_user, False),
+    "alpha_range": (_alpha_range, False),
     "method": (_optional(_string), False),
     "seconds": (_optional(_number), False),
     "work_size": (_optional(_integer), False),

@@ -71,8 +71,12 @@ def python_interpreter() -> str | None:
 
 
 def _package_root() -> str:
-    """The sys.path entry this cubefilt_core is imported from (a folder, or a wheel: both importable)."""
-    return str(Path(__file__).resolve().parent.parent)
+    """The sys.path entry this cubefilt_core is imported from (a folder, or a wheel: both importable).
+
+    This file is ``<entry>/cubefilt_core/service/worker.py``. The child is started with it on PYTHONPATH, so
+    it finds this core wherever Blender was started and however the core is installed (the extension's
+    wheel, a legacy add-on's bundled wheel, a folder on sys.path)."""
+    return str(Path(__file__).resolve().parents[2])
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -119,8 +123,10 @@ class ProcessBlurJob:
             raise RuntimeError("no Python interpreter with NumPy found to run the blur in.")
         self._folder = Path(tempfile.mkdtemp(prefix="cubefilt-job-"))
         np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
-        _write_json(self._folder / "request.json", {"stages": [[s.name, s.width, s.options._asdict()] for s in stages]})
+        _write_json(self._folder / "request.json",
+                    {"stages": [[s.name, s.width, s.options._asdict(), s.exr_path] for s in stages]})
         self._names = [s.name for s in stages]
+        self._exr_paths = {s.name: s.exr_path for s in stages}
         self._taken: set[str] = set()
         self._proc: subprocess.Popen | None = None
         self._cancelled = False
@@ -164,7 +170,10 @@ class ProcessBlurJob:
         return self.finished
 
     def take_results(self) -> list[tuple[str, Any]]:
-        """The (stage name, (pixels, BlurInfo)) pairs finished since the last call; also updates progress and error."""
+        """The (stage name, (pixels, BlurInfo)) pairs finished since the last call; also updates progress and error.
+
+        A stage with an `exr_path` gives pixels None: its result is that file (not copied through memory).
+        """
         from ..blur import BlurInfo
 
         if self._cancelled:
@@ -177,7 +186,7 @@ class ProcessBlurJob:
             info = _read_json(self._folder / f"{name}.json")
             if name in self._taken or info is None:
                 continue
-            pixels = np.load(self._folder / f"{name}.npy")
+            pixels = None if self._exr_paths[name] else np.load(self._folder / f"{name}.npy")
             self._taken.add(name)
             ready.append((name, (pixels, BlurInfo.from_dict(info))))
         if self.finished and self.error is None:
@@ -199,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path((argv if argv is not None else sys.argv[1:])[0])
     request = _read_json(folder / "request.json")
     pixels = np.load(folder / "input.npy", mmap_mode="r")
-    stages = [Stage(name, width, BlurOptions.from_json(options)) for name, width, options in request["stages"]]
+    stages = [Stage(name, width, BlurOptions.from_json(options), exr_path)
+              for name, width, options, exr_path in request["stages"]]
     last = [0.0]
 
     def progress_of(index: int):
@@ -214,8 +224,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for index, stage in enumerate(stages):
             out, info = stage.run(pixels, progress_of(index))
-            np.save(folder / f"{stage.name}.npy.tmp.npy", out)
-            os.replace(folder / f"{stage.name}.npy.tmp.npy", folder / f"{stage.name}.npy")
+            stage.finish(out)
+            if stage.exr_path is None:  # else the file holds the result: no second copy to hand over
+                np.save(folder / f"{stage.name}.npy.tmp.npy", out)
+                os.replace(folder / f"{stage.name}.npy.tmp.npy", folder / f"{stage.name}.npy")
             _write_json(folder / f"{stage.name}.json", info.to_dict())
     except Exception as exc:  # handed to the parent, which reports it
         _write_json(folder / "error.json", {"type": type(exc).__name__, "message": str(exc),

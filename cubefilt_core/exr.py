@@ -1,0 +1,137 @@
+"""A 32-bit float OpenEXR writer in NumPy and zlib: a blurred image written anywhere, OpenImageIO or not.
+
+The add-on's worker process writes its results with it, so Blender's main
+thread only loads and packs a finished file (Blender's own writer runs on the
+main thread: 5.7 s for an 8192 x 4096 result). Blender's Python may have no
+OpenImageIO, and `cubefilt_core.imageio` needs it; this module needs nothing
+but the standard library and NumPy.
+
+What it writes: a single-part scanline file (version 2), channels R, G, B
+(stored in the file's alphabetical order B, G, R) as 32-bit floats, no alpha,
+increasing Y, ZIP compression (blocks of 16 lines; per block the bytes split
+into even and odd halves, a byte-delta predictor, then zlib), each block kept
+raw where compression would not make it smaller. The layout is OpenEXR's
+"OpenEXR File Layout" document; the predictor is OpenEXR's ``ImfZip.cpp``.
+The floats are written bit for bit: a reader gets back exactly the array given.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ._validate import InvalidCubeError
+from .atomic_file import write_atomically
+
+__all__ = ["FAST_LEVEL", "write_exr"]
+
+#: The zlib level the add-on's worker writes with: on an 8192 x 4096 result about half the time of level 4
+#: for a file about 12 % larger (docs/blender.md).
+FAST_LEVEL = 1
+
+_MAGIC = b"\x76\x2f\x31\x01"
+_VERSION = b"\x02\x00\x00\x00"  # version 2, scanline, short names, single part
+_FLOAT = 2  # the channel pixel type FLOAT
+_NO_COMPRESSION, _ZIP_COMPRESSION = 0, 3
+_ZIP_LINES = 16  # scanlines per ZIP block
+
+
+def _attribute(name: str, kind: str, value: bytes) -> bytes:
+    return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
+
+
+def _header(width: int, height: int, compression: int) -> bytes:
+    channels = b"".join(name + b"\0" + struct.pack("<iB3xii", _FLOAT, 0, 1, 1) for name in (b"B", b"G", b"R"))
+    window = struct.pack("<iiii", 0, 0, width - 1, height - 1)
+    return (_MAGIC + _VERSION
+            + _attribute("channels", "chlist", channels + b"\0")
+            + _attribute("compression", "compression", bytes([compression]))
+            + _attribute("dataWindow", "box2i", window)
+            + _attribute("displayWindow", "box2i", window)
+            + _attribute("lineOrder", "lineOrder", b"\0")
+            + _attribute("pixelAspectRatio", "float", struct.pack("<f", 1.0))
+            + _attribute("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
+            + _attribute("screenWindowWidth", "float", struct.pack("<f", 1.0))
+            + b"\0")
+
+
+def _zip_block(raw: bytes, level: int) -> bytes:
+    """One block as OpenEXR's ZIP compressor stores it (raw where that is not smaller)."""
+    data = np.frombuffer(raw, dtype=np.uint8)
+    reordered = np.concatenate([data[0::2], data[1::2]])  # even bytes first, then odd
+    predicted = np.empty_like(reordered)
+    predicted[0] = reordered[0]
+    # d[i] = t[i] - t[i-1] + 128 (mod 256)
+    np.subtract(reordered[1:], reordered[:-1], out=predicted[1:])
+    predicted[1:] += 128
+    packed = zlib.compress(predicted.tobytes(), level)
+    return packed if len(packed) < len(raw) else raw
+
+
+def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = True, level: int = 4,
+              threads: int | None = None) -> None:
+    """Write an (H, W, 3) scene-linear RGB image as a 32-bit float OpenEXR file at `path`, atomically.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file; its folder must exist. The file appears only when complete
+        (written to a temporary file beside it, then renamed), and a file
+        already there is replaced.
+    pixels : (H, W, 3) ndarray of float
+        Row 0 is the top of the image. Converted to float32 (float16 and
+        float32 exactly; float64 rounded to nearest).
+    compress : bool
+        ZIP compression (default); False stores the floats raw (faster, larger).
+    level : int
+        zlib's level, 1 (fastest) to 9; OpenEXR's own default is 4.
+    threads : int, optional
+        Threads compressing blocks (zlib and NumPy release the GIL); default all cores.
+
+    Raises
+    ------
+    InvalidCubeError
+        `pixels` is not (H, W, 3) with H, W >= 1, or `level` is not 1 to 9.
+    OSError
+        The file cannot be written (nothing is left at `path` then).
+    """
+    pixels = np.asarray(pixels)
+    if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.shape[0] < 1 or pixels.shape[1] < 1:
+        raise InvalidCubeError(f"pixels must be an (H, W, 3) RGB image; got shape {pixels.shape}.")
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 1 <= level <= 9:
+        raise InvalidCubeError(f"level must be an integer from 1 to 9; got {level!r}.")
+    height, width = pixels.shape[:2]
+    lines = _ZIP_LINES if compress else 1
+    # per line, per channel in the file's order (B, G, R), the line's floats, little-endian
+    planar = np.ascontiguousarray(pixels[:, :, ::-1].astype("<f4", copy=False).transpose(0, 2, 1))
+    starts = range(0, height, lines)
+
+    def block(y: int) -> bytes:
+        raw = planar[y:y + lines].tobytes()
+        return _zip_block(raw, int(level)) if compress else raw
+
+    if compress:
+        with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
+            blocks = list(pool.map(block, starts))
+    else:
+        blocks = [block(y) for y in starts]
+    header = _header(width, height, _ZIP_COMPRESSION if compress else _NO_COMPRESSION)
+    offset = len(header) + 8 * len(blocks)
+    offsets = []
+    for data in blocks:
+        offsets.append(offset)
+        offset += 8 + len(data)
+
+    def write(temp: str) -> None:
+        with open(temp, "wb") as handle:
+            handle.write(header)
+            handle.write(np.asarray(offsets, dtype="<u8").tobytes())
+            for y, data in zip(starts, blocks):
+                handle.write(struct.pack("<ii", y, len(data)))
+                handle.write(data)
+
+    write_atomically(path, write)
