@@ -20,7 +20,7 @@ PLATE_NODE = "cubefilt camera plate"
 #: What the node editor and Surface > Color show for them (the names above are for finding them again).
 NODE_LABELS = {BLURRED_NODE: "Blurred Background", LIGHT_PATH_NODE: "Light Path", MIX_NODE: "Blurred for Camera",
                PLATE_NODE: "Camera's Own Lens"}
-#: ID property on a camera plate image: its geometry (`cubefilt_core.thin_lens.WindowPlate.window`, 13 floats).
+#: ID property on a camera plate image: its geometry (`cubefilt_core.window_grid.WindowPlate.window`, 13 floats).
 PLATE_WINDOW = "cubefilt_plate_window"
 #: Custom property on the nodes cubefilt changed ("source") or added ("added"), so renaming them loses nothing.
 ROLE = "cubefilt_role"
@@ -287,7 +287,7 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
 
     The direction d is what the Environment Texture looks up (its Vector
     input, else Generated: the ray direction). With the plate's geometry
-    (`cubefilt_core.thin_lens.WindowPlate.window`: bounds, right, up,
+    (`cubefilt_core.window_grid.WindowPlate.window`: bounds, right, up,
     forward) x = d.right / d.forward and y = d.up / d.forward map to
     u = (x - x_min) / (x_max - x_min), v = (y - y_min) / (y_max - y_min); an
     Image Texture (Linear, Clip) reads the plate there, and a Mix takes it

@@ -343,9 +343,9 @@ def blur_equirect(
         if region is not None:
             out = _keep_outside(img, out, region)
     if region is not None and outside == "coarse":
-        coarse, work = coarse_blur(img, alpha, prof, threads)
+        start, (coarse, work) = time.perf_counter(), coarse_blur(img, alpha, prof, threads)  # start: taken first
         np.copyto(out, coarse, where=~equirect_region_mask(region, width, height)[:, :, None])
-        info = dataclasses.replace(info, outside_work_size=work)
+        info = dataclasses.replace(info, outside_work_size=work, seconds=info.seconds + time.perf_counter() - start)
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
     return (out, info) if return_info else out

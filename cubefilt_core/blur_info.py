@@ -28,7 +28,7 @@ class BlurInfo:
         Face size (on the equirect grid: image width) the filter actually ran
         at (smaller with "auto" when the result cannot show more detail).
     seconds : float
-        Wall time of the filter.
+        Wall time of the filter (with ``outside="coarse"``, the blur of the rest of the sky included).
     notes : tuple of str
         Plain-language remarks for the user (e.g. why nothing was computed).
     stats : BlockStats or None
@@ -54,7 +54,7 @@ class BlurInfo:
         With ``outside="coarse"``: the width the sky beyond the region was
         blurred at (a cheap preview of it); None otherwise.
     plate_window : tuple of 13 floats or None
-        A camera's plate (`cubefilt_core.thin_lens.WindowPlate`) the run
+        A camera's plate (`cubefilt_core.window_grid.WindowPlate`) the run
         returned instead of an equirect: its bounds (x_min, x_max, y_min,
         y_max) on the window plane, then the camera's right, up and forward
         axes; None otherwise.

@@ -162,9 +162,9 @@ def _blur_for_camera(args: argparse.Namespace) -> int:
 def _write_plate(path: str, plate, protect: list[str]) -> None:
     """The camera's plate as an image, and its geometry beside it (PATH + ".json"), both atomically."""
     import json
-    import os
-    import tempfile
+    from pathlib import Path
 
+    from .atomic_file import write_atomically
     from .imageio import write_image
 
     write_image(path, plate.pixels, protect=protect)
@@ -172,11 +172,7 @@ def _write_plate(path: str, plate, protect: list[str]) -> None:
                 "forward": plate.forward.tolist(),
                 "lookup": "x = d.right / d.forward, y = d.up / d.forward; u = (x - x_min) / (x_max - x_min), "
                           "v = (y - y_min) / (y_max - y_min), row 0 of the image at v = 1; only where d.forward > 0"}
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, temporary = tempfile.mkstemp(dir=folder, suffix=".json.tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as handle:
-        json.dump(geometry, handle, indent=1)
-    os.replace(temporary, path + ".json")
+    write_atomically(path + ".json", lambda temp: Path(temp).write_text(json.dumps(geometry, indent=1), "utf-8"))
 
 
 def _resolution(info, out: np.ndarray) -> str:

@@ -10,7 +10,9 @@ What it writes: a single-part scanline file (version 2), channels R, G, B
 (stored in the file's alphabetical order B, G, R) as 32-bit floats, no alpha,
 increasing Y, ZIP compression (blocks of 16 lines; per block the bytes split
 into even and odd halves, a byte-delta predictor, then zlib), each block kept
-raw where compression would not make it smaller. The layout is OpenEXR's
+raw where compression would not make it smaller (and all of them raw where
+eight blocks spread over the image saved less than a fifth: float noise
+compresses little, slowly). The layout is OpenEXR's
 "OpenEXR File Layout" document; the predictor is OpenEXR's ``ImfZip.cpp``.
 The floats are written bit for bit: a reader gets back exactly the array given.
 """
@@ -38,6 +40,9 @@ _VERSION = b"\x02\x00\x00\x00"  # version 2, scanline, short names, single part
 _FLOAT = 2  # the channel pixel type FLOAT
 _NO_COMPRESSION, _ZIP_COMPRESSION = 0, 3
 _ZIP_LINES = 16  # scanlines per ZIP block
+#: Blocks compressed first, spread over the image, to judge it: the others are compressed only if ZIP saved
+#: a fifth or more on those (a blurred float32 sky: 5-8 % on the studio HDRIs, at 8x the time of a raw write).
+_TRIAL_BLOCKS, _WORTH_IT = 8, 0.8
 
 
 def _attribute(name: str, kind: str, value: bytes) -> bytes:
@@ -86,7 +91,8 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
         Row 0 is the top of the image. Converted to float32 (float16 and
         float32 exactly; float64 rounded to nearest).
     compress : bool
-        ZIP compression (default); False stores the floats raw (faster, larger).
+        ZIP compression (default), where it pays: the blocks beyond eight trial ones spread over the image
+        only if those shrank by a fifth or more. False stores the floats raw (faster, larger).
     level : int
         zlib's level, 1 (fastest) to 9; OpenEXR's own default is 4.
     threads : int, optional
@@ -116,7 +122,16 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
 
     if compress:
         with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
-            blocks = list(pool.map(block, starts))
+            trial = sorted({round(i * (len(starts) - 1) / max(1, _TRIAL_BLOCKS - 1)) for i in range(_TRIAL_BLOCKS)})
+            tried = dict(zip(trial, pool.map(block, [starts[i] for i in trial])))
+            raw_size = sum(min(lines, height - starts[i]) for i in trial) * width * 12
+            worth_it = sum(len(data) for data in tried.values()) <= _WORTH_IT * raw_size
+            others = [i for i in range(len(starts)) if i not in tried]
+            # float noise (a blurred float32 sky) hardly compresses, slowly: raw is nearly as small, 8x faster
+            done = pool.map(block, [starts[i] for i in others]) if worth_it else (
+                planar[starts[i]:starts[i] + lines].tobytes() for i in others)
+            tried.update(zip(others, done))
+        blocks = [tried[i] for i in range(len(starts))]
     else:
         blocks = [block(y) for y in starts]
     header = _header(width, height, _ZIP_COMPRESSION if compress else _NO_COMPRESSION)

@@ -25,7 +25,6 @@ from .geometry import (
     FACE_FRAMES,
     directions_to_face_st,
     equirect_solid_angles,
-    equirect_uv_to_directions,
     face_directions,
     texel_centres,
     texel_solid_angles,
@@ -119,15 +118,24 @@ def cube_region_mask(region: object, n: int) -> np.ndarray:
 def equirect_region_mask(region: object, width: int, height: int, rows_per_chunk: int = 256) -> np.ndarray:
     """(height, width) bool mask of the equirect pixels whose centre lies in the region.
 
-    Computed in chunks of rows, so an 8K equirect needs no (H, W, 3) float64 array.
+    `region_contains` of the pixel centres (`equirect_uv_to_directions`), with
+    the direction's cosines and sines taken once per row and per column (the
+    trigonometry of every pixel was most of an 8K mask's time); computed in
+    chunks of rows, so an 8K equirect needs no (H, W, 3) float64 array.
     """
+    cones = check_region(region)
     mask = np.empty((height, width), dtype=bool)
-    u = (np.arange(width) + 0.5) / width
+    phi = (0.5 - (np.arange(width) + 0.5) / width) * (2.0 * np.pi)  # as equirect_uv_to_directions
+    cos_phi, sin_phi = np.cos(phi), np.sin(phi)
     for r0 in range(0, height, rows_per_chunk):
         r1 = min(height, r0 + rows_per_chunk)
-        v = 1.0 - (np.arange(r0, r1) + 0.5) / height
-        dirs = equirect_uv_to_directions(u[None, :], v[:, None])
-        mask[r0:r1] = region_contains(region, dirs)
+        lat = ((1.0 - (np.arange(r0, r1) + 0.5) / height) - 0.5) * np.pi
+        cl, sl = np.cos(lat)[:, None], np.sin(lat)[:, None]
+        x, y = cl * cos_phi, cl * sin_phi
+        inside = np.zeros((r1 - r0, width), dtype=bool)
+        for axis, half in cones:
+            inside |= x * axis[0] + y * axis[1] + sl * axis[2] >= math.cos(math.radians(half)) - 1e-12
+        mask[r0:r1] = inside
     return mask
 
 

@@ -11,6 +11,8 @@ camera's gnomonic plane) the background is therefore
 a convolution with the aperture's own shape, the same at every p
 (``kernel/camera/camera.h``, ``camera_sample_perspective``). Here:
 
+The grid (steps 1 to 5) is `cubefilt_core.window_grid`'s:
+
 1. the window (`Camera.window`, widened by `MARGIN_PIXELS` render pixels and
    two source texels for the pixel filter and the readback) gets a grid of
    spacing h = r / `RADIUS_NODES` (r the kernel's smaller half-axis on the
@@ -43,37 +45,23 @@ does a lens so far out of focus that its kernel reaches past
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
-import os
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from . import _validate
+from . import _validate, window_grid
 from ._resampling import upsample_equirect
-from .aperture import Disk, cell_weights
+from .aperture import Disk
 from .blur import blur_equirect, coarse_blur
 from .blur_info import BlurInfo
 from .camera import Camera
 from .errors import InvalidCubeError
-from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
 from .profiles import Profile, ProfileLike, check_profile
 from .progress import ProgressCallback, report
+from .window_grid import RADIUS_NODES, WindowPlate, read_back, widened_window, window_plate, window_values
 
-__all__ = ["RADIUS_NODES", "INTERPOLATIONS", "MARGIN_PIXELS", "OUTSIDE_CAMERA", "CameraBlurInfo",
-           "WindowPlate", "blur_for_camera", "window_plate", "window_values"]
-
-#: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
-RADIUS_NODES = 40.0
-
-#: The finest grid spacing, in source texels (docs/camera.md: finer gains nothing the renderer shows).
-FINEST_SPACING = 0.125
-
-#: Render pixels the window is widened by on each side (the pixel filter: Blackman-Harris 1.5 px reaches 0.75).
-MARGIN_PIXELS = 2.0
+__all__ = ["INTERPOLATIONS", "MAX_KERNEL_RADIUS", "OUTSIDE_CAMERA", "CameraBlurInfo", "blur_for_camera"]
 
 #: How the renderer reads the source (the Environment Texture node's interpolation).
 INTERPOLATIONS: tuple[str, ...] = ("Linear", "Closest")
@@ -86,8 +74,6 @@ OUTSIDE_CAMERA: tuple[str, ...] = ("coarse", "exact", "source")
 #: round cap of alpha is used (`blur_for_camera`'s note says so).
 MAX_KERNEL_RADIUS = 1.0
 
-#: Most grid cells (nodes) the window's grid may have; past it the spacing grows (64 MB a channel in float64).
-MAX_NODES = 8_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,328 +124,6 @@ class CameraBlurInfo:
                         if self.path == "window" else 1.0, profile=profile, grid="equirect",
                         outside_work_size=self.outside_work_size,
                         plate_window=None if self.plate is None else self.plate.window)
-
-
-def _fast_length(n: int) -> int:
-    """The smallest 2^a 3^b 5^c >= n (a length pocketfft transforms fast)."""
-    best = 1 << max(n - 1, 1).bit_length()
-    p5 = 1
-    while p5 < 2 * n:
-        p35 = p5
-        while p35 < 2 * n:
-            length = p35
-            while length < n:
-                length *= 2
-            best = min(best, length)
-            p35 *= 3
-        p5 *= 5
-    return best
-
-
-def _convolve(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """The 'valid' 2-D convolution of (Y, X, C) `values` with (ky, kx) `kernel`, per channel, float64 FFT."""
-    ny, nx = values.shape[0] - kernel.shape[0] + 1, values.shape[1] - kernel.shape[1] + 1
-    shape = (_fast_length(values.shape[0]), _fast_length(values.shape[1]))
-    spectrum = np.fft.rfft2(kernel, shape)
-    out = np.empty((ny, nx, values.shape[2]))
-    ky, kx = kernel.shape[0] - 1, kernel.shape[1] - 1
-    for c in range(values.shape[2]):
-        full = np.fft.irfft2(np.fft.rfft2(values[:, :, c], shape) * spectrum, shape)
-        out[:, :, c] = full[ky:ky + ny, kx:kx + nx]
-    return out
-
-
-def _pole_padded(img: np.ndarray) -> np.ndarray:
-    """(H + 2, W + 1, C) float32: a row beyond each pole (the row itself half a turn away) and column 0 again."""
-    height, width = img.shape[:2]
-    half = np.roll(img, width // 2, axis=1)
-    rows = np.concatenate([half[:1], img, half[-1:]], axis=0)
-    return np.concatenate([rows, rows[:, :1]], axis=1).astype(np.float32, copy=False)
-
-
-def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, interpolation: str,
-            threads: int | None = None, rows_per_chunk: int = 64) -> np.ndarray:
-    """The source at the window-plane nodes (xs, ys) as the renderer reads it: (len(ys), len(xs), C) float64.
-
-    "Linear": bilinear between pixel centres, wrapping in longitude and across
-    the poles as `cubefilt_core.resample.sample_equirect` (whose result it
-    equals to float32 rounding); "Closest": the pixel holding the direction.
-    Blocks of rows go to `threads` worker threads (None: every core; NumPy
-    releases the GIL in the trigonometry and the gathers).
-    """
-    right, up, forward = camera.axes
-    height, width = img.shape[:2]
-    channels = img.shape[2]
-    out = np.empty((len(ys), len(xs), channels))
-    padded = _pole_padded(img).reshape(-1, channels) if interpolation == "Linear" else None
-    stride = width + 1
-
-    def block(start: int) -> None:
-        y = ys[start:start + rows_per_chunk]
-        dx = xs[None, :] * right[0] + y[:, None] * up[0] + forward[0]
-        dy = xs[None, :] * right[1] + y[:, None] * up[1] + forward[1]
-        dz = xs[None, :] * right[2] + y[:, None] * up[2] + forward[2]
-        u = 0.5 - np.arctan2(dy, dx) / (2.0 * np.pi)                  # Blender's equirect (SPEC.md)
-        v = 0.5 + np.arctan2(dz, np.hypot(dx, dy)) / np.pi
-        if padded is None:
-            cols = np.minimum((u * width).astype(np.int64), width - 1)
-            rows = np.minimum(((1.0 - v) * height).astype(np.int64), height - 1)
-            out[start:start + len(y)] = img[rows, cols]
-            return
-        fx = u * width - 0.5
-        fy = (1.0 - v) * height - 0.5
-        x0 = np.floor(fx)
-        y0 = np.floor(fy)
-        wx = (fx - x0).astype(np.float32)[..., None]
-        wy = (fy - y0).astype(np.float32)[..., None]
-        index = (y0.astype(np.int64) + 1) * stride + x0.astype(np.int64) % width
-        top = padded[index] * (1 - wx) + padded[index + 1] * wx
-        bottom = padded[index + stride] * (1 - wx) + padded[index + stride + 1] * wx
-        out[start:start + len(y)] = top * (1 - wy) + bottom * wy
-
-    starts = range(0, len(ys), rows_per_chunk)
-    workers = min(os.cpu_count() or 1, len(starts)) if threads is None else max(1, int(threads))
-    if workers == 1:
-        for start in starts:
-            block(start)
-    else:
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(block, starts))
-    return out
-
-
-@dataclasses.dataclass(frozen=True)
-class _Grid:
-    """B's nodes on the window plane: x = x0 + i h, y = y0 + j h."""
-
-    x0: float
-    y0: float
-    spacing: float
-    values: np.ndarray   # (ny, nx, C) float64
-
-    def at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """B at window-plane points (K,) each, bilinear between nodes (clamped to the grid): (K, C) float64."""
-        ny, nx = self.values.shape[:2]
-        gx = np.clip((x - self.x0) / self.spacing, 0.0, nx - 1.0)
-        gy = np.clip((y - self.y0) / self.spacing, 0.0, ny - 1.0)
-        i0 = np.minimum(gx.astype(np.int64), nx - 2)
-        j0 = np.minimum(gy.astype(np.int64), ny - 2)
-        fx = (gx - i0)[:, None]
-        fy = (gy - j0)[:, None]
-        v = self.values
-        return ((v[j0, i0] * (1 - fx) + v[j0, i0 + 1] * fx) * (1 - fy)
-                + (v[j0 + 1, i0] * (1 - fx) + v[j0 + 1, i0 + 1] * fx) * fy)
-
-
-@dataclasses.dataclass(frozen=True)
-class WindowPlate:
-    """B on the camera's window plane, an image for the camera's rays to read instead of the equirect.
-
-    A world texture in the camera's own projection: the direction d reads
-    the plate at x = d.right / d.forward, y = d.up / d.forward, inside
-    `bounds` and where d.forward > 0 (the add-on's nodes do this lookup;
-    docs/camera.md measures it against storing B in the equirect).
-
-    Attributes
-    ----------
-    pixels : (rows, cols, C) ndarray, dtype of the source
-        Row 0 at the top (y = y_max), column 0 at x = x_min; pixel (r, c)
-        holds B at its centre.
-    bounds : (x_min, x_max, y_min, y_max)
-        The plate's outer edges on the plane z = 1 of camera space.
-    right, up, forward : (3,) ndarray
-        Camera space's axes in world coordinates.
-    """
-
-    pixels: np.ndarray
-    bounds: tuple[float, float, float, float]
-    right: np.ndarray
-    up: np.ndarray
-    forward: np.ndarray
-
-    @property
-    def window(self) -> tuple[float, ...]:
-        """The geometry as 13 plain floats: the bounds, then right, up and forward (`from_window` reads them)."""
-        return tuple(float(v) for v in (*self.bounds, *self.right, *self.up, *self.forward))
-
-    @classmethod
-    def from_window(cls, pixels: np.ndarray, window: tuple[float, ...]) -> WindowPlate:
-        """Inverse of `window`, with the plate's pixels."""
-        values = np.asarray(window, dtype=np.float64)
-        return cls(pixels, tuple(float(v) for v in values[:4]), values[4:7], values[7:10], values[10:13])
-
-
-def window_plate(grid: _Grid, camera: Camera, dtype: np.dtype) -> WindowPlate:
-    """The grid itself as a plate: pixel (r, c) is node (ny - 1 - r, c), so the renderer's Linear lookup
-    interpolates between the very values computed (no second resampling)."""
-    ny, nx = grid.values.shape[:2]
-    h = grid.spacing
-    bounds = (grid.x0 - h / 2, grid.x0 + (nx - 0.5) * h, grid.y0 - h / 2, grid.y0 + (ny - 0.5) * h)
-    right, up, forward = camera.axes
-    return WindowPlate(grid.values[::-1].astype(dtype), bounds, right.copy(), up.copy(), forward.copy())
-
-
-def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "uniform",
-                  radius_nodes: float = RADIUS_NODES, interpolation: str = "Linear",
-                  bounds: tuple[float, float, float, float] | None = None, threads: int | None = None,
-                  keep: bool = False) -> _Grid:
-    """B, the thin lens's background, on a grid over the (widened) window of a perspective camera.
-
-    Parameters
-    ----------
-    img : (H, W, C) ndarray
-        Equirect source (checked by the caller).
-    camera : Camera
-        Perspective.
-    profile, radius_nodes, interpolation
-        See `blur_for_camera`.
-    bounds : (x_min, x_max, y_min, y_max), optional
-        The rectangle of the window plane to cover; default the window
-        widened by the margins.
-    threads : int, optional
-        Worker threads reading the source (None: every core).
-    keep : bool
-        Keep the grid for one reuse by the next call (see Returns).
-
-    Returns
-    -------
-    _Grid
-        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values
-        (read-only). With `keep`, it is kept for the next call: the same
-        request then (the add-on's plate and then its equirect, two stages)
-        gets it back without computing, recognised by every value it depends
-        on and a digest of the pixels; any next call drops it.
-    """
-    prof = profile if isinstance(profile, Profile) else check_profile(profile)
-    width = img.shape[1]
-    if bounds is None:
-        bounds = _widened_window(camera, width)
-    key = None
-    with _LAST_GRID_LOCK:
-        if _LAST_GRID:  # a grid kept for one reuse: taken if it is this one, dropped either way
-            kept_key, kept = _LAST_GRID
-            _LAST_GRID.clear()
-            key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
-            if kept_key == key:
-                return kept
-    grid = _compute_grid(img, camera, prof, radius_nodes, interpolation, bounds, threads)
-    if keep:
-        key = key or _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
-        with _LAST_GRID_LOCK:
-            _LAST_GRID[:] = [key, grid]
-    return grid
-
-
-#: A grid kept for the next call (``keep=True``): a request's plate, then its equirect (two stages), share it.
-_LAST_GRID: list = []
-_LAST_GRID_LOCK = threading.Lock()
-
-
-def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, radius_nodes: float, interpolation: str,
-              bounds: tuple[float, float, float, float]) -> str:
-    """Everything `_compute_grid`'s result depends on, hashed (the pixels byte for byte: BLAKE2b)."""
-    h = hashlib.blake2b(digest_size=16)
-    data = np.ascontiguousarray(img)
-    h.update(f"{data.shape}|{data.dtype.str}|{camera.to_dict()}|{profile.weights}|{radius_nodes!r}|{interpolation}|"
-             f"{tuple(map(float, bounds))}|".encode())
-    h.update(memoryview(data).cast("B"))
-    return h.hexdigest()
-
-
-def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
-                  bounds: tuple[float, float, float, float], threads: int | None) -> _Grid:
-    """`window_values` without its cache."""
-    width = img.shape[1]
-    aperture = camera.aperture
-    radius = camera.kernel_radius
-    hx, hy = aperture.half_extent
-    texel = 2.0 * math.pi / width
-    h = min(max(radius * min(hx, hy) / radius_nodes, texel * FINEST_SPACING), texel / 2.0)
-    x_lo, x_hi, y_lo, y_hi = bounds
-    # the source's nodes: the window and the kernel's half-extent beyond it on each side
-    span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
-    if span_x * span_y / (h * h) > MAX_NODES:
-        h = math.sqrt(span_x * span_y / MAX_NODES)
-    nx = int(math.ceil((x_hi - x_lo) / h)) + 1
-    ny = int(math.ceil((y_hi - y_lo) / h)) + 1
-    kx = int(math.ceil(radius * hx / h + 0.5))
-    ky = int(math.ceil(radius * hy / h + 0.5))
-    kernel = cell_weights(aperture, radius, (np.arange(-kx, kx + 2) - 0.5) * h,
-                          (np.arange(-ky, ky + 2) - 0.5) * h, prof)
-    xs = x_lo + (np.arange(-kx, nx + kx)) * h
-    ys = y_lo + (np.arange(-ky, ny + ky)) * h
-    source = _sample(img, camera, xs, ys, interpolation, threads)
-    values = np.maximum(_convolve(source, kernel), 0.0)
-    values.setflags(write=False)
-    return _Grid(x_lo, y_lo, h, values)
-
-
-def _widened_window(camera: Camera, width: int) -> tuple[float, float, float, float]:
-    """The window plus `MARGIN_PIXELS` render pixels and two source texels on each side, on the plane z = 1."""
-    x0, x1, y0, y1 = camera.window()
-    # a source texel (2 pi / W radians) is at most that long on the plane at the window's farthest corner
-    corner = max(abs(x0), abs(x1)) ** 2 + max(abs(y0), abs(y1)) ** 2 + 1.0
-    margin = MARGIN_PIXELS * camera.pixel_size() + 2.0 * (2.0 * math.pi / width) * corner
-    return x0 - margin, x1 + margin, y0 - margin, y1 + margin
-
-
-def _pixel_span(camera: Camera, bounds: tuple[float, float, float, float], width: int,
-                height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows (increasing) and columns (wrapping) of the equirect pixels a window-plane rectangle can reach.
-
-    From its boundary, 512 points an edge (a great-circle arc: its latitude
-    peak lies on the edge, not at a corner), widened by two pixels; every
-    row and column when a pole lies inside.
-    """
-    right, up, forward = camera.axes
-    x_lo, x_hi, y_lo, y_hi = bounds
-    t = np.linspace(0.0, 1.0, 513)
-    along_x, along_y = x_lo + (x_hi - x_lo) * t, y_lo + (y_hi - y_lo) * t
-    xs = np.concatenate([along_x, np.full_like(t, x_hi), along_x[::-1], np.full_like(t, x_lo)])
-    ys = np.concatenate([np.full_like(t, y_lo), along_y, np.full_like(t, y_hi), along_y[::-1]])
-    u, v = directions_to_equirect_uv(xs[:, None] * right + ys[:, None] * up + forward)
-    rows = (1.0 - v) * height
-    row_lo, row_hi = int(max(math.floor(rows.min()) - 2, 0)), int(min(math.ceil(rows.max()) + 2, height))
-    all_cols = np.arange(width)
-    for pole in (1.0, -1.0):
-        z = pole * forward[2]
-        if z > 0 and x_lo <= pole * right[2] / z <= x_hi and y_lo <= pole * up[2] / z <= y_hi:
-            if pole > 0:
-                row_lo = 0
-            else:
-                row_hi = height
-            return np.arange(row_lo, row_hi), all_cols
-    cols = np.sort(u * width)
-    gaps = np.diff(np.append(cols, cols[0] + width))
-    widest = int(np.argmax(gaps))                      # the longitudes the boundary leaves out
-    first = math.floor(cols[(widest + 1) % len(cols)]) - 2
-    span = int(math.ceil(width - gaps[widest])) + 5
-    return np.arange(row_lo, row_hi), all_cols if span >= width else (first + np.arange(span)) % width
-
-
-def _read_back(grid: _Grid, camera: Camera, out: np.ndarray, bounds: tuple[float, float, float, float],
-               rows_per_chunk: int = 128) -> int:
-    """Set `out`'s pixels whose centre direction is in `bounds` to B there (bilinear); returns how many."""
-    right, up, forward = camera.axes
-    height, width = out.shape[:2]
-    x_lo, x_hi, y_lo, y_hi = bounds
-    span_rows, cols = _pixel_span(camera, bounds, width, height)
-    u = (cols + 0.5) / width
-    count = 0
-    for start in range(0, len(span_rows), rows_per_chunk):
-        rows = span_rows[start:start + rows_per_chunk]
-        dirs = equirect_uv_to_directions(u[None, :], 1.0 - (rows[:, None] + 0.5) / height)
-        z = dirs @ forward
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = (dirs @ right) / z
-            y = (dirs @ up) / z
-        inside = (z > 0) & (x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi)
-        if not inside.any():
-            continue
-        r, c = np.nonzero(inside)
-        out[rows[r], cols[c]] = grid.at(x[r, c], y[r, c])
-        count += len(r)
-    return count
 
 
 def _resized(img: np.ndarray, width: int) -> np.ndarray:
@@ -513,7 +177,7 @@ def blur_for_camera(
     plate : bool
         Also return B on the window plane's grid as a `WindowPlate`, for the
         camera's rays to read instead of the equirect (``info.plate``; its
-        pixels are the grid's nodes, at most `MAX_NODES`).
+        pixels are the grid's nodes, at most `window_grid.MAX_NODES`).
     nonfinite : {'error', 'zero'}
         As `blur_equirect`.
     threads : int, optional
@@ -555,7 +219,7 @@ def blur_for_camera(
         out = _resized(blur_equirect(img, alpha, "auto", profile=prof, threads=threads, progress=progress), stored)
         info = CameraBlurInfo("cap", alpha, 0.0, (0, 0), 0.0, time.perf_counter() - start, notes)
         return (out, info) if return_info else out
-    bounds = _widened_window(camera, img.shape[1])
+    bounds = widened_window(camera, img.shape[1])
     grid = window_values(img, camera, profile=prof, radius_nodes=radius_nodes, interpolation=interpolation,
                          bounds=bounds, threads=threads, keep=plate)
     report(progress, 0.5)
@@ -567,12 +231,13 @@ def blur_for_camera(
     else:
         out, work = coarse_blur(img, alpha, prof, threads)
     out = _resized(out, stored)
-    count = _read_back(grid, camera, out, bounds)
+    count = read_back(grid, camera, out, bounds)
     window = window_plate(grid, camera, img.dtype) if plate else None
     report(progress, 1.0)
     texels = grid.spacing / (2.0 * math.pi / img.shape[1])
-    if texels > 0.5:  # `MAX_NODES` spread over a very wide frame
-        notes = (f"The frame is so wide that its grid of {MAX_NODES:,} nodes is {texels:.2g} source pixels apart, "
+    if texels > 0.5:  # `window_grid.MAX_NODES` spread over a very wide frame
+        notes = (f"The frame is so wide that its grid of {window_grid.MAX_NODES:,} nodes is {texels:.2g} source "
+                 f"pixels apart, "
                  f"coarser than the half pixel that keeps the sky's detail: a narrower lens, or a smaller source, "
                  f"is more accurate.",)
     info = CameraBlurInfo("window", alpha, grid.spacing, grid.values.shape[:2], count / (out.shape[0] * out.shape[1]),

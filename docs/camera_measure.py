@@ -33,8 +33,9 @@ from cubefilt_core.camera import Camera
 from cubefilt_core.data import studio_hdri
 from cubefilt_core.geometry import equirect_uv_to_directions
 from cubefilt_core.imageio import read_image
-from cubefilt_core.thin_lens import RADIUS_NODES, blur_for_camera
+from cubefilt_core.thin_lens import blur_for_camera
 from cubefilt_core.tools.thin_lens_reference import thin_lens_background
+from cubefilt_core.window_grid import RADIUS_NODES
 
 FRAME = dict(resolution_x=150, resolution_y=100)
 

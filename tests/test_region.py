@@ -73,10 +73,14 @@ def test_region_covers():
     assert not rg.region_covers((big,), ((math.sin(math.radians(10)), 0, math.cos(math.radians(10))), 20.1))
 
 
-def test_equirect_mask_matches_directions():
-    region = [((1.0, 1.0, 0.2), 25.0), ((0, 0, -1), 10.0)]
-    mask = rg.equirect_region_mask(region, 64, 32, rows_per_chunk=5)
-    d = equirect_directions(64, 32)
+@pytest.mark.parametrize("region, width", [
+    ([((1.0, 1.0, 0.2), 25.0), ((0, 0, -1), 10.0)], 64),
+    # over the north pole, across the seam (-X is u = 0 and 1), and nearly a hemisphere
+    ([((0.1, 0.0, 1.0), 30.0), ((-1.0, 0.01, 0.0), 12.0), ((0.3, -0.5, 0.2), 89.0)], 512),
+])
+def test_equirect_mask_matches_directions(region, width):
+    mask = rg.equirect_region_mask(region, width, width // 2, rows_per_chunk=5)
+    d = equirect_directions(width, width // 2)
     expected = rg.region_contains(region, d)
     np.testing.assert_array_equal(mask, expected)
 

@@ -149,20 +149,20 @@ def test_bad_arguments_are_named(forest):
 @pytest.mark.parametrize("name", list(CAMERAS) + ["straight up", "across the seam"])
 def test_the_pixels_read_back_are_all_the_window_holds(name):
     # every output pixel whose centre is in the window takes the window's value: found here by brute force
-    from cubefilt_core.thin_lens import _pixel_span, _widened_window
+    from cubefilt_core.window_grid import pixel_span, widened_window
 
     extra = {"straight up": Camera(euler_xyz_matrix((180, 0, 0)), lens_mm=18, **FRAME),
              "across the seam": Camera(euler_xyz_matrix((90, 0, 90)), lens_mm=35, **FRAME)}
     cam = CAMERAS.get(name) or extra[name]
     width, height = 512, 256
-    bounds = _widened_window(cam, width)
+    bounds = widened_window(cam, width)
     right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
     dirs = cf.equirect_directions(width, height)
     z = dirs @ forward
     x = np.where(z > 0, dirs @ right / np.where(z > 0, z, 1), np.inf)
     y = np.where(z > 0, dirs @ up / np.where(z > 0, z, 1), np.inf)
     inside = (x >= bounds[0]) & (x <= bounds[1]) & (y >= bounds[2]) & (y <= bounds[3])
-    rows, cols = _pixel_span(cam, bounds, width, height)
+    rows, cols = pixel_span(cam, bounds, width, height)
     spanned = np.zeros_like(inside)
     spanned[np.ix_(rows, cols)] = True
     assert inside.any() and not (inside & ~spanned).any()
@@ -200,9 +200,9 @@ def test_the_plate_holds_the_background_at_its_pixel_centres(forest):
 
 
 def test_a_frame_too_wide_for_the_grid_says_so(monkeypatch):
-    import cubefilt_core.thin_lens as thin_lens
+    import cubefilt_core.window_grid as window_grid
 
-    monkeypatch.setattr(thin_lens, "MAX_NODES", 20_000)
+    monkeypatch.setattr(window_grid, "MAX_NODES", 20_000)
     sky = np.random.default_rng(3).random((128, 256, 3)).astype(np.float32)
     out, info = blur_for_camera(sky, Camera(euler_xyz_matrix((90, 0, 0)), lens_mm=8, **FRAME), return_info=True)
     assert np.isfinite(out).all() and "so wide" in info.notes[0]
@@ -211,12 +211,12 @@ def test_a_frame_too_wide_for_the_grid_says_so(monkeypatch):
 
 
 def test_the_same_request_twice_reuses_its_grid(forest, monkeypatch):
-    import cubefilt_core.thin_lens as thin_lens
+    import cubefilt_core.window_grid as window_grid
 
     cam = CAMERAS["100mm 3 blades"]
     _, info = blur_for_camera(forest, cam, plate=True, return_info=True)
-    compute, calls = thin_lens._compute_grid, []
-    monkeypatch.setattr(thin_lens, "_compute_grid", lambda *a: calls.append(1) or compute(*a))
+    compute, calls = window_grid._compute_grid, []
+    monkeypatch.setattr(window_grid, "_compute_grid", lambda *a: calls.append(1) or compute(*a))
     _, again = blur_for_camera(forest, cam, plate=True, outside="source", return_info=True)
     np.testing.assert_array_equal(again.plate.pixels, info.plate.pixels)
     assert calls == []  # the plate of the same request: no second grid

@@ -1,0 +1,365 @@
+"""The thin lens's background on the camera's window plane: the source sampled there, convolved, read back.
+
+`cubefilt_core.thin_lens` is the model and its driver (`blur_for_camera`);
+this module is its grid (steps 1 to 5 of that module's reading guide):
+`window_values` samples the source at the nodes of a grid over the widened
+window (`widened_window`) as the renderer reads it (`_sample`), convolves it
+with the aperture's exact cell weights (`cubefilt_core.aperture.cell_weights`,
+one float64 FFT: `_convolve`) and keeps it for one reuse when asked;
+`read_back` sets the equirect pixels whose centres fall on the grid
+(`pixel_span` bounds them); `window_plate` hands the grid itself over as a
+`WindowPlate` for camera rays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .aperture import cell_weights
+from .camera import Camera
+from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
+from .profiles import Profile, ProfileLike, check_profile
+
+__all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "RADIUS_NODES", "WindowGrid", "WindowPlate",
+           "pixel_span", "read_back", "widened_window", "window_plate", "window_values"]
+
+#: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
+RADIUS_NODES = 40.0
+
+#: The finest grid spacing, in source texels (docs/camera.md: finer gains nothing the renderer shows).
+FINEST_SPACING = 0.125
+
+#: Render pixels the window is widened by on each side (the pixel filter: Blackman-Harris 1.5 px reaches 0.75).
+MARGIN_PIXELS = 2.0
+
+#: Most grid cells (nodes) the window's grid may have; past it the spacing grows (64 MB a channel in float64).
+MAX_NODES = 8_000_000
+
+
+def _fast_length(n: int) -> int:
+    """The smallest 2^a 3^b 5^c >= n (a length pocketfft transforms fast)."""
+    best = 1 << max(n - 1, 1).bit_length()
+    p5 = 1
+    while p5 < 2 * n:
+        p35 = p5
+        while p35 < 2 * n:
+            length = p35
+            while length < n:
+                length *= 2
+            best = min(best, length)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
+def _convolve(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """The 'valid' 2-D convolution of (Y, X, C) `values` with (ky, kx) `kernel`, per channel, float64 FFT."""
+    ny, nx = values.shape[0] - kernel.shape[0] + 1, values.shape[1] - kernel.shape[1] + 1
+    shape = (_fast_length(values.shape[0]), _fast_length(values.shape[1]))
+    spectrum = np.fft.rfft2(kernel, shape)
+    out = np.empty((ny, nx, values.shape[2]))
+    ky, kx = kernel.shape[0] - 1, kernel.shape[1] - 1
+    for c in range(values.shape[2]):
+        full = np.fft.irfft2(np.fft.rfft2(values[:, :, c], shape) * spectrum, shape)
+        out[:, :, c] = full[ky:ky + ny, kx:kx + nx]
+    return out
+
+
+def _pole_padded(img: np.ndarray) -> np.ndarray:
+    """(H + 2, W + 1, C) float32: a row beyond each pole (the row itself half a turn away) and column 0 again."""
+    height, width = img.shape[:2]
+    half = np.roll(img, width // 2, axis=1)
+    rows = np.concatenate([half[:1], img, half[-1:]], axis=0)
+    return np.concatenate([rows, rows[:, :1]], axis=1).astype(np.float32, copy=False)
+
+
+def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, interpolation: str,
+            threads: int | None = None, rows_per_chunk: int = 64) -> np.ndarray:
+    """The source at the window-plane nodes (xs, ys) as the renderer reads it: (len(ys), len(xs), C) float64.
+
+    "Linear": bilinear between pixel centres, wrapping in longitude and across
+    the poles as `cubefilt_core.resample.sample_equirect` (whose result it
+    equals to float32 rounding); "Closest": the pixel holding the direction.
+    Blocks of rows go to `threads` worker threads (None: every core; NumPy
+    releases the GIL in the trigonometry and the gathers).
+    """
+    right, up, forward = camera.axes
+    height, width = img.shape[:2]
+    channels = img.shape[2]
+    out = np.empty((len(ys), len(xs), channels))
+    padded = _pole_padded(img).reshape(-1, channels) if interpolation == "Linear" else None
+    stride = width + 1
+
+    def block(start: int) -> None:
+        y = ys[start:start + rows_per_chunk]
+        dx = xs[None, :] * right[0] + y[:, None] * up[0] + forward[0]
+        dy = xs[None, :] * right[1] + y[:, None] * up[1] + forward[1]
+        dz = xs[None, :] * right[2] + y[:, None] * up[2] + forward[2]
+        u = 0.5 - np.arctan2(dy, dx) / (2.0 * np.pi)                  # Blender's equirect (SPEC.md)
+        v = 0.5 + np.arctan2(dz, np.hypot(dx, dy)) / np.pi
+        if padded is None:
+            cols = np.minimum((u * width).astype(np.int64), width - 1)
+            rows = np.minimum(((1.0 - v) * height).astype(np.int64), height - 1)
+            out[start:start + len(y)] = img[rows, cols]
+            return
+        fx = u * width - 0.5
+        fy = (1.0 - v) * height - 0.5
+        x0 = np.floor(fx)
+        y0 = np.floor(fy)
+        wx = (fx - x0).astype(np.float32)[..., None]
+        wy = (fy - y0).astype(np.float32)[..., None]
+        index = (y0.astype(np.int64) + 1) * stride + x0.astype(np.int64) % width
+        top = padded[index] * (1 - wx) + padded[index + 1] * wx
+        bottom = padded[index + stride] * (1 - wx) + padded[index + stride + 1] * wx
+        out[start:start + len(y)] = top * (1 - wy) + bottom * wy
+
+    starts = range(0, len(ys), rows_per_chunk)
+    workers = min(os.cpu_count() or 1, len(starts)) if threads is None else max(1, int(threads))
+    if workers == 1:
+        for start in starts:
+            block(start)
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(block, starts))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class WindowGrid:
+    """B's nodes on the window plane: x = x0 + i h, y = y0 + j h, values (ny, nx, C) float64."""
+
+    x0: float
+    y0: float
+    spacing: float
+    values: np.ndarray   # (ny, nx, C) float64
+
+    def at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """B at window-plane points (K,) each, bilinear between nodes (clamped to the grid): (K, C) float64."""
+        ny, nx = self.values.shape[:2]
+        gx = np.clip((x - self.x0) / self.spacing, 0.0, nx - 1.0)
+        gy = np.clip((y - self.y0) / self.spacing, 0.0, ny - 1.0)
+        i0 = np.minimum(gx.astype(np.int64), nx - 2)
+        j0 = np.minimum(gy.astype(np.int64), ny - 2)
+        fx = (gx - i0)[:, None]
+        fy = (gy - j0)[:, None]
+        v = self.values
+        return ((v[j0, i0] * (1 - fx) + v[j0, i0 + 1] * fx) * (1 - fy)
+                + (v[j0 + 1, i0] * (1 - fx) + v[j0 + 1, i0 + 1] * fx) * fy)
+
+
+@dataclasses.dataclass(frozen=True)
+class WindowPlate:
+    """B on the camera's window plane, an image for the camera's rays to read instead of the equirect.
+
+    A world texture in the camera's own projection: the direction d reads
+    the plate at x = d.right / d.forward, y = d.up / d.forward, inside
+    `bounds` and where d.forward > 0 (the add-on's nodes do this lookup;
+    docs/camera.md measures it against storing B in the equirect).
+
+    Attributes
+    ----------
+    pixels : (rows, cols, C) ndarray, dtype of the source
+        Row 0 at the top (y = y_max), column 0 at x = x_min; pixel (r, c)
+        holds B at its centre.
+    bounds : (x_min, x_max, y_min, y_max)
+        The plate's outer edges on the plane z = 1 of camera space.
+    right, up, forward : (3,) ndarray
+        Camera space's axes in world coordinates.
+    """
+
+    pixels: np.ndarray
+    bounds: tuple[float, float, float, float]
+    right: np.ndarray
+    up: np.ndarray
+    forward: np.ndarray
+
+    @property
+    def window(self) -> tuple[float, ...]:
+        """The geometry as 13 plain floats: the bounds, then right, up and forward (`from_window` reads them)."""
+        return tuple(float(v) for v in (*self.bounds, *self.right, *self.up, *self.forward))
+
+    @classmethod
+    def from_window(cls, pixels: np.ndarray, window: tuple[float, ...]) -> WindowPlate:
+        """Inverse of `window`, with the plate's pixels."""
+        values = np.asarray(window, dtype=np.float64)
+        return cls(pixels, tuple(float(v) for v in values[:4]), values[4:7], values[7:10], values[10:13])
+
+
+def window_plate(grid: WindowGrid, camera: Camera, dtype: np.dtype) -> WindowPlate:
+    """The grid itself as a plate: pixel (r, c) is node (ny - 1 - r, c), so the renderer's Linear lookup
+    interpolates between the very values computed (no second resampling)."""
+    ny, nx = grid.values.shape[:2]
+    h = grid.spacing
+    bounds = (grid.x0 - h / 2, grid.x0 + (nx - 0.5) * h, grid.y0 - h / 2, grid.y0 + (ny - 0.5) * h)
+    right, up, forward = camera.axes
+    return WindowPlate(grid.values[::-1].astype(dtype), bounds, right.copy(), up.copy(), forward.copy())
+
+
+def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "uniform",
+                  radius_nodes: float = RADIUS_NODES, interpolation: str = "Linear",
+                  bounds: tuple[float, float, float, float] | None = None, threads: int | None = None,
+                  keep: bool = False) -> WindowGrid:
+    """B, the thin lens's background, on a grid over the (widened) window of a perspective camera.
+
+    Parameters
+    ----------
+    img : (H, W, C) ndarray
+        Equirect source (checked by the caller).
+    camera : Camera
+        Perspective.
+    profile, radius_nodes, interpolation
+        See `blur_for_camera`.
+    bounds : (x_min, x_max, y_min, y_max), optional
+        The rectangle of the window plane to cover; default the window
+        widened by the margins.
+    threads : int, optional
+        Worker threads reading the source (None: every core).
+    keep : bool
+        Keep the grid for one reuse by the next call (see Returns).
+
+    Returns
+    -------
+    WindowGrid
+        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values
+        (read-only). With `keep`, it is kept for the next call: the same
+        request then (the add-on's plate and then its equirect, two stages)
+        gets it back without computing, recognised by every value it depends
+        on and a digest of the pixels; any next call drops it.
+    """
+    prof = profile if isinstance(profile, Profile) else check_profile(profile)
+    width = img.shape[1]
+    if bounds is None:
+        bounds = widened_window(camera, width)
+    key = None
+    with _LAST_GRID_LOCK:
+        if _LAST_GRID:  # a grid kept for one reuse: taken if it is this one, dropped either way
+            kept_key, kept = _LAST_GRID
+            _LAST_GRID.clear()
+            key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+            if kept_key == key:
+                return kept
+    grid = _compute_grid(img, camera, prof, radius_nodes, interpolation, bounds, threads)
+    if keep:
+        key = key or _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+        with _LAST_GRID_LOCK:
+            _LAST_GRID[:] = [key, grid]
+    return grid
+
+
+#: A grid kept for the next call (``keep=True``): a request's plate, then its equirect (two stages), share it.
+_LAST_GRID: list = []
+_LAST_GRID_LOCK = threading.Lock()
+
+
+def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, radius_nodes: float, interpolation: str,
+              bounds: tuple[float, float, float, float]) -> str:
+    """Everything `_compute_grid`'s result depends on, hashed (the pixels byte for byte: BLAKE2b)."""
+    h = hashlib.blake2b(digest_size=16)
+    data = np.ascontiguousarray(img)
+    h.update(f"{data.shape}|{data.dtype.str}|{camera.to_dict()}|{profile.weights}|{radius_nodes!r}|{interpolation}|"
+             f"{tuple(map(float, bounds))}|".encode())
+    h.update(memoryview(data).cast("B"))
+    return h.hexdigest()
+
+
+def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
+                  bounds: tuple[float, float, float, float], threads: int | None) -> WindowGrid:
+    """`window_values` without its cache."""
+    width = img.shape[1]
+    aperture = camera.aperture
+    radius = camera.kernel_radius
+    hx, hy = aperture.half_extent
+    texel = 2.0 * math.pi / width
+    h = min(max(radius * min(hx, hy) / radius_nodes, texel * FINEST_SPACING), texel / 2.0)
+    x_lo, x_hi, y_lo, y_hi = bounds
+    # the source's nodes: the window and the kernel's half-extent beyond it on each side
+    span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
+    if span_x * span_y / (h * h) > MAX_NODES:
+        h = math.sqrt(span_x * span_y / MAX_NODES)
+    nx = int(math.ceil((x_hi - x_lo) / h)) + 1
+    ny = int(math.ceil((y_hi - y_lo) / h)) + 1
+    kx = int(math.ceil(radius * hx / h + 0.5))
+    ky = int(math.ceil(radius * hy / h + 0.5))
+    kernel = cell_weights(aperture, radius, (np.arange(-kx, kx + 2) - 0.5) * h,
+                          (np.arange(-ky, ky + 2) - 0.5) * h, prof)
+    xs = x_lo + (np.arange(-kx, nx + kx)) * h
+    ys = y_lo + (np.arange(-ky, ny + ky)) * h
+    source = _sample(img, camera, xs, ys, interpolation, threads)
+    values = np.maximum(_convolve(source, kernel), 0.0)
+    values.setflags(write=False)
+    return WindowGrid(x_lo, y_lo, h, values)
+
+
+def widened_window(camera: Camera, width: int) -> tuple[float, float, float, float]:
+    """The window plus `MARGIN_PIXELS` render pixels and two source texels on each side, on the plane z = 1."""
+    x0, x1, y0, y1 = camera.window()
+    # a source texel (2 pi / W radians) is at most that long on the plane at the window's farthest corner
+    corner = max(abs(x0), abs(x1)) ** 2 + max(abs(y0), abs(y1)) ** 2 + 1.0
+    margin = MARGIN_PIXELS * camera.pixel_size() + 2.0 * (2.0 * math.pi / width) * corner
+    return x0 - margin, x1 + margin, y0 - margin, y1 + margin
+
+
+def pixel_span(camera: Camera, bounds: tuple[float, float, float, float], width: int,
+                height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (increasing) and columns (wrapping) of the equirect pixels a window-plane rectangle can reach.
+
+    From its boundary, 512 points an edge (a great-circle arc: its latitude
+    peak lies on the edge, not at a corner), widened by two pixels; every
+    row and column when a pole lies inside.
+    """
+    right, up, forward = camera.axes
+    x_lo, x_hi, y_lo, y_hi = bounds
+    t = np.linspace(0.0, 1.0, 513)
+    along_x, along_y = x_lo + (x_hi - x_lo) * t, y_lo + (y_hi - y_lo) * t
+    xs = np.concatenate([along_x, np.full_like(t, x_hi), along_x[::-1], np.full_like(t, x_lo)])
+    ys = np.concatenate([np.full_like(t, y_lo), along_y, np.full_like(t, y_hi), along_y[::-1]])
+    u, v = directions_to_equirect_uv(xs[:, None] * right + ys[:, None] * up + forward)
+    rows = (1.0 - v) * height
+    row_lo, row_hi = int(max(math.floor(rows.min()) - 2, 0)), int(min(math.ceil(rows.max()) + 2, height))
+    all_cols = np.arange(width)
+    for pole in (1.0, -1.0):
+        z = pole * forward[2]
+        if z > 0 and x_lo <= pole * right[2] / z <= x_hi and y_lo <= pole * up[2] / z <= y_hi:
+            if pole > 0:
+                row_lo = 0
+            else:
+                row_hi = height
+            return np.arange(row_lo, row_hi), all_cols
+    cols = np.sort(u * width)
+    gaps = np.diff(np.append(cols, cols[0] + width))
+    widest = int(np.argmax(gaps))                      # the longitudes the boundary leaves out
+    first = math.floor(cols[(widest + 1) % len(cols)]) - 2
+    span = int(math.ceil(width - gaps[widest])) + 5
+    return np.arange(row_lo, row_hi), all_cols if span >= width else (first + np.arange(span)) % width
+
+
+def read_back(grid: WindowGrid, camera: Camera, out: np.ndarray, bounds: tuple[float, float, float, float],
+               rows_per_chunk: int = 128) -> int:
+    """Set `out`'s pixels whose centre direction is in `bounds` to B there (bilinear); returns how many."""
+    right, up, forward = camera.axes
+    height, width = out.shape[:2]
+    x_lo, x_hi, y_lo, y_hi = bounds
+    span_rows, cols = pixel_span(camera, bounds, width, height)
+    u = (cols + 0.5) / width
+    count = 0
+    for start in range(0, len(span_rows), rows_per_chunk):
+        rows = span_rows[start:start + rows_per_chunk]
+        dirs = equirect_uv_to_directions(u[None, :], 1.0 - (rows[:, None] + 0.5) / height)
+        z = dirs @ forward
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (dirs @ right) / z
+            y = (dirs @ up) / z
+        inside = (z > 0) & (x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi)
+        if not inside.any():
+            continue
+        r, c = np.nonzero(inside)
+        out[rows[r], cols[c]] = grid.at(x[r, c], y[r, c])
+        count += len(r)
+    return count
