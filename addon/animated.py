@@ -201,7 +201,7 @@ def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
         first = cf_animation.sequence_path(bake.folder, bake.stem, bake.frames[0])
         image = bpy.data.images.load(first, check_existing=False)
         image.source = "SEQUENCE"
-        image.name = f"{bake.req.source.name.rsplit('.', 1)[0]} blur animated"[:63]
+        image.name = f"Blurred {bake.req.source.name.rsplit('.', 1)[0]}, animated"[:63]
         image.colorspace_settings.name = image_pixels.linear_colorspace()
         image.filepath = bpy.path.relpath(first)
         image[IMAGE_KEY] = bake.key

@@ -853,7 +853,7 @@ def test_bokeh_profile_reaches_the_core(small_hdri):
     source = result_pixels(env.image)
     assert bpy.ops.world.cubefilt_blur(alpha=30.0, scope="ALL", profile="BRIGHT_RIM", method="EXACT",
                                        resolution=128) == {"FINISHED"}
-    assert env.image.name == "forest_small blur 30deg bright rim"
+    assert env.image.name == "Blurred forest_small 30° bright rim"
     small = downsample_equirect(source)
     expected = cf.blur_equirect(small, 30.0, "exact", profile="bright_rim")
     np.testing.assert_allclose(result_pixels(env.image), expected, rtol=1e-6, atol=1e-6 * float(expected.max()))

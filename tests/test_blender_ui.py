@@ -76,7 +76,7 @@ def test_the_world_panel_through_its_buttons(tmp_path):
         now, later = log[f"{how}_now"], log[f"{how}_later"]
         assert later == now, how  # the cancelled worker's result never arrives
         # neither the cancelled 7 degree blur's preview nor its result is left in the file
-        assert not [i for i in now["images"] if i.startswith("cubefilt preview") or "blur 7deg" in i], now
+        assert not [i for i in now["images"] if i.startswith("cubefilt preview") or " 7°" in i], now
     assert log["script_undo_running"] is False
     assert log["after_redos"] == 5.0
     # a setup problem (Bright Rim with a cube method): the button greyed before the click, a click does nothing

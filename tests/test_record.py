@@ -210,7 +210,7 @@ def test_record_for_request_holds_what_apply_wrote():
         "profile", "requested_method", "tolerance", "width", "region", "notes", "method", "seconds", "work_size",
         "grid", "measured_error", "computed_fraction", "plan", "outside_work_size",
     ]
-    assert data["key"] == req.key and data["result"] == "sky blur 40deg" and data["alpha"] == 40.0
+    assert data["key"] == req.key and data["result"] == "Blurred sky 40°" and data["alpha"] == 40.0
     assert data["requested_method"] == "AUTO" and data["tolerance"] == 0.005 and data["width"] == 32
     assert data["region"] == [[0.0, 1.0, 0.0, 60.0]] and data["method"] == info.method
     assert data["seconds"] == round(info.seconds, 3) and data["computed_fraction"] == info.computed_fraction

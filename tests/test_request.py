@@ -35,14 +35,14 @@ def test_key_changes_with_every_parameter():
 
 
 def test_names():
-    assert rq.result_image_name("forest.exr", 15.0) == "forest blur 15deg"
-    assert rq.result_image_name("sky.HDR", 2.5) == "sky blur 2.5deg"
-    assert rq.result_image_name("sky.hdr", 2.5, "bright_rim") == "sky blur 2.5deg bright rim"
+    assert rq.result_image_name("forest.exr", 15.0) == "Blurred forest 15°"
+    assert rq.result_image_name("sky.HDR", 2.5) == "Blurred sky 2.5°"
+    assert rq.result_image_name("sky.hdr", 2.5, "bright_rim") == "Blurred sky 2.5° bright rim"
     long = rq.result_image_name("é" * 60 + ".exr", 0.25)
-    assert len(long.encode()) <= 63 and long.endswith(" blur 0.25deg")
+    assert len(long.encode()) <= 63 and long.startswith("Blurred é") and long.endswith(" 0.25°")
     long.encode().decode()  # a valid UTF-8 cut
-    path = rq.result_file_path("/data/shots/a.blend", "forest blur 15deg", "0123456789abcdef")
-    assert path == os.path.join("/data/shots", "cubefilt", "forest_blur_15deg_01234567.exr")
+    path = rq.result_file_path("/data/shots/a.blend", "Blurred forest 15.5°", "0123456789abcdef")
+    assert path == os.path.join("/data/shots", "cubefilt", "Blurred_forest_15.5_01234567.exr")  # no ° in the file
     with pytest.raises(ValueError, match="saved .blend"):
         rq.result_file_path("", "x", "k")
 
@@ -82,7 +82,7 @@ def test_prepare_request_shape_name_and_parameters():
     assert (req.width, req.height) == (128, 64)
     assert req.alpha_deg == 15.0 and req.tolerance == 0.005, "rounded: Blender's floats are single precision"
     assert req.profile == "bright_rim" and req.method == "EXACT" and req.core_method == "exact"
-    assert req.result_name == "forest blur 15deg bright rim"
+    assert req.result_name == "Blurred forest 15° bright rim"
     assert req.key is None and req.region is None and req.outside == "source"
 
 

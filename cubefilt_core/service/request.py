@@ -369,19 +369,20 @@ def plate_image_name(result_name: str) -> str:
 
 
 def result_image_name(source_name: str, alpha_deg: float, profile: str = "uniform") -> str:
-    """Name of the blurred image data-block: "<source stem> blur <alpha>deg[ <profile>]".
+    """Name of the blurred image data-block, as the artist reads it: "Blurred <source stem> <alpha>°[ <profile>]".
 
-    The source's file extension is dropped ("forest.exr" -> "forest blur 15deg",
-    "forest blur 15deg bright rim" with a profile); a long stem is shortened
+    The source's file extension is dropped ("forest.exr" -> "Blurred forest 15°",
+    "Blurred forest 15° bright rim" with a profile); a long stem is shortened
     so the name fits Blender's 63-byte limit.
     """
     stem = re.sub(r"\.(exr|hdr|png|jpe?g|tiff?|tga|bmp|webp)$", "", source_name, flags=re.IGNORECASE) or "world"
-    suffix = f" blur {format_alpha(alpha_deg)}deg" + ("" if profile == "uniform" else " " + profile.replace("_", " "))
+    prefix = "Blurred "
+    suffix = f" {format_alpha(alpha_deg)}°" + ("" if profile == "uniform" else " " + profile.replace("_", " "))
     encoded = stem.encode("utf-8")
-    room = BLENDER_NAME_BYTES - len(suffix.encode("utf-8"))
+    room = BLENDER_NAME_BYTES - len((prefix + suffix).encode("utf-8"))
     if len(encoded) > room:
         stem = encoded[:room].decode("utf-8", errors="ignore")
-    return stem + suffix
+    return prefix + stem + suffix
 
 
 def result_file_path(blend_path: str, image_name: str, key: str) -> str:
