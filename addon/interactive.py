@@ -14,7 +14,7 @@ other operators to wait.
 
 An undo or redo while one runs, however it is asked for (Ctrl Z, the Edit
 menu, ``bpy.ops.ed.undo()`` from a script), cancels it first
-(`cancel_for_undo`, an undo/redo handler): the undo would free the world
+(`cancel_for_undo`, `cancel_for_redo`: handlers): the undo would free the world
 and images the blur holds, and wiring its result into them afterwards would
 fail and leave an orphan image.
 """
@@ -129,28 +129,39 @@ class InteractiveJob:
         raise NotImplementedError
 
 
-@persistent
-def cancel_for_undo(*args) -> None:
-    """An undo or redo is about to load another state: cancel the running blur first, world unchanged by it."""
+def _cancel_running(why: str) -> None:
     running = InteractiveJob.current
     if running is not None and running.active:
         running.cancel()
-        running.cancelled_by = "undo"
+        running.cancelled_by = why
 
 
-_UNDO_HANDLERS = ("undo_pre", "redo_pre")
+@persistent
+def cancel_for_undo(*args) -> None:
+    """An undo is about to load another state: cancel the running blur first, the world unchanged by it."""
+    _cancel_running("undo")
+
+
+@persistent
+def cancel_for_redo(*args) -> None:
+    """A redo is about to load another state: as `cancel_for_undo`."""
+    _cancel_running("redo")
+
+
+#: The handler lists, and what each gets.
+_HANDLERS = (("undo_pre", cancel_for_undo), ("redo_pre", cancel_for_redo))
 
 
 def register() -> None:
-    for name in _UNDO_HANDLERS:
-        getattr(bpy.app.handlers, name).append(cancel_for_undo)
+    for name, handler in _HANDLERS:
+        getattr(bpy.app.handlers, name).append(handler)
 
 
 def unregister() -> None:
-    for name in _UNDO_HANDLERS:
+    for name, handler in _HANDLERS:
         handlers = getattr(bpy.app.handlers, name)
-        if cancel_for_undo in handlers:
-            handlers.remove(cancel_for_undo)
+        if handler in handlers:
+            handlers.remove(handler)
 
 
 class InteractiveBlur(InteractiveJob):

@@ -58,8 +58,8 @@ def report_failure(operator: bpy.types.Operator, exc: BaseException) -> None:
         say(operator, "ERROR", str(exc))
         return
     traceback.print_exception(type(exc), exc, exc.__traceback__)
-    say(operator, "ERROR", f"internal error, a bug ({type(exc).__name__}: {exc}); the details are "
-                               "in the system console.")
+    say(operator, "ERROR", f"internal error, a bug ({type(exc).__name__}: {exc}); the details are in the "
+                           "system console.")
 
 
 class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
@@ -235,8 +235,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         blur = self._blur
         if blur.cancelled_by is not None:  # an undo or redo cancelled it (`interactive.cancel_for_undo`)
             self._finish(context)
-            say(self, "INFO", f"The blur was cancelled by the {blur.cancelled_by}, before it "
-                                  "changed the world.")
+            say(self, "INFO", f"The blur was cancelled by the {blur.cancelled_by}, before it changed the world.")
             return {"CANCELLED"}
         if event.type == "ESC":
             blur.cancel()

@@ -621,8 +621,8 @@ def test_an_undo_while_a_blur_runs_cancels_it_first():
     bpy.ops.world.cubefilt_blur(alpha=40.0, scope="BACKGROUND")
     before_tree, before_record = tree_snapshot(world.node_tree), world["cubefilt_record"]
     images = sorted(i.name for i in bpy.data.images)
-    for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
-        assert interactive.cancel_for_undo in handlers
+    for handlers, why in ((bpy.app.handlers.undo_pre, "undo"), (bpy.app.handlers.redo_pre, "redo")):
+        assert getattr(interactive, f"cancel_for_{why}") in handlers
         blur = _interactive(5.0, "ALL")
         deadline = time.monotonic() + 60
         while blur.preview is None and time.monotonic() < deadline:
@@ -630,7 +630,7 @@ def test_an_undo_while_a_blur_runs_cancels_it_first():
             time.sleep(0.01)
         for handler in list(handlers):
             handler(bpy.context.scene)
-        assert not interactive.blur_running() and blur.cancelled_by == "undo"
+        assert not interactive.blur_running() and blur.cancelled_by == why
         assert tree_snapshot(world.node_tree) == before_tree
         assert blur.job.wait(30) and blur.job.take_results() == []
         assert BlurRecord.from_json(world["cubefilt_record"]) == BlurRecord.from_json(before_record)
