@@ -242,17 +242,19 @@ def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
         bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
 
 
-def test_a_stored_result_holds_the_floats_exactly(tmp_path):
+def test_a_stored_result_holds_the_floats_exactly(tmp_path, monkeypatch):
     # the packed EXR (cubefilt_core.exr, or the worker's file) as Blender reads it: every float bit for bit,
     # a 35 000 sun and a 1e-3 night included; nothing left on disk
     rng = np.random.default_rng(5)
     pixels = (rng.random((32, 64, 3)) ** 4 * 3).astype(np.float32)
     pixels[3, 5], pixels[20, 40] = (35000.0, 1e-3, 0.0), (1e5, 7e-4, 2.5)
-    before = set(os.listdir(tempfile.gettempdir()))
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))  # its own, so other processes' files do not count
     image = image_pixels.store_result("exact floats", pixels)
     assert image.packed_file is not None and image.filepath == ""
     np.testing.assert_array_equal(result_pixels(image), pixels)
-    assert set(os.listdir(tempfile.gettempdir())) <= before
+    assert os.listdir(temporary) == []
     from cubefilt_core.exr import write_exr
 
     path = str(tmp_path / "from_the_worker.exr")
