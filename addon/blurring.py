@@ -194,13 +194,14 @@ def blur_estimate(context: bpy.types.Context,
     """What Blur would cost with the panel's settings (seconds scaled to this machine: `SPEED`), and the error
     the blur would have at half that width (`cf_estimate.half_resolution_error`); or None.
 
-    None where the settings cannot make a request (a setup problem says why), for a cube method, or for
-    Lens Animated (a bake is many blurs). From Camera is estimated as the disk of its angle. `resolution`:
-    another Resolution choice than the panel's ("HALF": what the hint offers).
+    For the panel once `setup_problem` has found nothing (it is not asked again here). None where the
+    settings cannot make a request, for a cube method, or for Lens Animated (a bake is many blurs). From
+    Camera is estimated as the disk of its angle. `resolution`: another Resolution choice than the panel's
+    ("HALF": what the hint offers).
     """
     settings = context.scene.world.cubefilt
     width = properties.source_width(context)
-    if not width or settings.lens == "ANIMATED" or setup_problem(context):
+    if not width or settings.lens == "ANIMATED":
         return None
     alpha = settings.alpha_deg()
     if settings.alpha_from_camera:

@@ -10,8 +10,9 @@ and of the add-on's own steps, fitted to measured runs on a 2-core machine
   ``a p + c h s + b p s`` (per-pixel transforms, per row-pair kernels,
   per-pixel-row products);
 - auto working below the source's width: its self-check and upsampling,
-  ``d + e P`` for the source's P pixels;
-- the add-on: reading, hashing and writing the pixels, ``f P``.
+  ``d + e P`` for the result's P pixels;
+- the add-on: reading, hashing and writing the pixels, ``f P_s`` for the
+  source's P_s pixels.
 
 Within about 25 % of the measured runs on that machine (the fit's table is in
 the docs); other machines differ by their speed, which `SpeedCalibration`
@@ -39,7 +40,7 @@ __all__ = ["BlurEstimate", "SpeedCalibration", "estimate_blur", "half_resolution
 
 #: The fit (seconds), docs/blender.md: per pixel, per (output row, input row) pair, per pixel and input row.
 _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
-#: Auto below the source's width: its self-check and upsampling, seconds + seconds per source pixel.
+#: Auto below the result's width: its self-check and upsampling, seconds + seconds per result pixel.
 _CHECK_SECONDS, _CHECK_PER_PIXEL = 0.44, 1.4e-7
 #: The add-on's own steps per source pixel (read, hash, hand over, write the EXR, load and pack it).
 _PIPELINE_PER_PIXEL = 1.3e-7
