@@ -24,6 +24,7 @@ from cubefilt_core.camera import Camera
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.progress import ProgressCallback
 from cubefilt_core.service import estimate as cf_estimate
+from cubefilt_core.service import naming as cf_naming
 from cubefilt_core.service import request as cf_request
 from cubefilt_core.service import setup as cf_setup
 from cubefilt_core.service.job import Stage
@@ -90,7 +91,8 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
     elif not visible:
         notes.append(f"{why} Only the lighting changes.")
     blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
-                                      source_digest=cf_request.pixels_digest(pixels), region=region, camera=camera)
+                                      source_digest=cf_request.pixels_digest(pixels), region=region, camera=camera,
+                                      interpolation=cf_request.renderer_interpolation(env_node.interpolation))
     return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes), asked_at)
 
 
@@ -354,7 +356,7 @@ def plate_stage(req: SceneRequest, exr_path: str | None = None) -> Stage | None:
 def store_plate(req: SceneRequest, pixels: np.ndarray | None, info: BlurInfo,
                 exr_path: str | None = None) -> bpy.types.Image:
     """The camera plate as a packed image, tagged as its result's plate, with its geometry (`storage.find_plate`)."""
-    image = image_pixels.store_result(cf_request.plate_image_name(req.blur.result_name), pixels, exr_path)
+    image = image_pixels.store_result(cf_naming.plate_image_name(req.blur.result_name), pixels, exr_path)
     image[IMAGE_KEY] = req.blur.key + PLATE_SUFFIX
     image[world_nodes.PLATE_WINDOW] = list(info.plate_window)
     return image

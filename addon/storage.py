@@ -16,7 +16,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from cubefilt_core.errors import CubefiltError
-from cubefilt_core.service import request as cf_request
+from cubefilt_core.service import naming as cf_naming
 
 from . import image_pixels
 from .world_nodes import PLATE_WINDOW
@@ -84,7 +84,7 @@ def externalise_results(blend_path: str, gather: bool = False) -> list[str]:
     for image in _results():
         if image.users == 0:
             continue
-        path = cf_request.result_file_path(blend_path, image.name, image[IMAGE_KEY])
+        path = cf_naming.result_file_path(blend_path, image.name, image[IMAGE_KEY])
         if image.packed_file is None and gather and os.path.abspath(bpy.path.abspath(image.filepath)) != path:
             image.pack()
         if image.packed_file is not None:

@@ -14,11 +14,11 @@ sun (it does not vanish between samples or alias into one texel).
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _validate
 from .geometry import (
     directions_to_equirect_uv,
     directions_to_face_st,
@@ -347,7 +347,7 @@ def upsample_equirect(img: np.ndarray, width: int, height: int, *, threads: int 
             out[r] *= fy[r]
             out[r] += a
 
-    workers = min(os.cpu_count() or 1, height) if threads is None else max(1, min(int(threads), height))
+    workers = _validate.thread_count(threads, height)
     cuts = np.linspace(0, height, workers + 1).astype(int)
     if workers == 1:
         block(0, height)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 
 import numpy as np
 
@@ -99,6 +100,12 @@ def check_threads(threads: object) -> int | None:
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1):
         raise InvalidCubeError(f"threads must be None or an integer >= 1; got {threads!r}.")
     return None if threads is None else int(threads)
+
+
+def thread_count(threads: int | None, items: int | None = None) -> int:
+    """Threads to start: `threads` (checked by `check_threads`), or every core for None; at most `items`, at least 1."""
+    count = (os.cpu_count() or 1) if threads is None else int(threads)
+    return max(1, count if items is None else min(count, items))
 
 
 def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:

@@ -84,6 +84,8 @@ def _cmd_blur(args: argparse.Namespace) -> int:
         return _blur_for_camera(args)
     if args.plate is not None:
         args.usage_error("--plate goes with --camera")
+    if args.interpolation is not None:
+        args.usage_error("--interpolation goes with --camera")
     args.alpha = _lens_alpha(args)
     pixels, meta = read_environment(args.input, layout=args.layout)
     bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
@@ -143,7 +145,8 @@ def _blur_for_camera(args: argparse.Namespace) -> int:
         raise CubefiltError(f"--camera needs an equirect input (a world texture); {args.input} is a {meta.layout}.")
     bar = _progress_bar("blurring", not args.quiet and sys.stderr.isatty())
     out, info = blur_for_camera(pixels, camera, profile=args.profile, nonfinite=args.nonfinite, threads=args.threads,
-                                progress=bar, return_info=True, plate=args.plate is not None)
+                                progress=bar, return_info=True, plate=args.plate is not None,
+                                interpolation=args.interpolation or "Linear")
     protect = _input_paths(args.input, meta.layout)
     write_environment(args.output, out, meta, meta.layout, protect=protect)
     if args.plate is not None:
@@ -162,7 +165,6 @@ def _blur_for_camera(args: argparse.Namespace) -> int:
 def _write_plate(path: str, plate, protect: list[str]) -> None:
     """The camera's plate as an image, and its geometry beside it (PATH + ".json"), both atomically."""
     import json
-    from pathlib import Path
 
     from .atomic_file import write_atomically
     from .imageio import write_image
@@ -190,7 +192,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .imageio import image_info
 
     info = image_info(args.input, layout=args.layout)
-    for key, value in info.items():
+    for key, value in vars(info).items():
         if isinstance(value, float):
             value = f"{value:.6g}"
         print(f"{key}: {value}")
@@ -270,8 +272,9 @@ def _bench_table1(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .data import EXAMPLE_HDRI, studio_hdri
     from .imageio import read_image
-    from .tools.bench import PAPER_TABLE1, error_table, machine_description, plot_time_vs_error, run_benchmark
-    from .tools.bench_equirect import EQUIRECT_CONFIGS, equirect_table, run_equirect_benchmark
+    from .tools.bench import PAPER_TABLE1, machine_description, plot_time_vs_error, run_benchmark
+    from .tools.bench_equirect import EQUIRECT_CONFIGS, run_equirect_benchmark
+    from .tools.bench_report import bench_report
 
     if args.goals:
         from .tools.bench_equirect import measure_goals
@@ -306,22 +309,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     equirect_rows = run_equirect_benchmark(images, tuple(equirect_configs), samples=min(samples, 150),
                                            budget_s=budget, log=log)
     rows = run_benchmark(images, configs, samples=samples, subsamples=None, budget_s=budget, log=log)
-    command = "cubefilt bench" + (" --quick" if args.quick else "")
-    text = (
-        f"Machine: {machine_description()}. Command: {command}.\n\n"
-        f"## blur_equirect: the equirect engine and the old cube round trip\n\n"
-        f"Time against error of `blur_equirect`, whole image, float32 input (widths above the source's are the\n"
-        f"source enlarged, nearest). Error: relative L1 (solid-angle weighted) against the continuous cap mean of\n"
-        f"the source equirect (`equirect_exact_values`; tested against an independent brute force to 1e-8) on\n"
-        f"{min(samples, 150)} random pixels. Cube round trip: equirect -> cube at N = W / 4 -> the cube engine's\n"
-        f"exact -> equirect. ≈: its filter was timed on two samples of texels and extrapolated.\n\n"
-        f"{equirect_table(equirect_rows)}\n\n"
-        f"## blur_cube: the cube methods\n\n"
-        f"Time against error of `blur_cube`, whole cube (6 faces), float32 input. Error: relative L1\n"
-        f"(solid-angle weighted) against the brute-force continuous cap integral on {samples} random texels.\n"
-        f"≈: too slow to run whole; timed on two samples of texels and extrapolated.\n\n"
-        f"{error_table(rows)}\n"
-    )
+    text = bench_report(equirect_rows, rows, samples, "cubefilt bench" + (" --quick" if args.quick else ""))
     (out_dir / "bench.md").write_text(text, encoding="utf-8")
     plot_time_vs_error(equirect_rows + rows, out_dir / "bench.png")
     if not args.quiet:
@@ -411,6 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="with --camera: also write the frame's plate (the blur on the camera's window plane, "
                            "finer than the equirect, for the camera's rays to read) to PLATE, its geometry to "
                            "PLATE.json")
+    blur.add_argument("--interpolation", choices=("Linear", "Closest", "Cubic"), default=None,
+                      help="with --camera: how the renderer reads IN (the world texture's interpolation; Linear)")
     blur.add_argument("--method", choices=METHODS, default="auto",
                       help="filter method (default: auto). exact: the continuous cap mean, on the equirect grid itself "
                            "for an equirect (on the faces for a cube); auto: exact at the lowest resolution that meets "

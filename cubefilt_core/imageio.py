@@ -38,10 +38,12 @@ from .layout import (
 )
 
 __all__ = [
+    "ImageInfo",
     "ImageMeta",
     "COLORSPACES",
     "PIXEL_TYPES",
     "FORMATS",
+    "FileFormat",
     "srgb_to_linear",
     "linear_to_srgb",
     "read_image",
@@ -58,15 +60,60 @@ COLORSPACES: tuple[str, ...] = ("linear", "srgb")
 #: Storage types of a channel.
 PIXEL_TYPES: tuple[str, ...] = ("uint8", "uint16", "half", "float")
 
-#: Writable file extensions and OpenImageIO's name of their format.
-FORMATS: dict[str, str] = {
-    ".exr": "openexr",
-    ".hdr": "hdr",
-    ".png": "png",
-    ".jpg": "jpeg",
-    ".jpeg": "jpeg",
-    ".tif": "tiff",
-    ".tiff": "tiff",
+
+
+@dataclass(frozen=True)
+class FileFormat:
+    """What `write_image` stores in one file format: all of the format's rules in one place.
+
+    Attributes
+    ----------
+    name : str
+        OpenImageIO's name of the format.
+    storages : tuple of str
+        The `PIXEL_TYPES` it may store, the one used when the meta asks for another first.
+    channels : str
+        "any" (1 to 4), "no_alpha" (grey or RGB: alpha is dropped) or "rgb" (exactly three: grey is
+        repeated, alpha dropped).
+    linear_storages : tuple of str
+        The integer storages it can tag as linear (others are sRGB-encoded); float storage is linear.
+    unsigned_max : float or None
+        A float format without sign, NaN or Inf (RGBE): values are clamped to [0, unsigned_max].
+    attributes : tuple of (str, str)
+        OpenImageIO attributes set on every file.
+    """
+
+    name: str
+    storages: tuple[str, ...]
+    channels: str = "any"
+    linear_storages: tuple[str, ...] = ()
+    unsigned_max: float | None = None
+    attributes: tuple[tuple[str, str], ...] = ()
+
+    def storage(self, meta: ImageMeta | None) -> str:
+        """The pixel type stored for `meta`: its own if the format holds it, else the format's first."""
+        wanted = meta.pixel_type if meta is not None else None
+        return wanted if wanted in self.storages else self.storages[0]
+
+
+_EXR = FileFormat("openexr", ("float", "half"))
+_JPEG = FileFormat("jpeg", ("uint8",), channels="no_alpha",
+                   attributes=(("Compression", "jpeg:98"), ("jpeg:subsampling", "4:4:4")))  # no chroma halving
+# OpenImageIO cannot tag TIFF as linear (so its integers are sRGB); TIFF has no half in OIIO.
+_TIFF = FileFormat("tiff", ("float", "uint8", "uint16"))
+
+#: Writable file extensions and their format. 16-bit PNG may stay linear (PNG records gAMA 1.0 and
+#: OpenImageIO reads it back as 'linear'); 8-bit linear bands badly. RGBE (HDR) has no sign, NaN or
+#: Inf: OpenImageIO turns a negative channel into garbage (the pixel's exponent is shared) and NaN,
+#: Inf or values past ~1.7e38 into 0, so values are clamped first.
+FORMATS: dict[str, FileFormat] = {
+    ".exr": _EXR,
+    ".hdr": FileFormat("hdr", ("float",), channels="rgb", unsigned_max=1e38),
+    ".png": FileFormat("png", ("uint8", "uint16"), linear_storages=("uint16",)),
+    ".jpg": _JPEG,
+    ".jpeg": _JPEG,
+    ".tif": _TIFF,
+    ".tiff": _TIFF,
 }
 
 _INSTALL_HINT = "install it with `pip install OpenImageIO`"
@@ -306,7 +353,7 @@ def _check_pixels(pixels: object, name: str = "pixels") -> np.ndarray:
     return pixels
 
 
-def _file_format(path: str) -> tuple[str, str]:
+def _file_format(path: str) -> tuple[str, FileFormat]:
     ext = os.path.splitext(path)[1]
     fmt = FORMATS.get(ext.lower())
     if fmt is None:
@@ -342,29 +389,12 @@ def _check_target(path: str, protect: Iterable[str | os.PathLike]) -> str:
     return folder
 
 
-def _storage(fmt: str, meta: ImageMeta | None) -> str:
-    """Pixel type to store: float formats stay float, integer formats get uint8/16."""
-    wanted = meta.pixel_type if meta is not None else None
-    if fmt == "openexr":
-        return wanted if wanted in ("half", "float") else "float"
-    if fmt == "hdr":
-        return "float"
-    if fmt == "jpeg":
-        return "uint8"
-    if fmt == "png":
-        return "uint16" if wanted == "uint16" else "uint8"
-    # tiff: float unless the meta asks for integers (TIFF has no half in OIIO)
-    if wanted in ("uint8", "uint16"):
-        return wanted
-    return "float"
-
-
-def _adapt_channels(pixels: np.ndarray, fmt: str) -> np.ndarray:
-    """Channels a format can hold: JPEG drops alpha, HDR needs exactly RGB."""
+def _adapt_channels(pixels: np.ndarray, fmt: FileFormat) -> np.ndarray:
+    """The channels `fmt` can hold (`FileFormat.channels`)."""
     c = pixels.shape[2]
-    if fmt == "jpeg" and c in (2, 4):
+    if fmt.channels == "no_alpha" and c in (2, 4):
         return pixels[..., : c - 1]
-    if fmt == "hdr":
+    if fmt.channels == "rgb":
         if c <= 2:  # grey (+ alpha): repeat grey
             return np.repeat(pixels[..., :1], 3, axis=2)
         return pixels[..., :3]
@@ -380,25 +410,15 @@ def _channel_names(c: int) -> tuple[tuple[str, ...], int]:
     }[c]
 
 
-_HDR_MAX = 1e38
-
-
-def _encode(pixels: np.ndarray, fmt: str, storage: str, meta: ImageMeta | None) -> tuple[np.ndarray, str]:
+def _encode(pixels: np.ndarray, fmt: FileFormat, storage: str, meta: ImageMeta | None) -> tuple[np.ndarray, str]:
     """Buffer to hand to OpenImageIO and the "oiio:ColorSpace" tag to store."""
-    if fmt == "hdr":
-        # RGBE has no sign, NaN or Inf; OpenImageIO turns a negative channel
-        # into garbage (the whole pixel's exponent is shared) and NaN, Inf or
-        # values past ~1.7e38 into 0, so sanitise here.
-        data = np.nan_to_num(pixels.astype(np.float32), nan=0.0, posinf=_HDR_MAX, neginf=0.0)
-        return np.ascontiguousarray(np.clip(data, 0.0, _HDR_MAX)), "lin_rec709"
+    if fmt.unsigned_max is not None:
+        top = fmt.unsigned_max
+        data = np.nan_to_num(pixels.astype(np.float32), nan=0.0, posinf=top, neginf=0.0)
+        return np.ascontiguousarray(np.clip(data, 0.0, top)), "lin_rec709"
     if storage in ("half", "float"):
         return np.ascontiguousarray(pixels, dtype=np.float32), "lin_rec709"
-    # Integer storage. 16-bit PNG may stay linear (PNG records gAMA 1.0 and
-    # OpenImageIO reads it back as 'linear'); 8-bit linear bands badly, and
-    # OpenImageIO cannot tag TIFF as linear, so those are always sRGB-encoded.
-    keep_linear = (
-        meta is not None and meta.colorspace == "linear" and storage == "uint16" and fmt == "png"
-    )
+    keep_linear = meta is not None and meta.colorspace == "linear" and storage in fmt.linear_storages
     names, alpha = _channel_names(pixels.shape[2])
     colour = _colour_channels(pixels.shape[2], names, alpha)
     data = np.nan_to_num(pixels.astype(np.float64), nan=0.0, posinf=1.0, neginf=0.0)
@@ -427,7 +447,7 @@ def _write_temp(path: str, pixels: np.ndarray, meta: ImageMeta | None) -> str:
     """Write `pixels` to a temporary file beside `path`; return the temp's path."""
     oiio = _oiio()
     ext, fmt = _file_format(path)
-    storage = _storage(fmt, meta)
+    storage = fmt.storage(meta)
     data = _adapt_channels(pixels, fmt)
     buffer, tag = _encode(data, fmt, storage, meta)
     height, width, channels = buffer.shape
@@ -438,9 +458,8 @@ def _write_temp(path: str, pixels: np.ndarray, meta: ImageMeta | None) -> str:
     spec.attribute("oiio:ColorSpace", tag)
     if alpha >= 0:
         spec.attribute("oiio:UnassociatedAlpha", 1)  # store alpha as given
-    if fmt == "jpeg":
-        spec.attribute("Compression", "jpeg:98")
-        spec.attribute("jpeg:subsampling", "4:4:4")  # no chroma halving
+    for key, value in fmt.attributes:
+        spec.attribute(key, value)
     tmp = _temp_name(path, ext)
     try:
         out = oiio.ImageOutput.create(tmp)
@@ -727,7 +746,54 @@ def write_environment(
 # Information
 
 
-def image_info(path: str | os.PathLike, layout: str = "auto") -> dict[str, Any]:
+@dataclass(frozen=True)
+class ImageInfo:
+    """What `image_info` found in an environment file.
+
+    Attributes
+    ----------
+    path : str
+        The path as given.
+    layout : str
+        'equirect', 'hcross', 'vcross' or 'faces'.
+    width, height : int
+        Of the file in pixels (of one face file for 'faces').
+    face_size : int or None
+        N, the cube's face size; None for an equirect.
+    channels : int
+        Channels in the file.
+    pixel_type, colorspace : str
+        The file's storage type and colour space (`ImageMeta`).
+    min, max, mean : float or None
+        Of the finite linear values of the colour channels; None if there are none.
+    dynamic_range : float or None
+        ``max`` over the smallest positive finite colour value; None without a positive value.
+    nonfinite : int
+        NaN/Inf values in any channel. Empty cells of a cross are ignored.
+    first_nonfinite : (int, int) or None
+        (row, col) in the file of the first pixel, in reading order, with a NaN/Inf value.
+    first_nonfinite_file : str or None
+        The file it is in (one of the six for 'faces').
+    """
+
+    path: str
+    layout: str
+    width: int
+    height: int
+    face_size: int | None
+    channels: int
+    pixel_type: str
+    colorspace: str
+    min: float | None
+    max: float | None
+    mean: float | None
+    dynamic_range: float | None
+    nonfinite: int
+    first_nonfinite: tuple[int, int] | None
+    first_nonfinite_file: str | None
+
+
+def image_info(path: str | os.PathLike, layout: str = "auto") -> ImageInfo:
     """Size, storage and value statistics of an environment file.
 
     Parameters
@@ -739,18 +805,8 @@ def image_info(path: str | os.PathLike, layout: str = "auto") -> dict[str, Any]:
 
     Returns
     -------
-    dict
-        ``path``; ``layout``; ``width``, ``height`` of the file in pixels (of
-        one face file for 'faces'); ``face_size`` (N, None for equirect);
-        ``channels``; ``pixel_type``; ``colorspace`` (of the file);
-        ``min``, ``max``, ``mean`` of the finite linear values of the colour
-        channels (None if there are none); ``dynamic_range``, ``max`` over the
-        smallest positive finite colour value (None if there is no positive
-        value); ``nonfinite``, the number of NaN/Inf values in any channel;
-        ``first_nonfinite``, (row, col) in the file of the first pixel, in
-        reading order, with a NaN/Inf value, or None; and
-        ``first_nonfinite_file``, the file it is in (one of the six for
-        'faces'), or None. Empty cells of a cross are ignored.
+    ImageInfo
+        The file's size and storage, and its colour channels' statistics.
 
     Raises
     ------
@@ -783,23 +839,23 @@ def image_info(path: str | os.PathLike, layout: str = "auto") -> dict[str, Any]:
     positive = finite[finite > 0]
     vmax = float(finite.max()) if finite.size else None
     height, width = raws[0][1].shape[:2]
-    return {
-        "path": os.fspath(path),
-        "layout": meta.layout,
-        "width": int(width),
-        "height": int(height),
-        "face_size": n,
-        "channels": channels,
-        "pixel_type": meta.pixel_type,
-        "colorspace": meta.colorspace,
-        "min": float(finite.min()) if finite.size else None,
-        "max": vmax,
-        "mean": float(finite.mean()) if finite.size else None,
-        "dynamic_range": (vmax / float(positive.min())) if positive.size and vmax is not None else None,
-        "nonfinite": nonfinite,
-        "first_nonfinite": first,
-        "first_nonfinite_file": first_file,
-    }
+    return ImageInfo(
+        path=os.fspath(path),
+        layout=meta.layout,
+        width=int(width),
+        height=int(height),
+        face_size=n,
+        channels=channels,
+        pixel_type=meta.pixel_type,
+        colorspace=meta.colorspace,
+        min=float(finite.min()) if finite.size else None,
+        max=vmax,
+        mean=float(finite.mean()) if finite.size else None,
+        dynamic_range=(vmax / float(positive.min())) if positive.size and vmax is not None else None,
+        nonfinite=nonfinite,
+        first_nonfinite=first,
+        first_nonfinite_file=first_file,
+    )
 
 
 def tonemap_preview(img: np.ndarray) -> np.ndarray:

@@ -55,32 +55,16 @@ LAYOUTS: tuple[str, ...] = ("equirect", "hcross", "vcross", "faces")
 #: The layouts stored as one cross image.
 CROSS_LAYOUTS: tuple[str, ...] = ("hcross", "vcross")
 
+#: The cells (row, col, quarter turns) of +X, -X, +Y, -Y and +Z, the same in both crosses: -X, +Z
+#: and +X in row 1, +Y above +Z and -Y below it.
+_SHARED_CELLS: tuple[tuple[int, int, int], ...] = ((1, 2, 0), (1, 0, 0), (0, 1, 0), (2, 1, 0), (1, 1, 0))
+
 #: For each cross layout: grid size (rows, cols) in cells, and for each face in
 #: `Face` order its cell (row, col) and the number of quarter turns passed to
 #: ``np.rot90`` when the face is placed in the cross.
 CROSS_CELLS: dict[str, tuple[tuple[int, int], tuple[tuple[int, int, int], ...]]] = {
-    "hcross": (
-        (3, 4),
-        (
-            (1, 2, 0),  # +X
-            (1, 0, 0),  # -X
-            (0, 1, 0),  # +Y
-            (2, 1, 0),  # -Y
-            (1, 1, 0),  # +Z
-            (1, 3, 0),  # -Z
-        ),
-    ),
-    "vcross": (
-        (4, 3),
-        (
-            (1, 2, 0),  # +X
-            (1, 0, 0),  # -X
-            (0, 1, 0),  # +Y
-            (2, 1, 0),  # -Y
-            (1, 1, 0),  # +Z
-            (3, 1, 2),  # -Z, turned by 180 degrees
-        ),
-    ),
+    "hcross": ((3, 4), _SHARED_CELLS + ((1, 3, 0),)),  # -Z right of +X
+    "vcross": ((4, 3), _SHARED_CELLS + ((3, 1, 2),)),  # -Z below -Y, turned by 180 degrees
 }
 
 _ALLOWED_SHAPES = (

@@ -60,6 +60,16 @@ def _check_open_alpha(alpha_deg: object) -> float:
     return alpha
 
 
+def _focal_length_m(focal_length_mm: object) -> float:
+    """The checked focal length, in metres."""
+    return _validate.check_positive("focal_length_mm", focal_length_mm, "millimetres") * _MM
+
+
+def _f_number(f_number: object) -> float:
+    """The checked f-number."""
+    return _validate.check_positive("f_number", f_number, "f-stops (focal length / aperture diameter)")
+
+
 def coc_angle_deg(focal_length_mm: float, f_number: float, focus_distance_m: float) -> float:
     """Full cone angle (degrees) of the blur of the background at infinity, thin lens.
 
@@ -98,15 +108,16 @@ def coc_angle_deg(focal_length_mm: float, f_number: float, focus_distance_m: flo
     lens focuses: a lens that focuses on a plane (as Cycles' perspective camera
     does) sees the aperture obliquely, from a focus point farther away, and
     blurs by about alpha·cos²φ radially and alpha·cos φ tangentially at an
-    angle φ off the axis; cubefilt uses one alpha for every direction.
+    angle φ off the axis. `blur_equirect` uses one alpha for every direction;
+    `cubefilt_core.thin_lens.blur_for_camera` models the camera's own lens.
 
     Examples
     --------
     >>> round(coc_angle_deg(50, 1.4, 0.5), 3)
     4.091
     """
-    f = _validate.check_positive("focal_length_mm", focal_length_mm, "millimetres") * _MM
-    n = _validate.check_positive("f_number", f_number, "f-stops (focal length / aperture diameter)")
+    f = _focal_length_m(focal_length_mm)
+    n = _f_number(f_number)
     s = _check_focus(focus_distance_m, f)
     return math.degrees(2.0 * math.atan(f / (2.0 * n * s)))
 
@@ -141,8 +152,7 @@ def f_number_for_coc(alpha_deg: float, focal_length_mm: float, focus_distance_m:
     >>> round(f_number_for_coc(coc_angle_deg(50, 2.8, 1.0), 50, 1.0), 12)
     2.8
     """
-    alpha = _check_open_alpha(alpha_deg)
-    f = _validate.check_positive("focal_length_mm", focal_length_mm, "millimetres") * _MM
+    alpha, f = _check_open_alpha(alpha_deg), _focal_length_m(focal_length_mm)
     s = _check_focus(focus_distance_m, f)
     return f / (2.0 * s * math.tan(math.radians(alpha) / 2.0))
 
@@ -177,9 +187,7 @@ def focus_distance_for_coc(alpha_deg: float, focal_length_mm: float, f_number: f
     >>> round(focus_distance_for_coc(coc_angle_deg(85, 1.8, 2.0), 85, 1.8), 12)
     2.0
     """
-    alpha = _check_open_alpha(alpha_deg)
-    f = _validate.check_positive("focal_length_mm", focal_length_mm, "millimetres") * _MM
-    n = _validate.check_positive("f_number", f_number, "f-stops (focal length / aperture diameter)")
+    alpha, f, n = _check_open_alpha(alpha_deg), _focal_length_m(focal_length_mm), _f_number(f_number)
     s = f / (2.0 * n * math.tan(math.radians(alpha) / 2.0))
     if not s > f:
         widest = math.degrees(2.0 * math.atan(1.0 / (2.0 * n)))

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 
 import numpy as np
 
@@ -104,9 +103,8 @@ def _pipeline_bytes(shape: tuple[int, ...], itemsize: int, method: str, alpha: f
 
 def _threads(threads: object) -> int:
     """The thread count a stage model assumes: the given one, or every core (an upper bound)."""
-    if isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads > 0:
-        return int(threads)
-    return os.cpu_count() or 1
+    valid = isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads > 0
+    return _validate.thread_count(int(threads) if valid else None)
 
 
 def estimate_peak_bytes(

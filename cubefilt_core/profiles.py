@@ -77,6 +77,20 @@ MAX_RINGS = 64
 PROFILES: tuple[str, ...] = ("uniform", "bright_rim", "bright_center")
 
 
+def _quadratic(centre: float, rim: float) -> tuple[float, ...]:
+    """Weights of w(rho) = centre + (rim - centre) rho^2 at the `RINGS` mid-angles, largest 1."""
+    rho = (np.arange(RINGS) + 0.5) / RINGS
+    w = centre + (rim - centre) * rho * rho
+    return tuple(float(x) for x in w / w.max())
+
+
+_NAMED_WEIGHTS: dict[str, tuple[float, ...]] = {
+    "uniform": (1.0,),
+    "bright_rim": _quadratic(0.25, 1.0),
+    "bright_center": _quadratic(1.0, 0.25),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class Profile:
     """A radial kernel profile: K equal-angle rings with weights.
@@ -92,6 +106,17 @@ class Profile:
 
     name: str
     weights: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        # valid by construction, so `check_profile` passes a Profile through as it is
+        w = self.weights
+        if not (isinstance(w, tuple) and 1 <= len(w) <= MAX_RINGS
+                and all(isinstance(v, float) and math.isfinite(v) and v >= 0.0 for v in w) and max(w) == 1.0):
+            raise InvalidCubeError(f"Profile weights must be a tuple of 1 to {MAX_RINGS} finite floats >= 0 with "
+                                   f"a largest of 1 (check_profile scales any weights so); got {w!r}.")
+        if self.name != "custom" and _NAMED_WEIGHTS.get(self.name) != w:
+            raise InvalidCubeError(f"Profile name must be 'custom' or one of {', '.join(map(repr, PROFILES))} "
+                                   f"with that profile's weights; got {self.name!r} with {w!r}.")
 
     @property
     def rings(self) -> int:
@@ -131,18 +156,7 @@ class Profile:
         return ",".join(f"{w:g}" for w in self.weights)
 
 
-def _quadratic(centre: float, rim: float) -> tuple[float, ...]:
-    """Weights of w(rho) = centre + (rim - centre) rho^2 at the `RINGS` mid-angles, largest 1."""
-    rho = (np.arange(RINGS) + 0.5) / RINGS
-    w = centre + (rim - centre) * rho * rho
-    return tuple(float(x) for x in w / w.max())
-
-
-_NAMED = {
-    "uniform": Profile("uniform", (1.0,)),
-    "bright_rim": Profile("bright_rim", _quadratic(0.25, 1.0)),
-    "bright_center": Profile("bright_center", _quadratic(1.0, 0.25)),
-}
+_NAMED = {name: Profile(name, weights) for name, weights in _NAMED_WEIGHTS.items()}
 
 #: The plain uniform disk, the default profile.
 UNIFORM = _NAMED["uniform"]
@@ -180,7 +194,7 @@ def check_profile(profile: object) -> Profile:
     8
     """
     if isinstance(profile, Profile):
-        profile = profile.weights if profile.name == "custom" else profile.name
+        return profile
     if isinstance(profile, str):
         if profile not in _NAMED:
             allowed = ", ".join(repr(p) for p in PROFILES)

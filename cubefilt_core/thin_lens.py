@@ -21,7 +21,8 @@ The grid (steps 1 to 5) is `cubefilt_core.window_grid`'s:
    widened by the kernel's half-extent;
 2. the source is read at the grid's nodes as the renderer reads it
    (``interpolation``: "Linear" bilinear at pixel centres, as
-   `cubefilt_core.resample.sample_equirect`; "Closest" the pixel itself);
+   `cubefilt_core.resample.sample_equirect`; "Cubic" Cycles' cubic B-spline
+   over the 4 x 4 pixels around; "Closest" the pixel itself);
 3. the kernel is the exact share of the aperture in each cell
    (`cubefilt_core.aperture.cell_weights`): B at the nodes is one FFT
    convolution (float64, complex128);
@@ -63,17 +64,16 @@ from .window_grid import RADIUS_NODES, WindowPlate, read_back, widened_window, w
 
 __all__ = ["INTERPOLATIONS", "MAX_KERNEL_RADIUS", "OUTSIDE_CAMERA", "CameraBlurInfo", "blur_for_camera"]
 
-#: How the renderer reads the source (the Environment Texture node's interpolation).
-INTERPOLATIONS: tuple[str, ...] = ("Linear", "Closest")
-
-#: Values of ``outside=``: the sky the camera cannot see gets the cap blur of alpha coarse (at most a
-#: quarter of the width), exact, or is the source's.
-OUTSIDE_CAMERA: tuple[str, ...] = ("coarse", "exact", "source")
-
 #: Beyond this kernel radius on the window plane (tan 45°: a blur of 90° across on the axis) the
 #: round cap of alpha is used (`blur_for_camera`'s note says so).
 MAX_KERNEL_RADIUS = 1.0
 
+#: How the renderer reads the source (the Environment Texture node's interpolation).
+INTERPOLATIONS: tuple[str, ...] = ("Linear", "Closest", "Cubic")
+
+#: Values of ``outside=``: the sky the camera cannot see gets the cap blur of alpha coarse (at most a
+#: quarter of the width), exact, or is the source's.
+OUTSIDE_CAMERA: tuple[str, ...] = ("coarse", "exact", "source")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,8 +168,9 @@ def blur_for_camera(
         Grid nodes across the kernel's smaller half-axis on the window plane,
         > 0 (default `RADIUS_NODES`; the spacing stays within an eighth and
         a half of a source texel).
-    interpolation : {'Linear', 'Closest'}
-        How the renderer reads the source (the Environment Texture node's).
+    interpolation : {'Linear', 'Closest', 'Cubic'}
+        How the renderer reads the source (the Environment Texture node's;
+        'Cubic' is Cycles' cubic B-spline).
     width : int, optional
         The stored image's width (its height is half), default the source's:
         the renderer interpolates the stored image again, which softens the

@@ -16,12 +16,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import _validate
 from .aperture import cell_weights
 from .camera import Camera
 from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
@@ -72,12 +72,39 @@ def _convolve(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return out
 
 
-def _pole_padded(img: np.ndarray) -> np.ndarray:
-    """(H + 2, W + 1, C) float32: a row beyond each pole (the row itself half a turn away) and column 0 again."""
+def _pole_padded(img: np.ndarray, rows: int = 1) -> np.ndarray:
+    """(H + 2 * rows, W + 1, C) float32: `rows` rows beyond each pole, column 0 again.
+
+    Row -k is row k - 1 half a turn away, row H - 1 + k row H - k (clamped to the image when H < rows).
+    """
     height, width = img.shape[:2]
     half = np.roll(img, width // 2, axis=1)
-    rows = np.concatenate([half[:1], img, half[-1:]], axis=0)
-    return np.concatenate([rows, rows[:, :1]], axis=1).astype(np.float32, copy=False)
+    beyond = np.minimum(np.arange(rows), height - 1)
+    padded = np.concatenate([half[beyond[::-1]], img, half[height - 1 - beyond]], axis=0)
+    return np.concatenate([padded, padded[:, :1]], axis=1).astype(np.float32, copy=False)
+
+
+def _bspline_weights(t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The uniform cubic B-spline's four weights at fraction t in [0, 1), taps -1 .. 2 (Cycles' Cubic)."""
+    s = 1.0 - t
+    w0, w3 = s * s * s / 6.0, t * t * t / 6.0
+    w1 = (3.0 * t * t * (t - 2.0) + 4.0) / 6.0
+    return w0, w1, 1.0 - w0 - w1 - w3, w3
+
+
+def _cubic(padded: np.ndarray, stride: int, width: int, x0: np.ndarray, y0: np.ndarray, tx: np.ndarray,
+           ty: np.ndarray) -> np.ndarray:
+    """Cubic B-spline reads of `_pole_padded(img, 2)` (flat, rows of `stride`) at pixel coordinates x0 + tx, y0 + ty."""
+    wx = [w.astype(np.float32)[..., None] for w in _bspline_weights(tx)]
+    wy = [w.astype(np.float32)[..., None] for w in _bspline_weights(ty)]
+    cols = [(x0.astype(np.int64) + k - 1) % width for k in range(4)]
+    first = (y0.astype(np.int64) + 1) * stride  # tap -1 of row y0 sits at padded row y0 + 1
+    total = None
+    for j in range(4):
+        row = first + j * stride
+        line = sum(padded[row + cols[k]] * wx[k] for k in range(4))
+        total = line * wy[j] if total is None else total + line * wy[j]
+    return total
 
 
 def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, interpolation: str,
@@ -86,7 +113,10 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
 
     "Linear": bilinear between pixel centres, wrapping in longitude and across
     the poles as `cubefilt_core.resample.sample_equirect` (whose result it
-    equals to float32 rounding); "Closest": the pixel holding the direction.
+    equals to float32 rounding); "Cubic": the uniform cubic B-spline through
+    the 4 x 4 pixel centres around it (Cycles' Cubic, which smooths: it does
+    not pass through the pixels' values), wrapping the same way; "Closest":
+    the pixel holding the direction.
     Blocks of rows go to `threads` worker threads (None: every core; NumPy
     releases the GIL in the trigonometry and the gathers).
     """
@@ -94,7 +124,8 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
     height, width = img.shape[:2]
     channels = img.shape[2]
     out = np.empty((len(ys), len(xs), channels))
-    padded = _pole_padded(img).reshape(-1, channels) if interpolation == "Linear" else None
+    pad = {"Linear": 1, "Cubic": 2}.get(interpolation, 0)
+    padded = _pole_padded(img, pad).reshape(-1, channels) if pad else None
     stride = width + 1
 
     def block(start: int) -> None:
@@ -113,6 +144,9 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
         fy = (1.0 - v) * height - 0.5
         x0 = np.floor(fx)
         y0 = np.floor(fy)
+        if pad == 2:
+            out[start:start + len(y)] = _cubic(padded, stride, width, x0, y0, fx - x0, fy - y0)
+            return
         wx = (fx - x0).astype(np.float32)[..., None]
         wy = (fy - y0).astype(np.float32)[..., None]
         index = (y0.astype(np.int64) + 1) * stride + x0.astype(np.int64) % width
@@ -121,7 +155,7 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
         out[start:start + len(y)] = top * (1 - wy) + bottom * wy
 
     starts = range(0, len(ys), rows_per_chunk)
-    workers = min(os.cpu_count() or 1, len(starts)) if threads is None else max(1, int(threads))
+    workers = _validate.thread_count(threads, len(starts))
     if workers == 1:
         for start in starts:
             block(start)
@@ -233,7 +267,7 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
         gets it back without computing, recognised by every value it depends
         on and a digest of the pixels; any next call drops it.
     """
-    prof = profile if isinstance(profile, Profile) else check_profile(profile)
+    prof = check_profile(profile)
     width = img.shape[1]
     if bounds is None:
         bounds = widened_window(camera, width)

@@ -11,11 +11,11 @@ Subcommands (each prints a markdown table):
 - ``levels``: the same for the quadtree's (lower, upper) levels at the
   default tiles, with the H1 share (the paper's figure of merit: the share
   of classified (tile, block) pairs that were partial).
-- ``growth``: how БМ's CPU time grows from N = 1024 to 2048 at alpha = 15 on
+- ``growth [REPEATS]``: how БМ's CPU time grows from N = 1024 to 2048 at alpha = 15 on
   those rows (an eighth of the texels at both sizes), with the default levels
-  and with the upper level one lower.
+  and with the upper level one lower; the least of REPEATS interleaved runs (default 1).
 
-Run: ``.venv/bin/python docs/block_measure.py tiles|levels|growth``.
+Run: ``.venv/bin/python docs/block_measure.py tiles|levels|growth [REPEATS]``.
 """
 
 from __future__ import annotations
@@ -85,18 +85,27 @@ def levels() -> None:
     print(f"\nCPU seconds, one BLAS thread. Machine: {machine_description()}.")
 
 
-def growth() -> None:
+def growth(repeats: int = 1) -> None:
     print("| levels | N = 1024 (s) | N = 2048 (s) | growth |")
     print("|---|---|---|---|")
     for shift, name in ((0, "default"), (-1, "upper level one lower")):
-        seconds = []
-        for n in (1024, 2048):
-            faces, where = _setup(n)
-            lower, upper = default_levels(n, 15.0)
-            seconds.append(_cpu(lambda: block_filter(faces, 15.0, lower=lower, upper=upper + shift, where=where))[0])
-        print(f"| {name} | {seconds[0]:.1f} | {seconds[1]:.1f} | {seconds[1] / seconds[0]:.2f}× |", flush=True)
-    print(f"\nCPU seconds, one BLAS thread, alpha = 15. Machine: {machine_description()}.")
+        runs: dict[int, list[float]] = {1024: [], 2048: []}
+        for _ in range(repeats):  # interleaved, so a change of load falls on both sizes
+            for n in (1024, 2048):
+                faces, where = _setup(n)
+                lower, upper = default_levels(n, 15.0)
+                run = lambda: block_filter(faces, 15.0, lower=lower, upper=upper + shift, where=where)  # noqa: E731
+                runs[n].append(_cpu(run)[0])
+        a, b = min(runs[1024]), min(runs[2048])
+        spread = "" if repeats == 1 else f" (runs: {', '.join(f'{t:.1f}' for t in runs[1024])} and " \
+                                         f"{', '.join(f'{t:.1f}' for t in runs[2048])})"
+        print(f"| {name} | {a:.1f} | {b:.1f} | {b / a:.2f}×{spread} |", flush=True)
+    print(f"\nCPU seconds (the least of {repeats} interleaved runs), one BLAS thread, alpha = 15. "
+          f"Machine: {machine_description()}.")
 
 
 if __name__ == "__main__":
-    {"tiles": tiles, "levels": levels, "growth": growth}[sys.argv[1]]()
+    if sys.argv[1] == "growth":
+        growth(int(sys.argv[2]) if len(sys.argv) > 2 else 1)
+    else:
+        {"tiles": tiles, "levels": levels}[sys.argv[1]]()

@@ -2,6 +2,7 @@
 
     .venv/bin/python docs/camera_measure.py --out out/camera [--samples 1024] [--case NAME ...]
     .venv/bin/python docs/camera_measure.py --grid     # the grid's spacing against a quadrature (no Blender)
+    .venv/bin/python docs/camera_measure.py --interpolation  # Linear and Cubic reading (no Blender)
 
 For each case: one of Blender's studio HDRIs as the world, a camera (`cubefilt_core.camera.Camera`)
 aimed near its brightest pixel; Cycles renders the sharp world with the camera's depth of field
@@ -17,6 +18,8 @@ perfect prefilter scores about the noise. Prints a Markdown table.
 ``--grid``: the camera path's error on the window grid against a quadrature over the aperture
 (160 000 stratified points of Cycles' own samplers, each read bilinearly) at 60 random frame
 pixels of the bundled forest, for several `radius_nodes`, with the time of each run.
+``--interpolation``: at the same pixels, the source read as Linear and as Cubic (Cycles' B-spline)
+by the engine and by the quadrature, each pair.
 """
 
 from __future__ import annotations
@@ -231,18 +234,22 @@ def _l1(a: np.ndarray, b: np.ndarray, w: np.ndarray, mask: np.ndarray) -> float:
     return float((w * np.abs(a - b)).sum() / (w * np.abs(b)).sum())
 
 
-def _with_plate(img: np.ndarray, camera: Camera, radius_nodes: float = RADIUS_NODES):
-    out, info = blur_for_camera(img, camera, plate=True, radius_nodes=radius_nodes, return_info=True)
+def _with_plate(img: np.ndarray, camera: Camera, radius_nodes: float = RADIUS_NODES, interpolation: str = "Linear"):
+    out, info = blur_for_camera(img, camera, plate=True, radius_nodes=radius_nodes, return_info=True,
+                                interpolation=interpolation)
     return out, info.plate
 
 
-def measure(name: str, samples: int, folder: Path) -> dict:
+def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear") -> dict:
+    """One case's row; with `interpolation` "Cubic" the world's node reads Cubic in every render, and
+    the worlds are the plate computed reading Cubic against the one reading Linear."""
     import bpy
 
     hdri, (yaw, pitch), values = CASES[name]
     img = read_image(studio_hdri(hdri))[0][..., :3].astype(np.float32)
     camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values})
     stage = Stage(bpy, camera, folder)
+    stage.env.interpolation = interpolation
     weights, outer = _weights(camera)
     whole = np.ones_like(outer)
     stage.set_world(img)
@@ -253,6 +260,9 @@ def measure(name: str, samples: int, folder: Path) -> dict:
     for part, mask in (("whole", whole), ("outer", outer)):
         row[f"noise_{part}"] = _l1(seeds[0], seeds[1], weights, mask) / math.sqrt(2.0)
     worlds = {
+        "plate read as Cubic": lambda: _with_plate(img, camera, interpolation="Cubic"),
+        "plate read as Linear": lambda: _with_plate(img, camera),
+    } if interpolation == "Cubic" else {
         "cap": lambda: (cf.blur_equirect(img, camera.alpha_deg), None),
         "camera": lambda: (blur_for_camera(img, camera), None),
         "camera 2x": lambda: (blur_for_camera(img, camera, width=2 * img.shape[1]), None),
@@ -274,32 +284,45 @@ def measure(name: str, samples: int, folder: Path) -> dict:
     return row
 
 
-def grid_table() -> None:
+#: The cameras of ``--grid`` and ``--interpolation`` (FRAME, aimed near the forest's sun).
+GRID_CAMERAS = {
+    "24 mm f/1.4 round": dict(lens_mm=24, fstop=1.4, focus_distance=0.3),
+    "24 mm f/1.4 6 blades ratio 1.6": dict(lens_mm=24, fstop=1.4, focus_distance=0.3, blades=6, ratio=1.6),
+    "18 mm f/2 5 blades ratio 0.5": dict(lens_mm=18, fstop=2, focus_distance=0.4, blades=5, ratio=0.5),
+    "100 mm f/2 3 blades": dict(lens_mm=100, fstop=2, focus_distance=1.0, blades=3),
+}
+
+
+def _frame_points(img: np.ndarray, camera: Camera, count: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`count` random equirect pixels whose centres the frame holds: rows, cols, window points (count, 2)."""
+    height, width = img.shape[:2]
+    dirs = cf.equirect_directions(width, height)
+    right, up, forward = camera.axes
+    z = dirs @ forward
+    x = np.where(z > 0, dirs @ right / np.where(z > 0, z, 1), np.inf)
+    y = np.where(z > 0, dirs @ up / np.where(z > 0, z, 1), np.inf)
+    x0, x1, y0, y1 = camera.window()
+    rows, cols = np.nonzero((x > x0) & (x < x1) & (y > y0) & (y < y1))
+    pick = np.random.default_rng(0).choice(len(rows), count, replace=False)
+    rows, cols = rows[pick], cols[pick]
+    return rows, cols, np.stack([x[rows, cols], y[rows, cols]], axis=1)
+
+
+def _forest() -> np.ndarray:
     from cubefilt_core.data import EXAMPLE_HDRI
 
-    img = read_image(EXAMPLE_HDRI)[0][..., :3].astype(np.float32)
-    height, width = img.shape[:2]
-    cameras = {
-        "24 mm f/1.4 round": dict(lens_mm=24, fstop=1.4, focus_distance=0.3),
-        "24 mm f/1.4 6 blades ratio 1.6": dict(lens_mm=24, fstop=1.4, focus_distance=0.3, blades=6, ratio=1.6),
-        "18 mm f/2 5 blades ratio 0.5": dict(lens_mm=18, fstop=2, focus_distance=0.4, blades=5, ratio=0.5),
-        "100 mm f/2 3 blades": dict(lens_mm=100, fstop=2, focus_distance=1.0, blades=3),
-    }
+    return read_image(EXAMPLE_HDRI)[0][..., :3].astype(np.float32)
+
+
+def grid_table() -> None:
+    img = _forest()
     nodes = (5.0, 10.0, 20.0, 40.0)
     print("| camera | " + " | ".join(f"radius_nodes {n:g}" for n in nodes) + " |")
     print("|---|" + "---|" * len(nodes))
-    dirs = cf.equirect_directions(width, height)
-    for name, values in cameras.items():
+    for name, values in GRID_CAMERAS.items():
         camera = Camera(_aim(img, 12, -6), **FRAME, **values)
-        right, up, forward = camera.axes
-        z = dirs @ forward
-        x = np.where(z > 0, dirs @ right / np.where(z > 0, z, 1), np.inf)
-        y = np.where(z > 0, dirs @ up / np.where(z > 0, z, 1), np.inf)
-        x0, x1, y0, y1 = camera.window()
-        rows, cols = np.nonzero((x > x0) & (x < x1) & (y > y0) & (y < y1))
-        pick = np.random.default_rng(0).choice(len(rows), 60, replace=False)
-        rows, cols = rows[pick], cols[pick]
-        reference = thin_lens_background(img, camera, np.stack([x[rows, cols], y[rows, cols]], axis=1))
+        rows, cols, points = _frame_points(img, camera)
+        reference = thin_lens_background(img, camera, points)
         cells = []
         for n in nodes:
             start = time.perf_counter()
@@ -310,18 +333,46 @@ def grid_table() -> None:
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
+def interpolation_table() -> None:
+    """The engine read as Linear and as Cubic, each against the quadrature read either way."""
+    img = _forest()
+    pairs = [(engine, reference) for engine in ("Linear", "Cubic") for reference in ("Linear", "Cubic")]
+    print("| camera | " + " | ".join(f"engine {e}, quadrature {r}" for e, r in pairs) + " |")
+    print("|---|" + "---|" * len(pairs))
+    for name, values in GRID_CAMERAS.items():
+        camera = Camera(_aim(img, 12, -6), **FRAME, **values)
+        rows, cols, points = _frame_points(img, camera)
+        references = {r: thin_lens_background(img, camera, points, interpolation=r) for r in ("Linear", "Cubic")}
+        outs = {e: blur_for_camera(img, camera, interpolation=e, outside="source")[rows, cols] for e in references}
+        cells = [f"{100 * np.abs(outs[e] - references[r]).sum() / np.abs(references[r]).sum():.3f} %"
+                 for e, r in pairs]
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/camera")
     parser.add_argument("--samples", type=int, default=1024)
     parser.add_argument("--case", action="append", choices=list(CASES), help="default: every case")
     parser.add_argument("--grid", action="store_true", help="the grid's spacing against a quadrature instead")
+    parser.add_argument("--interpolation", action="store_true",
+                        help="Linear and Cubic reading against a quadrature reading either way instead")
+    parser.add_argument("--cubic", action="store_true",
+                        help="the world's node reads Cubic: the plates read as Cubic and as Linear against Cycles")
     args = parser.parse_args()
-    if args.grid:
-        grid_table()
+    if args.grid or args.interpolation:
+        (grid_table if args.grid else interpolation_table)()
         return
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
+    if args.cubic:
+        print("| case | noise whole / outer | plate read as Cubic | plate read as Linear |\n|---|---|---|---|")
+        for name in args.case or list(CASES)[:6]:
+            r = measure(name, args.samples, folder, "Cubic")
+            cells = [f"{100 * r[f'{k}_whole']:.2f} % / {100 * r[f'{k}_outer']:.2f} %"
+                     for k in ("noise", "plate read as Cubic", "plate read as Linear")]
+            print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        return
     labels = ("cap", "camera", "camera 2x", "plate 10", "plate")
     print("| case | alpha ° | noise whole / outer | cap | camera path | stored 2× | plate, radius_nodes 10 | plate |")
     print("|---|---|---|---|---|---|---|---|")

@@ -1064,6 +1064,32 @@ def test_from_camera_blurs_the_frame_with_the_camera_s_own_lens(small_hdri):
     assert record_of(world).method != "camera" and world_nodes.PLATE_NODE not in world.node_tree.nodes
 
 
+def test_the_camera_s_own_lens_reads_the_source_as_the_node_interpolates_it(small_hdri):
+    # Cycles on the CPU reads "Cubic" and "Smart" as its cubic B-spline: the frame is blurred from
+    # that reading, and it is another request (another key) than the same camera with "Linear"
+    from cubefilt_core.camera import Camera, euler_xyz_matrix
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 150, 100, 100
+    data = scene.camera.data
+    data.lens, data.dof.focus_distance, data.dof.aperture_fstop = 24.0, 0.2, 1.4
+    scene.camera.rotation_euler = (math.radians(90), 0.0, math.radians(30))
+    bpy.context.view_layer.update()
+    camera = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, resolution_x=150, resolution_y=100,
+                    focus_distance=0.2, fstop=1.4)
+    keys = []
+    for interpolation, read_as in (("Linear", "Linear"), ("Smart", "Cubic"), ("Closest", "Closest")):
+        env.interpolation = interpolation
+        assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+        record = record_of(world)
+        expected = blur_for_camera(result_pixels(env.image), camera, interpolation=read_as)
+        np.testing.assert_allclose(result_pixels(bpy.data.images[record.result]), expected, rtol=2e-5, atol=1e-6)
+        keys.append(record.key)
+    assert len(set(keys)) == 3
+
+
 @pytest.mark.render
 @pytest.mark.slow
 def test_cycles_renders_the_camera_s_own_lens_as_its_depth_of_field(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -63,18 +65,17 @@ def test_whole_up_to_runs_whole_and_compares_block_with_angular(monkeypatch):
     img = np.random.default_rng(0).random((32, 64, 3)).astype(np.float32)
     rows = bench.run_benchmark({"noise": img}, [(16, 40.0)], samples=30, budget_s=0.0, whole_up_to=16,
                                settings=bench.TABLE1_SETTINGS, log=lambda line: None)
-    assert [r["method"] for r in rows] == ["angular", "block", "imitation"]
-    assert not any(r["extrapolated"] for r in rows)
-    assert rows[1]["equal_to_angular"] < 1e-12
-    assert rows[0]["error"] == pytest.approx(rows[1]["error"], rel=1e-5)  # the same image, so the same error
+    assert [r.method for r in rows] == ["angular", "block", "imitation"]
+    assert not any(r.extrapolated for r in rows)
+    assert rows[1].equal_to_angular < 1e-12
+    assert rows[0].error == pytest.approx(rows[1].error, rel=1e-5)  # the same image, so the same error
 
 
 def test_table1_sets_ours_beside_the_papers():
-    rows = [dict(size=1024, alpha=15.0, method=m, label=m, seconds=s, extrapolated=False, extrapolation=None)
+    rows = [bench.BenchRow("forest", 1024, 15.0, m, m, s, 1e-3, equal_to_angular=3e-16 if m == "block" else None)
             for m, s in (("angular", 600.0), ("block", 200.0), ("imitation", 2.0))]
-    rows[1]["equal_to_angular"] = 3e-16
     text = bench.table1(rows)
     assert "| 1024 | 15 | 229 | 120 | 3 | 1.91 | 600.0 | 200.0 | 2.0 | 3.00 | 3.0e-16 |" in text
-    rows2 = [dict(r, size=2048, seconds=r["seconds"] * 8) for r in rows]
+    rows2 = [dataclasses.replace(r, size=2048, seconds=r.seconds * 8) for r in rows]
     assert bench.table1_growth(rows + rows2) == (
         "From N = 1024 to N = 2048 at α = 15 the time grows: БМ 8.0× (the paper's 8.2×), ФУМ 8.0× (the paper's 16.7×).")

@@ -135,6 +135,12 @@ def test_blur_for_a_camera_file_writes_its_frame_and_its_plate(small_equirect, t
     geometry = json.loads((tmp_path / "plate.exr.json").read_text())
     np.testing.assert_allclose(geometry["bounds"], info.plate.bounds)
     np.testing.assert_allclose(geometry["forward"], info.plate.forward)
+    # a world texture read as Cubic: the frame as the cubic B-spline reads the source
+    cubic = tmp_path / "cubic.exr"
+    assert main(["blur", str(path), str(cubic), "--camera", str(camera_file), "--interpolation", "Cubic",
+                 "--quiet"]) == 0
+    np.testing.assert_allclose(read_image(cubic)[0], blur_for_camera(img, camera, interpolation="Cubic"), rtol=1e-6)
+    assert np.abs(read_image(cubic)[0] - expected).max() > 1e-3 * np.abs(expected).max()
 
 
 @pytest.mark.parametrize("extra, text", [
@@ -151,3 +157,6 @@ def test_camera_file_usage_errors(small_equirect, tmp_path, capsys, extra, text)
     with pytest.raises(SystemExit):
         main(["blur", str(path), str(tmp_path / "o.exr"), "--alpha", "3", "--plate", str(tmp_path / "p.exr")])
     assert "--plate goes with --camera" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["blur", str(path), str(tmp_path / "o.exr"), "--alpha", "3", "--interpolation", "Cubic"])
+    assert "--interpolation goes with --camera" in capsys.readouterr().err

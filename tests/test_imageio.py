@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import os
 import re
@@ -744,18 +745,18 @@ def test_read_environment_faces_bad_name(tmp_path):
 
 def test_image_info_example():
     info = image_info(EXAMPLE)
-    assert info["layout"] == "equirect"
-    assert (info["width"], info["height"], info["channels"]) == (1024, 512, 3)
-    assert info["face_size"] is None
-    assert (info["pixel_type"], info["colorspace"]) == ("float", "linear")
-    assert info["max"] > 1.0 and info["min"] <= info["mean"] <= info["max"]
-    assert info["dynamic_range"] > 1000
-    assert info["nonfinite"] == 0 and info["first_nonfinite"] is None
+    assert info.layout == "equirect"
+    assert (info.width, info.height, info.channels) == (1024, 512, 3)
+    assert info.face_size is None
+    assert (info.pixel_type, info.colorspace) == ("float", "linear")
+    assert info.max > 1.0 and info.min <= info.mean <= info.max
+    assert info.dynamic_range > 1000
+    assert info.nonfinite == 0 and info.first_nonfinite is None
 
 
 def test_image_info_keys(tmp_path, sky):
     write_image(tmp_path / "a.exr", sky)
-    assert set(image_info(tmp_path / "a.exr")) >= {
+    assert {f.name for f in dataclasses.fields(image_info(tmp_path / "a.exr"))} >= {
         "path", "layout", "width", "height", "face_size", "channels", "pixel_type",
         "colorspace", "min", "max", "mean", "dynamic_range", "nonfinite", "first_nonfinite",
     }
@@ -765,9 +766,9 @@ def test_image_info_statistics(tmp_path):
     pixels = np.array([[[0.5, 2.0, 4.0], [0.0, 1.0, 8.0]]], np.float32)  # 2x1 equirect
     write_image(tmp_path / "a.exr", pixels)
     info = image_info(tmp_path / "a.exr")
-    assert info["min"] == 0.0 and info["max"] == 8.0
-    assert info["mean"] == pytest.approx(15.5 / 6)
-    assert info["dynamic_range"] == pytest.approx(16.0)
+    assert info.min == 0.0 and info.max == 8.0
+    assert info.mean == pytest.approx(15.5 / 6)
+    assert info.dynamic_range == pytest.approx(16.0)
 
 
 def test_image_info_counts_nonfinite(tmp_path, sky):
@@ -778,20 +779,20 @@ def test_image_info_counts_nonfinite(tmp_path, sky):
     pixels[40, 100, 0] = np.nan
     write_image(tmp_path / "nan.exr", pixels)
     info = image_info(tmp_path / "nan.exr")
-    assert info["nonfinite"] == 4
-    assert info["first_nonfinite"] == (5, 7)
-    assert info["first_nonfinite_file"] == str(tmp_path / "nan.exr")
+    assert info.nonfinite == 4
+    assert info.first_nonfinite == (5, 7)
+    assert info.first_nonfinite_file == str(tmp_path / "nan.exr")
     finite = pixels[np.isfinite(pixels)]
-    assert info["max"] == pytest.approx(float(finite.max()))
-    assert info["mean"] == pytest.approx(float(finite.mean(dtype=np.float64)), rel=1e-6)
+    assert info.max == pytest.approx(float(finite.max()))
+    assert info.mean == pytest.approx(float(finite.mean(dtype=np.float64)), rel=1e-6)
 
 
 def test_image_info_cross_ignores_empty_cells(tmp_path, cube):
     write_environment(tmp_path / "c.exr", cube + 1.0, None, "hcross")
     info = image_info(tmp_path / "c.exr")
-    assert info["layout"] == "hcross" and info["face_size"] == 16
-    assert (info["width"], info["height"]) == (64, 48)
-    assert info["min"] == pytest.approx(float(cube.min()) + 1.0)  # the 0-filled cells are not data
+    assert info.layout == "hcross" and info.face_size == 16
+    assert (info.width, info.height) == (64, 48)
+    assert info.min == pytest.approx(float(cube.min()) + 1.0)  # the 0-filled cells are not data
 
 
 def test_image_info_cross_first_nonfinite_in_file_coordinates(tmp_path, cube):
@@ -799,8 +800,8 @@ def test_image_info_cross_first_nonfinite_in_file_coordinates(tmp_path, cube):
     faces[0, 3, 4, 1] = np.nan  # +X sits in cell (1, 2) of the horizontal cross
     write_environment(tmp_path / "c.exr", faces, None, "hcross")
     info = image_info(tmp_path / "c.exr")
-    assert info["nonfinite"] == 1
-    assert info["first_nonfinite"] == (16 + 3, 32 + 4)
+    assert info.nonfinite == 1
+    assert info.first_nonfinite == (16 + 3, 32 + 4)
 
 
 def test_image_info_faces(tmp_path, cube):
@@ -808,23 +809,23 @@ def test_image_info_faces(tmp_path, cube):
     faces[3, 2, 6, 0] = np.inf
     write_environment(tmp_path / "sky_{face}.exr", faces, None, "faces")
     info = image_info(tmp_path / "sky_{face}.exr")
-    assert info["layout"] == "faces" and info["face_size"] == 16
-    assert (info["width"], info["height"]) == (16, 16)
-    assert info["nonfinite"] == 1 and info["first_nonfinite"] == (2, 6)
-    assert info["first_nonfinite_file"] == face_file_paths(str(tmp_path / "sky_{face}.exr"))[3]
+    assert info.layout == "faces" and info.face_size == 16
+    assert (info.width, info.height) == (16, 16)
+    assert info.nonfinite == 1 and info.first_nonfinite == (2, 6)
+    assert info.first_nonfinite_file == face_file_paths(str(tmp_path / "sky_{face}.exr"))[3]
 
 
 def test_image_info_srgb_file(tmp_path, sky):
     write_image(tmp_path / "a.png", _tonemap(sky))
     info = image_info(tmp_path / "a.png")
-    assert (info["pixel_type"], info["colorspace"]) == ("uint8", "srgb")
-    assert 0.0 <= info["min"] and info["max"] <= 1.0
+    assert (info.pixel_type, info.colorspace) == ("uint8", "srgb")
+    assert 0.0 <= info.min and info.max <= 1.0
 
 
 def test_image_info_no_positive_values(tmp_path):
     write_image(tmp_path / "z.exr", np.zeros((4, 8, 3), np.float32))
     info = image_info(tmp_path / "z.exr")
-    assert info["dynamic_range"] is None and info["max"] == 0.0
+    assert info.dynamic_range is None and info.max == 0.0
 
 
 # --------------------------------------------------------------------------- #

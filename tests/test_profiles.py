@@ -18,10 +18,12 @@ from reference import ref_equirect_cap_mean
 import cubefilt_core as cf
 from cubefilt_core.auto import CHECK_TEXELS
 from cubefilt_core.cli import main
+from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.filters._exact import exact_filter, exact_multi_filter
 from cubefilt_core.filters._profile import profile_filter
 from cubefilt_core.metrics import relative_l1, sample_texels
 from cubefilt_core.planner import effective_tan, plan_blur
+from cubefilt_core.profiles import Profile, check_profile
 from cubefilt_core.tools.brute_force import equirect_cap_mean, equirect_profile_mean
 
 
@@ -323,3 +325,25 @@ def test_cli_blur_profile(tmp_path, capsys):
     assert main(["blur", str(src), str(tmp_path / "y.exr"), "--alpha", "60", "--method", "angular",
                  "--profile", "bright_center"]) == 1
     assert "with a lens profile" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, weights", [
+    ("custom", (0.5,)),                  # not scaled to a largest of 1
+    ("custom", (1.0, -0.25)),            # negative
+    ("custom", (1.0, float("nan"))),
+    ("custom", ()),
+    ("custom", (1,)),                    # not floats
+    ("custom", [1.0]),                   # not a tuple: a Profile is hashable
+    ("uniform", (1.0, 0.5)),             # a name with other weights than its own
+    ("bokeh", (1.0,)),
+])
+def test_a_profile_is_valid_by_construction(name, weights):
+    with pytest.raises(InvalidCubeError, match="Profile"):
+        Profile(name, weights)
+
+
+def test_check_profile_passes_a_profile_through_and_rebuilds_an_equal_one():
+    custom = check_profile([1, 3])
+    assert check_profile(custom) is custom
+    assert check_profile(list(custom.weights)) == custom
+    assert check_profile(Profile("bright_rim", check_profile("bright_rim").weights)) == check_profile("bright_rim")

@@ -9,8 +9,8 @@ import pytest
 
 from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.resample import downsample_equirect
+from cubefilt_core.service import naming, setup
 from cubefilt_core.service import request as rq
-from cubefilt_core.service import setup
 
 
 def test_digest_sees_every_pixel_and_the_shape():
@@ -35,16 +35,16 @@ def test_key_changes_with_every_parameter():
 
 
 def test_names():
-    assert rq.result_image_name("forest.exr", 15.0) == "Blurred forest 15°"
-    assert rq.result_image_name("sky.HDR", 2.5) == "Blurred sky 2.5°"
-    assert rq.result_image_name("sky.hdr", 2.5, "bright_rim") == "Blurred sky 2.5° bright rim"
-    long = rq.result_image_name("é" * 60 + ".exr", 0.25)
+    assert naming.result_image_name("forest.exr", 15.0) == "Blurred forest 15°"
+    assert naming.result_image_name("sky.HDR", 2.5) == "Blurred sky 2.5°"
+    assert naming.result_image_name("sky.hdr", 2.5, "bright_rim") == "Blurred sky 2.5° bright rim"
+    long = naming.result_image_name("é" * 60 + ".exr", 0.25)
     assert len(long.encode()) <= 63 and long.startswith("Blurred é") and long.endswith(" 0.25°")
     long.encode().decode()  # a valid UTF-8 cut
-    path = rq.result_file_path("/data/shots/a.blend", "Blurred forest 15.5°", "0123456789abcdef")
+    path = naming.result_file_path("/data/shots/a.blend", "Blurred forest 15.5°", "0123456789abcdef")
     assert path == os.path.join("/data/shots", "cubefilt", "Blurred_forest_15.5_01234567.exr")  # no ° in the file
     with pytest.raises(ValueError, match="saved .blend"):
-        rq.result_file_path("", "x", "k")
+        naming.result_file_path("", "x", "k")
 
 
 def test_output_shape_and_reduction():
@@ -116,6 +116,29 @@ def test_prepare_request_key_changes_with_every_parameter_and_the_region():
     for region in ([(np.array([0.0, 1.0, 0.0]), 31.0)], [(np.array([1.0, 0.0, 0.0]), 30.0)],
                    [CONE, (np.array([1.0, 0.0, 0.0]), 30.0)]):
         assert rq.prepare_request(**base, **SKY, source_digest="d", region=region).key != key
+
+
+def test_the_camera_s_request_follows_how_the_renderer_reads_the_source():
+    from cubefilt_core.camera import Camera
+
+    camera = Camera(np.eye(3), lens_mm=24, focus_distance=0.3, fstop=1.4, resolution_x=150, resolution_y=100)
+    base = dict(alpha_deg=camera.alpha_deg, from_lens=True, **SKY, source_digest="d")
+    keys = {i: rq.prepare_request(**base, camera=camera, interpolation=i) for i in ("Linear", "Cubic", "Closest")}
+    assert len({r.key for r in keys.values()}) == 3
+    assert keys["Cubic"].options().interpolation == "Cubic" and keys["Cubic"].plate_options().interpolation == "Cubic"
+    # a Linear camera request keeps the key it had before the interpolation was part of the request
+    assert keys["Linear"].key == rq.request_key("d", alpha=round(camera.alpha_deg, 4), method="AUTO", tolerance=0.005,
+                                                scope="BACKGROUND", profile="uniform",
+                                                region=np.round(keys["Linear"].region_list, 6),
+                                                camera=camera.to_dict())
+    # without a camera the disk of alpha integrates the pixels: the interpolation changes nothing
+    assert (rq.prepare_request(15.0, **SKY, source_digest="d", interpolation="Cubic").key
+            == rq.prepare_request(15.0, **SKY, source_digest="d").key)
+    with pytest.raises(InvalidCubeError, match="interpolation must be one of 'Linear', 'Closest', 'Cubic'"):
+        rq.prepare_request(15.0, **SKY, interpolation="Smart")
+    # Cycles' CPU kernel: Closest and Linear as named, every other choice is its cubic B-spline
+    assert [rq.renderer_interpolation(i) for i in ("Linear", "Closest", "Cubic", "Smart")] == [
+        "Linear", "Closest", "Cubic", "Cubic"]
 
 
 def test_prepare_request_region():

@@ -20,7 +20,8 @@ from cubefilt_core.camera import Camera, euler_xyz_matrix
 from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.imageio import read_image
 from cubefilt_core.thin_lens import blur_for_camera
-from cubefilt_core.tools.thin_lens_reference import thin_lens_background
+from cubefilt_core.tools.thin_lens_reference import cubic_read, thin_lens_background
+from cubefilt_core.window_grid import _sample
 
 FRAME = dict(resolution_x=150, resolution_y=100)
 CAMERAS = {
@@ -57,9 +58,9 @@ def frame_pixels(img: np.ndarray, cam: Camera, count: int, seed: int = 0):
     return rows, cols, np.stack([x[rows, cols], y[rows, cols]], axis=1)
 
 
-def quadrature(img: np.ndarray, cam: Camera, points: np.ndarray) -> np.ndarray:
+def quadrature(img: np.ndarray, cam: Camera, points: np.ndarray, interpolation: str = "Linear") -> np.ndarray:
     """The thin lens's background at window points (K, 2): (K, C) float64 (`tools.thin_lens_reference`)."""
-    return thin_lens_background(img, cam, points, n=240)
+    return thin_lens_background(img, cam, points, n=240, interpolation=interpolation)
 
 
 @pytest.mark.slow
@@ -79,6 +80,75 @@ def test_the_frame_matches_a_quadrature_over_the_aperture(forest, name):
 
 
 @pytest.mark.slow
+def test_cubic_matches_a_quadrature_through_the_b_spline(forest):
+    cam = CAMERAS["24mm 6 blades ratio 1.6"]
+    rows, cols, points = frame_pixels(forest, cam, 60, seed=7)
+    reference = quadrature(forest, cam, points, "Cubic")
+    out = blur_for_camera(forest, cam, interpolation="Cubic", outside="source")
+    error = np.abs(out[rows, cols] - reference).sum() / np.abs(reference).sum()
+    assert error < 0.006, f"relative L1 {error:.4g} against the quadrature"
+    # Cycles' Cubic smooths the source: read as Linear, the same points are measurably farther off
+    linear = blur_for_camera(forest, cam, outside="source")
+    assert np.abs(linear[rows, cols] - reference).sum() / np.abs(reference).sum() > 10 * error
+
+
+def _window_points(cam: Camera, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Random window-plane coordinates inside the frame: xs (count,), ys (count,)."""
+    x0, x1, y0, y1 = cam.window()
+    rng = np.random.default_rng(seed)
+    return rng.uniform(x0, x1, count), rng.uniform(y0, y1, count)
+
+
+@pytest.mark.parametrize("name", ["24mm round", "50mm at the nadir, vertical fit"])
+def test_the_grid_reads_the_source_as_the_independent_b_spline_does(forest, name):
+    cam = CAMERAS[name]  # the nadir camera's frame takes taps past the pole
+    xs, ys = _window_points(cam, 400, seed=2)
+    got = np.concatenate([_sample(forest, cam, xs[i:i + 1], ys[i:i + 1], "Cubic") for i in range(0, 400, 40)])
+    right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
+    dirs = xs[::40, None] * right + ys[::40, None] * up + forward
+    want = cubic_read(forest, dirs)
+    np.testing.assert_allclose(got.reshape(-1, 3), want, rtol=2e-5, atol=1e-6 * np.abs(forest).max())
+
+
+def test_the_b_spline_reads_across_the_pole_as_the_independent_one_does(forest):
+    cam = CAMERAS["50mm at the nadir, vertical fit"]  # looking straight down: (0, 0) is the nadir
+    near = np.random.default_rng(6).uniform(-0.008, 0.008, (20, 2))  # within about a texel and a half of it
+    got = np.concatenate([_sample(forest, cam, p[:1], p[1:], "Cubic")[0] for p in near])
+    right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
+    want = cubic_read(forest, near[:, :1] * right + near[:, 1:] * up + forward)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6 * np.abs(forest).max())
+
+
+@pytest.mark.parametrize("height", [1, 2, 3])
+@pytest.mark.parametrize("interpolation", ["Linear", "Cubic"])
+def test_the_smallest_equirects_are_read_past_both_poles(height, interpolation):
+    img = np.random.default_rng(height).random((height, 2 * height, 3)).astype(np.float32)
+    cam = CAMERAS["50mm at the nadir, vertical fit"]
+    xs, ys = _window_points(cam, 5, seed=1)
+    out = _sample(img, cam, xs, ys, interpolation)
+    assert out.shape == (5, 5, 3) and np.isfinite(out).all()
+    assert img.min() - 1e-6 <= out.min() and out.max() <= img.max() + 1e-6  # both are weighted means
+
+
+def test_the_b_spline_keeps_a_constant_and_a_ramp():
+    """The cubic B-spline is a partition of unity and reproduces linear functions (of the column here)."""
+    height, width = 64, 128
+    ramp = np.broadcast_to(np.arange(width, dtype=np.float32)[None, :, None], (height, width, 3)).copy()
+    flat = np.full((height, width, 3), 0.37, np.float32)
+    cam = CAMERAS["24mm round"]
+    xs, ys = _window_points(cam, 50, seed=4)
+    right, up, forward = cam.rotation[:, 0], cam.rotation[:, 1], -cam.rotation[:, 2]
+    dirs = xs[:, None] * right + ys[0] * up + forward  # one row of window points: _sample's grid is xs x ys
+    col = (0.5 - np.arctan2(dirs[:, 1], dirs[:, 0]) / (2 * np.pi)) * width - 0.5  # fractional column
+    inner = (col > 2) & (col < width - 3)  # away from the seam, where the ramp jumps
+    assert inner.sum() > 10
+    np.testing.assert_allclose(_sample(flat, cam, xs, ys[:1], "Cubic")[0], 0.37, rtol=1e-6)
+    np.testing.assert_allclose(cubic_read(flat, dirs), float(flat[0, 0, 0]), rtol=1e-12)
+    np.testing.assert_allclose(_sample(ramp, cam, xs, ys[:1], "Cubic")[0][inner, 0], col[inner], rtol=1e-5)
+    np.testing.assert_allclose(cubic_read(ramp, dirs)[inner, 0], col[inner], rtol=1e-9)
+
+
+@pytest.mark.slow
 def test_a_finer_grid_comes_closer(forest):
     cam = CAMERAS["24mm 6 blades ratio 1.6"]
     rows, cols, points = frame_pixels(forest, cam, 60, seed=3)
@@ -88,10 +158,11 @@ def test_a_finer_grid_comes_closer(forest):
     assert errors[0] > 2.5 * errors[1], errors  # the spacing halved: the error about a quarter
 
 
+@pytest.mark.parametrize("interpolation", ["Linear", "Cubic", "Closest"])
 @pytest.mark.parametrize("name", ["24mm 6 blades ratio 1.6", "50mm at the nadir, vertical fit"])
-def test_a_constant_sky_stays_constant_everywhere(name):
+def test_a_constant_sky_stays_constant_everywhere(name, interpolation):
     sky = np.full((64, 128, 3), 0.37, np.float32)
-    out = blur_for_camera(sky, CAMERAS[name])
+    out = blur_for_camera(sky, CAMERAS[name], interpolation=interpolation)
     assert out.dtype == np.float32
     np.testing.assert_allclose(out, 0.37, rtol=1e-6)
 

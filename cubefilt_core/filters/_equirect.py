@@ -27,12 +27,12 @@ The kernels (`row_kernel`, `profile_kernel`, the Dirichlet basis) are in
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
 import numpy as np
 
+from .._validate import thread_count
 from ..profiles import UNIFORM, Profile
 from ..progress import ProgressCallback, report
 from ._equirect_kernel import RowKernel, dirichlet, profile_kernel, unchanged_rows
@@ -296,9 +296,7 @@ _THREADS_FROM_WIDTH = 2048
 
 def _thread_count(threads: int | None, width: int) -> int:
     """The worker threads for an image `width` pixels wide (`threads` validated by the caller; None: the default)."""
-    if threads is None:
-        return 1 if width < _THREADS_FROM_WIDTH else (os.cpu_count() or 1)
-    return int(threads)
+    return 1 if threads is None and width < _THREADS_FROM_WIDTH else thread_count(threads)
 
 
 def equirect_exact_values(

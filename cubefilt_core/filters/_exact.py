@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from .._validate import thread_count
 from ..geometry import face_directions
 from ..progress import ProgressCallback, report
 from ._exact_geometry import cap_angle, face_footprints
@@ -320,7 +320,7 @@ def _start(faces: np.ndarray, where: np.ndarray | None,
 
 def _thread_count(threads: int | None) -> int:
     """The thread count: `threads`, or all cores for None (validated by the caller, `cubefilt_core.blur`)."""
-    return os.cpu_count() or 1 if threads is None else int(threads)
+    return thread_count(threads)
 
 
 def _selected(where: np.ndarray | None, n: int) -> np.ndarray:

@@ -1,8 +1,8 @@
 """What a blur request is, for tools that keep results around (the Blender add-on).
 
 A request is the source pixels plus every parameter that changes the result.
-Its key decides whether an existing result can be reused; its names decide
-what the result is called in Blender and on disk. No Blender needed.
+Its key decides whether an existing result can be reused (the names it gets
+in Blender and on disk: `cubefilt_core.service.naming`). No Blender needed.
 
 `prepare_request` makes every decision about a request that needs no
 pixels and no Blender (validation, output size, nothing to blur, key, name)
@@ -14,8 +14,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import re
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -27,6 +25,8 @@ from ..profiles import PROFILES, check_profile
 from ..progress import ProgressCallback
 from ..region import camera_margin_deg, camera_region, check_region, region_from_list, region_to_list
 from ..resample import downsample_equirect
+from ..thin_lens import INTERPOLATIONS
+from .naming import result_image_name
 from .setup import profile_method_problem
 
 if TYPE_CHECKING:
@@ -36,14 +36,11 @@ __all__ = [
     "BlurOptions",
     "BlurRequest",
     "prepare_request",
+    "renderer_interpolation",
     "METHODS",
     "SCOPES",
     "pixels_digest",
     "request_key",
-    "result_image_name",
-    "plate_image_name",
-    "result_file_path",
-    "format_alpha",
     "output_shape",
     "reduce_to_width",
     "nothing_to_blur",
@@ -55,9 +52,6 @@ __all__ = [
 
 #: The add-on's Accuracy choices: the relative L1 error ``auto`` must meet (the measure of `cubefilt_core.geometry`).
 ACCURACY_TOLERANCES: dict[str, float] = {"DRAFT": 0.02, "FINAL": 0.005, "FINE": 0.001}
-
-#: Blender's limit on data-block names, in bytes (MAX_ID_NAME - 2).
-BLENDER_NAME_BYTES = 63
 
 #: The add-on's Method choices (`blur_equirect`'s methods, upper case).
 METHODS: tuple[str, ...] = ("AUTO", "EXACT", "ANGULAR", "BLOCK", "IMITATION")
@@ -108,6 +102,9 @@ class BlurRequest:
         Scope BACKGROUND with the camera's own lens: the scene camera
         (`cubefilt_core.camera`), whose frame is blurred as its thin lens
         renders it (`thin_lens.blur_for_camera`); None: the disk of alpha.
+    interpolation : str
+        How the renderer reads the source, for the camera's own lens: one of
+        `thin_lens.INTERPOLATIONS` (`renderer_interpolation` of the node's).
     """
 
     alpha_deg: float
@@ -125,6 +122,7 @@ class BlurRequest:
     nothing_to_blur: str | None
     key: str | None
     camera: Camera | None = None
+    interpolation: str = "Linear"
 
     @property
     def core_method(self) -> str:
@@ -141,7 +139,7 @@ class BlurRequest:
         method = "exact" if preview else self.core_method
         camera = None if self.camera is None else self.camera.to_dict()
         return BlurOptions(self.alpha_deg, method, self.profile, self.tolerance, self.region_list, self.outside,
-                           camera)
+                           camera, interpolation=self.interpolation)
 
     def plate_options(self) -> BlurOptions | None:
         """The arguments that compute the camera's `WindowPlate` (a perspective camera's own lens), or None."""
@@ -171,6 +169,7 @@ class BlurOptions(NamedTuple):
     outside: str = "source"
     camera: dict | None = None
     plate: bool = False
+    interpolation: str = "Linear"
 
     def blur(self, pixels: np.ndarray, progress: ProgressCallback | None = None) -> tuple[np.ndarray, BlurInfo]:
         """`blur_equirect` of `pixels` (H, W, C) with these options: (result, BlurInfo).
@@ -188,7 +187,8 @@ class BlurOptions(NamedTuple):
 
             camera = Camera(**self.camera)
             out, info = blur_for_camera(pixels, camera, profile=self.profile, progress=progress, return_info=True,
-                                        plate=self.plate, outside="source" if self.plate else "coarse")
+                                        plate=self.plate, outside="source" if self.plate else "coarse",
+                                        interpolation=self.interpolation)
             blur_info = info.as_blur_info(camera, pixels.shape[1], check_profile(self.profile))
             return (info.plate.pixels if self.plate else out), blur_info
         where = None if self.region is None else region_from_list(self.region)
@@ -204,7 +204,8 @@ class BlurOptions(NamedTuple):
 def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str = "UNIFORM", method: str = "AUTO",
                     tolerance: float = ACCURACY_TOLERANCES["FINAL"], scope: str = "BACKGROUND", resolution: int = 0,
                     source_name: str, source_size: tuple[int, int], source_digest: str | None = None,
-                    region: object = None, camera: Camera | None = None) -> BlurRequest:
+                    region: object = None, camera: Camera | None = None, interpolation: str = "Linear",
+                    ) -> BlurRequest:
     """Validate a blur request and decide everything about it that needs no pixels.
 
     Made in two steps by the add-on: first from the source's size alone, to
@@ -241,6 +242,9 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
         Scope BACKGROUND only: blur with this camera's own lens (its frame as
         its thin lens renders it, the rest with the cap of its on-axis
         alpha); `region` must then be None.
+    interpolation : str
+        With `camera`: how the renderer reads the source, one of
+        `thin_lens.INTERPOLATIONS` (`renderer_interpolation`).
 
     Returns
     -------
@@ -271,6 +275,7 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
     source_width, source_height = (_validate.check_size(name, value) for name, value in
                                    zip(("source width", "source height"), source_size))
     width, height = output_shape(source_width, source_height, resolution)
+    interpolation = _validate.check_choice("interpolation", interpolation, INTERPOLATIONS)
     if camera is not None:
         if not isinstance(camera, Camera):
             raise TypeError(f"camera must be a cubefilt_core.camera.Camera; got {type(camera).__name__}.")
@@ -292,6 +297,7 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
             source_digest, alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None,
             scope=scope, profile=profile, region=None if region is None else np.round(region_to_list(region), 6),
             **({} if camera is None else {"camera": camera.to_dict()}),
+            **({"interpolation": interpolation} if camera is not None and interpolation != "Linear" else {}),
         )
     return BlurRequest(
         alpha_deg=alpha, from_lens=bool(from_lens), profile=profile, method=method, tolerance=tolerance,
@@ -299,8 +305,17 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
         outside="coarse" if region is not None or camera is not None else "source",
         result_name=result_image_name(source_name, alpha, profile),
         nothing_to_blur=nothing_to_blur(alpha if alpha > 0 else raw_alpha, width, from_lens),
-        key=key, camera=camera,
+        key=key, camera=camera, interpolation=interpolation,
     )
+
+
+def renderer_interpolation(node_interpolation: str) -> str:
+    """How Cycles reads a texture whose node says `node_interpolation`: one of `thin_lens.INTERPOLATIONS`.
+
+    On the CPU every interpolation but "Closest" and "Linear" ("Cubic", and "Smart", which only OSL
+    tells apart) is the cubic B-spline (``kernel/device/cpu/image.h``, ``interp``).
+    """
+    return node_interpolation if node_interpolation in ("Closest", "Linear") else "Cubic"
 
 
 def _unit_region(region: object) -> tuple[tuple[tuple[float, float, float], float], ...]:
@@ -353,58 +368,6 @@ def _jsonable(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"request parameter of type {type(value).__name__} cannot be part of a key.")
-
-
-def format_alpha(alpha_deg: float) -> str:
-    """Alpha for names and labels: up to two decimals, no trailing zeros ("15", "2.5", "0.25")."""
-    text = f"{float(alpha_deg):.2f}".rstrip("0").rstrip(".")
-    return text or "0"
-
-
-def plate_image_name(result_name: str) -> str:
-    """Name of a result's camera plate: "<result name> plate", the result's name shortened to fit 63 bytes."""
-    suffix = " plate"
-    room = BLENDER_NAME_BYTES - len(suffix)
-    return result_name.encode("utf-8")[:room].decode("utf-8", errors="ignore") + suffix
-
-
-def result_image_name(source_name: str, alpha_deg: float, profile: str = "uniform") -> str:
-    """Name of the blurred image data-block, as the artist reads it: "Blurred <source stem> <alpha>°[ <profile>]".
-
-    The source's file extension is dropped ("forest.exr" -> "Blurred forest 15°",
-    "Blurred forest 15° bright rim" with a profile); a long stem is shortened
-    so the name fits Blender's 63-byte limit.
-    """
-    stem = re.sub(r"\.(exr|hdr|png|jpe?g|tiff?|tga|bmp|webp)$", "", source_name, flags=re.IGNORECASE) or "world"
-    prefix = "Blurred "
-    suffix = f" {format_alpha(alpha_deg)}°" + ("" if profile == "uniform" else " " + profile.replace("_", " "))
-    encoded = stem.encode("utf-8")
-    room = BLENDER_NAME_BYTES - len((prefix + suffix).encode("utf-8"))
-    if len(encoded) > room:
-        stem = encoded[:room].decode("utf-8", errors="ignore")
-    return prefix + stem + suffix
-
-
-def result_file_path(blend_path: str, image_name: str, key: str) -> str:
-    """Where a result is written as EXR for a saved .blend: a `cubefilt` folder beside it.
-
-    Parameters
-    ----------
-    blend_path : str
-        Absolute path of the saved .blend file.
-    image_name : str
-        The result's image name (`result_image_name`).
-    key : str
-        The request key; its first 8 digits make the file name unique per request.
-
-    Returns
-    -------
-    Absolute path "<blend dir>/cubefilt/<safe image name>_<key[:8]>.exr".
-    """
-    if not blend_path:
-        raise ValueError("result_file_path needs the path of a saved .blend file; got an empty path.")
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", image_name).strip("_") or "world"
-    return os.path.join(os.path.dirname(os.path.abspath(blend_path)), "cubefilt", f"{safe}_{key[:8]}.exr")
 
 
 def output_shape(source_width: int, source_height: int, resolution: int) -> tuple[int, int]:

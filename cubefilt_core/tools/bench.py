@@ -12,6 +12,7 @@ machine (`machine_description`).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import time
@@ -26,6 +27,7 @@ from ..resample import equirect_to_cube
 from .brute_force import continuous_cap_mean
 
 __all__ = [
+    "BenchRow",
     "Extrapolation",
     "PAPER_TABLE1",
     "TABLE1_SETTINGS",
@@ -103,7 +105,7 @@ def run_benchmark(
     whole_up_to: int = 0,
     settings: tuple = BENCH_SETTINGS,
     log=print,
-) -> list[dict]:
+) -> list[BenchRow]:
     """Time and error of every method setting on every (image, face size, alpha).
 
     Parameters
@@ -128,11 +130,8 @@ def run_benchmark(
 
     Returns
     -------
-    list of dict
-        image, size, alpha, label, method, seconds, extrapolated (bool), extrapolation
-        (`Extrapolation` or None), error, and for "block" ``equal_to_angular``: the
-        largest difference from "angular" on the check texels (both in float64), relative
-        to its largest value.
+    list of BenchRow
+        One per (image, configuration, setting), with ``equal_to_angular`` for "block".
     """
     rows = []
     for name, img in images.items():
@@ -161,19 +160,18 @@ def run_benchmark(
                     out, seconds = _timed(faces, alpha, method, options)
                     values = out[check]
                     del out
-                row = dict(image=name, size=n, alpha=alpha, label=label, method=method, seconds=seconds,
-                           extrapolated=extrapolation is not None, extrapolation=extrapolation,
-                           error=relative_l1(values, reference, omega))
+                row = BenchRow(name, n, alpha, label, method, seconds, relative_l1(values, reference, omega),
+                               extrapolation is not None, extrapolation)
                 if method in ("angular", "block"):  # ФУМ and БМ on the check texels in float64, to compare
                     double = _timed(faces.astype(np.float64), alpha, method, options, where=check)[0][check]
                     if method == "angular":
                         angular_values = double
                     elif angular_values is not None:
-                        row["equal_to_angular"] = float(np.abs(double - angular_values).max()
-                                                        / np.abs(angular_values).max())
+                        row = dataclasses.replace(row, equal_to_angular=float(
+                            np.abs(double - angular_values).max() / np.abs(angular_values).max()))
                 rows.append(row)
                 how = f" (extrapolated: {extrapolation.describe()})" if extrapolation is not None else ""
-                log(f"  {label:16s} {seconds:9.2f} s  rel L1 {row['error']:.2e}{how}")
+                log(f"  {label:16s} {seconds:9.2f} s  rel L1 {row.error:.2e}{how}")
     return rows
 
 
@@ -202,6 +200,46 @@ class Extrapolation(NamedTuple):
         return (f"setup {self.setup:.2f} s; two samples of {self.texels} texels: {self.samples[0]:.2f} s and "
                 f"{self.samples[1]:.2f} s ({rates[0]:.3g} and {rates[1]:.3g} µs a texel"
                 f"{'' if self.agreed else ', NOT within 20 %'})")
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchRow:
+    """One setting's time and error on one (image, size, alpha): a row of the bench's tables and plot.
+
+    Attributes
+    ----------
+    image, label, method : str
+        The source's name, the setting's label and the method it runs.
+    size : int
+        Face size N (cube rows) or width (``grid="equirect"``).
+    alpha : float
+        Full cone angle, degrees.
+    seconds : float
+        Wall time of the whole blur (or its `extrapolation`).
+    error : float
+        Relative L1 against the continuous reference on the check texels.
+    extrapolated : bool
+        Whether `seconds` is extrapolated from samples.
+    extrapolation : Extrapolation or None
+        The samples behind an extrapolated cube row.
+    grid : str
+        "cube" or "equirect".
+    equal_to_angular : float or None
+        For "block": its largest difference from "angular" on the check texels (both in float64),
+        relative to the largest value.
+    """
+
+    image: str
+    size: int
+    alpha: float
+    label: str
+    method: str
+    seconds: float
+    error: float
+    extrapolated: bool = False
+    extrapolation: Extrapolation | None = None
+    grid: str = "cube"
+    equal_to_angular: float | None = None
 
 
 def _sampled_seconds(faces: np.ndarray, alpha: float, method: str, options: dict, blocks: int = 16,
@@ -261,7 +299,7 @@ def _omega(n: int) -> np.ndarray:
     return texel_solid_angles(n)
 
 
-def error_table(rows: list[dict]) -> str:
+def error_table(rows: list[BenchRow]) -> str:
     """Markdown table of `run_benchmark` rows, with the paper's Table 1 beside it.
 
     Times are for the whole cube (6 faces); "≈" marks a time extrapolated from
@@ -271,54 +309,54 @@ def error_table(rows: list[dict]) -> str:
         "| image | N | α | method | seconds | speed-up vs angular | rel. L1 error | paper (6 faces, s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    angular = {(r["image"], r["size"], r["alpha"]): r["seconds"] for r in rows if r["method"] == "angular"}
+    angular = {(r.image, r.size, r.alpha): r.seconds for r in rows if r.method == "angular"}
     paper_column = {"angular": 0, "block": 1, "imitation": 2}
     for r in rows:
-        key = (r["image"], r["size"], r["alpha"])
-        ratio = angular.get(key, float("nan")) / r["seconds"] if r["seconds"] > 0 else float("inf")
-        paper = PAPER_TABLE1.get((r["size"], float(r["alpha"])))
-        paper_cell = f"{6 * paper[paper_column[r['method']]]:g}" if paper and r["method"] in paper_column else ""
-        mark = "≈" if r["extrapolated"] else ""
+        key = (r.image, r.size, r.alpha)
+        ratio = angular.get(key, float("nan")) / r.seconds if r.seconds > 0 else float("inf")
+        paper = PAPER_TABLE1.get((r.size, float(r.alpha)))
+        paper_cell = f"{6 * paper[paper_column[r.method]]:g}" if paper and r.method in paper_column else ""
+        mark = "≈" if r.extrapolated else ""
         lines.append(
-            f"| {r['image']} | {r['size']} | {r['alpha']:g} | {r['label']} | {mark}{r['seconds']:.2f} | "
-            f"{ratio:.2g} | {r['error']:.2e} | {paper_cell} |"
+            f"| {r.image} | {r.size} | {r.alpha:g} | {r.label} | {mark}{r.seconds:.2f} | "
+            f"{ratio:.2g} | {r.error:.2e} | {paper_cell} |"
         )
     return "\n".join(lines)
 
 
-def table1(rows: list[dict]) -> str:
+def table1(rows: list[BenchRow]) -> str:
     """Markdown: the paper's Table 1 beside ours (rows of `run_benchmark` with `TABLE1_SETTINGS`).
 
     The paper's seconds are per face (Intel i7-3630QM), ours for the whole
     cube (6 faces); "≈" marks an extrapolation (`table1_samples` gives its
     samples). The ratio ФУМ / БМ compares the two within each.
     """
-    by = {(r["size"], r["alpha"], r["method"]): r for r in rows}
+    by = {(r.size, r.alpha, r.method): r for r in rows}
     lines = [
         "| N | α | paper ФУМ (1 face, s) | paper БМ | paper ИР | paper ФУМ / БМ | ours ФУМ (6 faces, s) | ours БМ "
         "| ours ИР | ours ФУМ / БМ | БМ against ФУМ (max rel. difference) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for n, alpha in dict.fromkeys((r["size"], r["alpha"]) for r in rows):
+    for n, alpha in dict.fromkeys((r.size, r.alpha) for r in rows):
         paper = PAPER_TABLE1.get((n, float(alpha)))
         cells = [f"{v:g}" for v in paper] + [f"{paper[0] / paper[1]:.2f}"] if paper else ["", "", "", ""]
         ours = [by.get((n, alpha, m)) for m in ("angular", "block", "imitation")]
-        times = [("≈" if r["extrapolated"] else "") + f"{r['seconds']:.1f}" if r else "" for r in ours]
-        ratio = f"{ours[0]['seconds'] / ours[1]['seconds']:.2f}" if ours[0] and ours[1] else ""
-        equal = f"{ours[1]['equal_to_angular']:.1e}" if ours[1] and "equal_to_angular" in ours[1] else ""
+        times = [("≈" if r.extrapolated else "") + f"{r.seconds:.1f}" if r else "" for r in ours]
+        ratio = f"{ours[0].seconds / ours[1].seconds:.2f}" if ours[0] and ours[1] else ""
+        equal = f"{ours[1].equal_to_angular:.1e}" if ours[1] and ours[1].equal_to_angular is not None else ""
         lines.append(f"| {n} | {alpha:g} | " + " | ".join(cells + times + [ratio, equal]) + " |")
     return "\n".join(lines)
 
 
-def table1_samples(rows: list[dict]) -> str:
+def table1_samples(rows: list[BenchRow]) -> str:
     """Markdown list of the extrapolated rows' samples (`Extrapolation.describe`); "" if none."""
-    return "\n".join(f"- N = {r['size']}, α = {r['alpha']:g}, {r['label']}: ≈ {r['seconds']:.1f} s from "
-                     f"{r['extrapolation'].describe()}" for r in rows if r["extrapolation"] is not None)
+    return "\n".join(f"- N = {r.size}, α = {r.alpha:g}, {r.label}: ≈ {r.seconds:.1f} s from "
+                     f"{r.extrapolation.describe()}" for r in rows if r.extrapolation is not None)
 
 
-def table1_growth(rows: list[dict], alpha: float = 15.0, sizes: tuple[int, int] = (1024, 2048)) -> str:
+def table1_growth(rows: list[BenchRow], alpha: float = 15.0, sizes: tuple[int, int] = (1024, 2048)) -> str:
     """One sentence: how ФУМ's and БМ's times grow from N = sizes[0] to sizes[1] at `alpha`, ours and the paper's."""
-    by = {(r["size"], r["alpha"], r["method"]): r["seconds"] for r in rows}
+    by = {(r.size, r.alpha, r.method): r.seconds for r in rows}
     parts = []
     for method, column in (("block", 1), ("angular", 0)):
         a, b = by.get((sizes[0], alpha, method)), by.get((sizes[1], alpha, method))
@@ -330,7 +368,7 @@ def table1_growth(rows: list[dict], alpha: float = 15.0, sizes: tuple[int, int] 
             if parts else "")
 
 
-def plot_time_vs_error(rows: list[dict], path: str | Path) -> None:
+def plot_time_vs_error(rows: list[BenchRow], path: str | Path) -> None:
     """Log-log plot of time against error, one panel per (image, grid, size, alpha).
 
     One marker per method setting (hollow when the time is extrapolated); the
@@ -343,29 +381,29 @@ def plot_time_vs_error(rows: list[dict], path: str | Path) -> None:
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
-    def key_of(r: dict) -> tuple:
-        return r["image"], r.get("grid", "cube"), r["size"], r["alpha"]
+    def key_of(r: BenchRow) -> tuple:
+        return r.image, r.grid, r.size, r.alpha
 
     keys = list(dict.fromkeys(key_of(r) for r in rows))
     cols = min(4, len(keys))
     nrows = -(-len(keys) // cols)
     fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.6 * nrows), squeeze=False)
-    labels = list(dict.fromkeys(r["label"] for r in rows))
+    labels = list(dict.fromkeys(r.label for r in rows))
     markers = dict(zip(labels, "osD^v<>pX*h"))
     colours = dict(zip(labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 2))
     for ax, key in zip(axes.flat, keys):
         sub = [r for r in rows if key_of(r) == key]
         for r in sub:
-            ax.scatter(r["seconds"], max(r["error"], 1e-9), marker=markers[r["label"]], s=50,
-                       facecolors="none" if r["extrapolated"] else colours[r["label"]],
-                       edgecolors=colours[r["label"]], label=r["label"])
-        front = sorted(sub, key=lambda r: r["seconds"])
+            ax.scatter(r.seconds, max(r.error, 1e-9), marker=markers[r.label], s=50,
+                       facecolors="none" if r.extrapolated else colours[r.label],
+                       edgecolors=colours[r.label], label=r.label)
+        front = sorted(sub, key=lambda r: r.seconds)
         best, pareto = float("inf"), []
         for r in front:
-            if r["error"] < best:
-                best = r["error"]
+            if r.error < best:
+                best = r.error
                 pareto.append(r)
-        ax.plot([r["seconds"] for r in pareto], [max(r["error"], 1e-9) for r in pareto], "k--", lw=0.8)
+        ax.plot([r.seconds for r in pareto], [max(r.error, 1e-9) for r in pareto], "k--", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())

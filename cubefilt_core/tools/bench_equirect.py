@@ -18,7 +18,7 @@ import numpy as np
 from ..blur import blur_cube
 from ..metrics import relative_l1
 from ..resample import equirect_to_cube
-from .bench import _sampled_seconds, _timed
+from .bench import BenchRow, _sampled_seconds, _timed
 
 __all__ = ["CMFT_SECONDS", "EQUIRECT_CONFIGS", "equirect_table", "measure_goals", "run_equirect_benchmark"]
 
@@ -95,7 +95,7 @@ def run_equirect_benchmark(
     budget_s: float = 60.0,
     settings: tuple = EQUIRECT_SETTINGS,
     log=print,
-) -> list[dict]:
+) -> list[BenchRow]:
     """Time and error of `blur_equirect` settings on every (image, width, alpha).
 
     Parameters
@@ -116,8 +116,8 @@ def run_equirect_benchmark(
 
     Returns
     -------
-    list of dict
-        image, size (width), alpha, label, method, seconds, extrapolated, error, grid ("equirect").
+    list of BenchRow
+        With ``grid="equirect"`` and the width as ``size``.
     """
     from ..blur import blur_equirect
     from ..filters import equirect_exact_values
@@ -143,26 +143,26 @@ def run_equirect_benchmark(
                     values = out[rows, cols]
                     del out
                 error = relative_l1(values, reference, omega)
-                rows_out.append(dict(image=name, size=width, alpha=alpha, label=label, method=method,
-                                     seconds=seconds, extrapolated=extrapolated, error=error, grid="equirect"))
+                rows_out.append(BenchRow(name, width, alpha, label, method, seconds, error, extrapolated,
+                                         grid="equirect"))
                 log(f"{name} {width}x{height} alpha={alpha:g} {label:24s} {seconds:8.2f} s"
                     f"{' (extrapolated)' if extrapolated else ''}  rel L1 {error:.2e}")
     return rows_out
 
 
-def equirect_table(rows: list[dict]) -> str:
+def equirect_table(rows: list[BenchRow]) -> str:
     """Markdown table of `run_equirect_benchmark` rows, with each setting's speed-up over the cube round trip."""
     lines = [
         "| image | size | α | method | seconds | speed-up vs cube round trip | rel. L1 error |",
         "|---|---|---|---|---|---|---|",
     ]
-    cube = {(r["image"], r["size"], r["alpha"]): r["seconds"] for r in rows if r["method"] == "cube"}
+    cube = {(r.image, r.size, r.alpha): r.seconds for r in rows if r.method == "cube"}
     for r in rows:
-        key = (r["image"], r["size"], r["alpha"])
-        ratio = cube.get(key, float("nan")) / r["seconds"] if r["seconds"] > 0 else float("inf")
-        mark = "≈" if r["extrapolated"] else ""
-        lines.append(f"| {r['image']} | {r['size']} x {r['size'] // 2} | {r['alpha']:g} | {r['label']} | "
-                     f"{mark}{r['seconds']:.2f} | {ratio:.3g} | {r['error']:.2e} |")
+        key = (r.image, r.size, r.alpha)
+        ratio = cube.get(key, float("nan")) / r.seconds if r.seconds > 0 else float("inf")
+        mark = "≈" if r.extrapolated else ""
+        lines.append(f"| {r.image} | {r.size} x {r.size // 2} | {r.alpha:g} | {r.label} | "
+                     f"{mark}{r.seconds:.2f} | {ratio:.3g} | {r.error:.2e} |")
     return "\n".join(lines)
 
 

@@ -6,8 +6,9 @@ plane z = 1 of camera space at p sees the directions (p - u R / F, 1) for u unif
 unit aperture, drawn here by Cycles' own samplers (``concentric_sample_disk`` and
 ``regular_polygon_sample``, ``kernel/sample/mapping.h``, x divided by the ratio after), on a
 stratified n x n grid of their random numbers; each direction is read bilinearly from the source
-(`sample_equirect`, the renderer's Linear) and the background is their mean. Slow (n^2 reads a
-point), for a few hundred points.
+(`sample_equirect`, the renderer's Linear) or through the cubic B-spline (`cubic_read`, the
+renderer's Cubic), and the background is their mean. Slow (n^2 reads a point), for a few hundred
+points.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from ..camera import Camera
 from ..resample import sample_equirect
 
-__all__ = ["aperture_samples", "thin_lens_background"]
+__all__ = ["aperture_samples", "cubic_read", "thin_lens_background"]
 
 
 def aperture_samples(camera: Camera, n: int = 400) -> np.ndarray:
@@ -47,9 +48,44 @@ def aperture_samples(camera: Camera, n: int = 400) -> np.ndarray:
     return np.stack([x / camera.ratio, y], axis=1) * radius
 
 
-def thin_lens_background(img: np.ndarray, camera: Camera, points: np.ndarray, n: int = 400) -> np.ndarray:
-    """The background at window-plane points (K, 2) of a perspective `camera`: (K, C) float64."""
+def cubic_read(img: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """The source read at directions (P, 3) as Cycles' Cubic reads a texture: (P, C) float64.
+
+    The uniform cubic B-spline, B(t) = (4 - 6 t^2 + 3 |t|^3) / 6 for |t| <= 1 and (2 - |t|)^3 / 6
+    for 1 <= |t| <= 2, over the 4 x 4 pixel centres around the point (x = u W - 1/2 in pixels),
+    longitude wrapping, and a row past a pole read half a turn away (as `sample_equirect`).
+    """
+    height, width = img.shape[:2]
+    d = np.asarray(dirs, dtype=np.float64)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    x = (0.5 - np.arctan2(d[:, 1], d[:, 0]) / (2 * math.pi)) * width - 0.5
+    y = (0.5 - np.arcsin(np.clip(d[:, 2], -1.0, 1.0)) / math.pi) * height - 0.5  # rows from the top
+
+    def spline(t: np.ndarray) -> np.ndarray:
+        a = np.abs(t)
+        return np.where(a <= 1, (4 - 6 * a**2 + 3 * a**3) / 6, np.where(a <= 2, (2 - a) ** 3 / 6, 0.0))
+
+    out = np.zeros((len(d), img.shape[2]))
+    for row in range(-1, 3):
+        r = np.floor(y).astype(int) + row
+        wy = spline(y - r)
+        turned = (r < 0) | (r >= height)
+        r_in = np.clip(np.where(r < 0, -1 - r, np.where(r >= height, 2 * height - 1 - r, r)), 0, height - 1)
+        for col in range(-1, 3):
+            c = np.floor(x).astype(int) + col
+            c_in = (c + np.where(turned, width // 2, 0)) % width
+            out += (spline(x - c) * wy)[:, None] * img[r_in, c_in]
+    return out
+
+
+def thin_lens_background(img: np.ndarray, camera: Camera, points: np.ndarray, n: int = 400,
+                         interpolation: str = "Linear") -> np.ndarray:
+    """The background at window-plane points (K, 2) of a perspective `camera`: (K, C) float64.
+
+    `interpolation`: "Linear" (bilinear, `sample_equirect`) or "Cubic" (`cubic_read`).
+    """
     right, up, forward = camera.rotation[:, 0], camera.rotation[:, 1], -camera.rotation[:, 2]
     lens = aperture_samples(camera, n)
-    return np.array([sample_equirect(img, (px - lens[:, :1]) * right + (py - lens[:, 1:]) * up + forward).mean(axis=0)
+    read = sample_equirect if interpolation == "Linear" else cubic_read
+    return np.array([read(img, (px - lens[:, :1]) * right + (py - lens[:, 1:]) * up + forward).mean(axis=0)
                      for px, py in np.asarray(points, dtype=np.float64)])
