@@ -2,7 +2,10 @@
 
 With Lens = Animated, Blur bakes the frame range: `prepare_bake` reads each
 frame's lens and view (`frame_lenses`), and `cubefilt_core.service.animation` groups
-the frames by alpha and gives each group its region; each group's image is
+the frames by alpha and gives each group its region. With Scope Background
+each frame is blurred by its camera's own lens (`frame_cameras`,
+`cubefilt_core.thin_lens`), so only frames with equal cameras share an image
+(`group_cameras`: a focus pull or a pan is an image per frame). Each group's image is
 computed once (`compute_group`: blocking from scripts, in the worker process
 from the UI, `InteractiveBake`) and written as the EXR of each of its frames
 (`write_group`: one file, the other frames hard links to it) into a new
@@ -27,6 +30,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core import region as cf_region
+from cubefilt_core.camera import Camera
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.exr import FAST_LEVEL, write_exr
 from cubefilt_core.service import animation as cf_animation
@@ -58,6 +62,7 @@ class Bake:
     folder: str  # absolute: cubefilt/<world>/<key[:8]>
     stem: str  # file names: <stem>_0001.exr ...
     alpha_range: tuple[float, float]  # degrees: the smallest and largest of the frames' blurs
+    own_lens: bool = False  # each frame blurred by its camera's own lens (Scope Background), not the disk
 
 
 def frame_lenses(scene: bpy.types.Scene, frames: list[int]) -> list[cf_animation.FrameLens]:
@@ -79,6 +84,19 @@ def frame_lenses(scene: bpy.types.Scene, frames: list[int]) -> list[cf_animation
     finally:
         scene.frame_set(current, subframe=subframe)
     return lenses
+
+
+def frame_cameras(scene: bpy.types.Scene, frames: list[int], rotation) -> dict[int, Camera]:
+    """Each frame's scene camera in the texture's directions (`camera_view.scene_camera`); the frame restored after."""
+    current, subframe = scene.frame_current, scene.frame_subframe
+    try:
+        cameras = {}
+        for frame in frames:
+            scene.frame_set(frame)
+            cameras[frame] = camera_view.scene_camera(scene, np.array(rotation))
+    finally:
+        scene.frame_set(current, subframe=subframe)
+    return cameras
 
 
 def _safe(name: str) -> str:
@@ -104,27 +122,33 @@ def prepare_bake(context: bpy.types.Context, frames: list[int] | None = None, *,
     req = blurring.gather(context, alpha_deg=max(alphas.values()), from_lens=True, invalid_as_black=invalid_as_black,
                           own_lens=False, **settings)
     width = req.blur.width
-    groups = cf_animation.group_frames(alphas, req.blur.tolerance, smallest_deg=360.0 / width)
     margin = cf_region.camera_margin_deg(width, camera_view.renderer_dof_deg(scene))
     rotation = world_nodes.texture_rotation(req.env_node)
+    own_lens = req.blur.scope == "BACKGROUND" and rotation is not None
+    cameras = frame_cameras(scene, frames, rotation) if own_lens else {}
+    groups = (cf_animation.group_cameras(cameras, smallest_deg=360.0 / width) if own_lens else
+              cf_animation.group_frames(alphas, req.blur.tolerance, smallest_deg=360.0 / width))
+    interpolation = cf_request.renderer_interpolation(req.env_node.interpolation)
     digest = cf_request.pixels_digest(req.pixels)
     requests = []
     for group in groups:
-        region = None
-        if req.blur.scope == "BACKGROUND" and rotation is not None:
+        region = camera = None
+        if own_lens and group.alpha_deg > 0:
+            camera = cameras[group.frames[0]]
+        elif req.blur.scope == "BACKGROUND" and rotation is not None:
             region = cf_animation.group_region(group, lenses, margin)
             region = None if region is None else cf_region.rotate_region(region, np.array(rotation))
         alpha = group.alpha_deg if group.alpha_deg > 0 else max(alphas.values())  # a sharp group: not blurred
         requests.append(cf_request.prepare_request(alpha, from_lens=True, **settings, source_name=req.source.name,
                                                    source_size=tuple(req.source.size), source_digest=digest,
-                                                   region=region))
+                                                   region=region, camera=camera, interpolation=interpolation))
     key = cf_request.request_key(digest, animated=[[g.alpha_deg, list(g.frames)] for g in groups],
                                  groups=[r.key for r in requests])
     stem = _safe(re.sub(r"\.[A-Za-z]+$", "", req.source.name)) + "_blur"
     folder = os.path.join(os.path.dirname(os.path.abspath(bpy.path.abspath(bpy.data.filepath))), "cubefilt",
                           _safe(req.world.name), key[:8])
     return Bake(dataclasses.replace(req, blur=requests[0]), tuple(frames), tuple(groups), tuple(requests), key,
-                folder, stem, (min(alphas.values()), max(alphas.values())))
+                folder, stem, (min(alphas.values()), max(alphas.values())), own_lens)
 
 
 def group_pixels_are_source(bake: Bake, index: int) -> bool:
@@ -217,7 +241,8 @@ def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
     where = os.path.relpath(bake.folder, os.path.dirname(os.path.abspath(bpy.data.filepath)))
     written = f"{disk_bytes / 1e6:.1f} MB written to {where}." if disk_bytes else f"The frames are in {where}."
     record = dataclasses.replace(record, key=bake.key, sequence=(first, last, len(bake.groups)),
-                                 image_user_before=before, seconds=round(seconds, 3), method="exact",
+                                 image_user_before=before, seconds=round(seconds, 3),
+                                 method="camera" if bake.own_lens else "exact",
                                  grid="equirect", notes=record.notes + (written,), alpha_range=bake.alpha_range)
     bake.req.world[RECORD_KEY] = record.to_json()
     _drop_older_bakes(bake)

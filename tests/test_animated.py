@@ -144,6 +144,51 @@ def test_background_scope_bakes_only_what_each_frame_sees(small_hdri, tmp_path):
     assert np.array_equal(frame1[:, :20], src[:, :20]) and not np.array_equal(frame1[:, 118:138], src[:, 118:138])
 
 
+def _frame_camera(scene, frame: int):
+    """Frame `frame`'s camera written out from the scene's values (the world texture is not rotated)."""
+    from cubefilt_core.camera import Camera
+
+    scene.frame_set(frame)
+    obj, render = scene.camera, scene.render
+    percent = render.resolution_percentage / 100
+    return Camera(np.array(obj.matrix_world.to_3x3()), lens_mm=obj.data.lens, fstop=obj.data.dof.aperture_fstop,
+                  focus_distance=obj.data.dof.focus_distance, resolution_x=round(render.resolution_x * percent),
+                  resolution_y=round(render.resolution_y * percent))
+
+
+def test_background_bake_blurs_each_frame_by_its_camera_s_own_lens(small_hdri, tmp_path):
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    scene, world, env = focus_pull_scene(small_hdri, tmp_path)
+    assert bpy.ops.world.cubefilt_blur(lens="ANIMATED") == {"FINISHED"}  # Scope Background
+    record = record_of(world)
+    assert record.method == "camera" and record.sequence == (1, 4, 3)  # frames 2 and 3: the same camera
+    folder = os.path.dirname(bpy.path.abspath(world_nodes.result_node(world.node_tree, record).image.filepath))
+    src = read_image(small_hdri)[0][..., :3]
+    for frame in PULL:
+        expected = blur_for_camera(src, _frame_camera(scene, frame), outside="source")
+        baked = read_image(os.path.join(folder, f"forest_small_blur_{frame:04d}.exr"))[0][..., :3]
+        np.testing.assert_allclose(baked, expected, rtol=2e-5, atol=1e-6 * float(src.max()))
+
+
+def test_a_pan_is_an_image_per_frame(small_hdri, tmp_path):
+    scene, world, env = focus_pull_scene(small_hdri, tmp_path, pull={1: 0.3, 2: 0.3, 3: 0.3})
+    camera = scene.camera
+    camera.rotation_mode = "XYZ"
+    for frame, yaw in ((1, 0.0), (2, 15.0), (3, 30.0)):
+        camera.rotation_euler = (math.radians(90), 0.0, math.radians(yaw))
+        camera.keyframe_insert("rotation_euler", frame=frame)
+    bpy.ops.wm.save_mainfile()
+    bake = animated.prepare_bake(bpy.context, method="AUTO", tolerance=0.005, profile="UNIFORM", scope="BACKGROUND",
+                                 resolution=0)
+    assert bake.own_lens and [g.frames for g in bake.groups] == [(1,), (2,), (3,)]
+    assert len({r.key for r in bake.requests}) == 3
+    # Scope All keeps the disk of each frame's angle: one image for the three equal lenses
+    bake = animated.prepare_bake(bpy.context, method="AUTO", tolerance=0.005, profile="UNIFORM", scope="ALL",
+                                 resolution=0)
+    assert not bake.own_lens and [g.frames for g in bake.groups] == [(1, 2, 3)]
+
+
 def test_bake_refuses_an_unsaved_file_and_a_panoramic_frame(small_hdri, tmp_path):
     focus_pull_scene(small_hdri, tmp_path)
     bpy.ops.wm.read_homefile(use_empty=True)  # unsaved now

@@ -122,3 +122,23 @@ def test_parse_frames(text, frames):
 def test_parse_frames_refuses_with_what_is_allowed(text):
     with pytest.raises(InvalidCubeError, match="1-48|ends before"):
         parse_frames(text)
+
+
+def test_group_cameras_shares_an_image_only_between_equal_cameras():
+    from cubefilt_core.camera import Camera, euler_xyz_matrix
+    from cubefilt_core.service.animation import group_cameras
+
+    def camera(yaw: float, focus: float) -> Camera:
+        return Camera(euler_xyz_matrix((90, 0, yaw)), lens_mm=50, fstop=1.4, focus_distance=focus)
+
+    # a focus pull held on frames 2-3, a pan on 4-5 (the same lens), a frame too sharp to blur on 6
+    cameras = {1: camera(0, 0.25), 2: camera(0, 0.5), 3: camera(0, 0.5), 4: camera(10, 0.5), 5: camera(20, 0.5),
+               6: camera(0, 1e4)}
+    smallest = 0.05
+    assert cameras[6].alpha_deg < smallest < min(c.alpha_deg for f, c in cameras.items() if f != 6)
+    groups = group_cameras(cameras, smallest_deg=smallest)
+    assert [g.frames for g in groups] == [(6,), (1,), (2, 3), (4,), (5,)]
+    assert groups[0].alpha_deg == 0.0 and groups[0].lowest_deg == cameras[6].alpha_deg
+    for group in groups[1:]:
+        assert group.alpha_deg == group.lowest_deg == group.highest_deg == cameras[group.frames[0]].alpha_deg
+    assert sorted(f for g in groups for f in g.frames) == sorted(cameras)

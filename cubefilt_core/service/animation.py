@@ -19,6 +19,10 @@ without bpy:
   the accuracy asked for (tested in ``tests/test_animation.py``).
 - `group_region`: only the sky the group's frames see, plus the margin
   (`cubefilt_core.region.camera_region` over their camera poses).
+- `group_cameras`: with the camera's own lens (`cubefilt_core.thin_lens`),
+  a frame's image depends on every value of its camera (pose, lens, focus,
+  aperture), so only frames whose cameras are equal share one: a focus pull
+  or a pan is one image per frame.
 - `sequence_path`, `place_frames`: the files, named by frame number as
   Blender's image sequences expect (``sky_0001.exr`` ...); the frames of one
   group are hard links to one file where the file system allows (copies
@@ -28,13 +32,15 @@ without bpy:
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from ..camera import Camera
 from ..errors import InvalidCubeError
 from ..lens import camera_coc_angle_deg
 from ..region import Cone, camera_region
@@ -43,6 +49,7 @@ __all__ = [
     "FrameGroup",
     "FrameLens",
     "frame_alphas",
+    "group_cameras",
     "group_frames",
     "group_region",
     "relative_alpha_spread",
@@ -154,6 +161,34 @@ def group_frames(alphas: dict[int, float], tolerance: float, smallest_deg: float
 def _group(members: list[tuple[int, float]]) -> FrameGroup:
     low, high = members[0][1], members[-1][1]
     return FrameGroup(0.5 * (low + high), tuple(sorted(f for f, _ in members)), low, high)
+
+
+def group_cameras(cameras: Mapping[int, Camera], smallest_deg: float = 0.0) -> list[FrameGroup]:
+    """Frames grouped for the camera's own lens: those whose cameras are equal in every value share an image.
+
+    Parameters
+    ----------
+    cameras : dict frame -> Camera
+        Each frame's camera (`cubefilt_core.camera.Camera`, in the texture's directions).
+    smallest_deg : float
+        Frames whose on-axis alpha is at or below this (within a texel) form
+        one group whose image is the sharp source; its alpha_deg is 0.
+
+    Returns
+    -------
+    list of FrameGroup, by first frame (the sharp group first); a group's
+    alpha is its camera's on-axis alpha, and every frame is in exactly one.
+    """
+    sharp = sorted(f for f, c in cameras.items() if c.alpha_deg <= smallest_deg)
+    alike: dict[str, list[int]] = {}
+    for frame in sorted(set(cameras) - set(sharp)):
+        alike.setdefault(json.dumps(cameras[frame].to_dict(), sort_keys=True), []).append(frame)
+    groups = [FrameGroup(cameras[f[0]].alpha_deg, tuple(f), cameras[f[0]].alpha_deg, cameras[f[0]].alpha_deg)
+              for f in alike.values()]
+    if sharp:
+        alphas = [cameras[f].alpha_deg for f in sharp]
+        groups.insert(0, FrameGroup(0.0, tuple(sharp), min(alphas), max(alphas)))
+    return groups
 
 
 def group_region(group: FrameGroup, lenses: Sequence[FrameLens], margin_deg: float) -> tuple[Cone, ...] | None:

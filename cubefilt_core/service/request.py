@@ -187,7 +187,7 @@ class BlurOptions(NamedTuple):
 
             camera = Camera(**self.camera)
             out, info = blur_for_camera(pixels, camera, profile=self.profile, progress=progress, return_info=True,
-                                        plate=self.plate, outside="source" if self.plate else "coarse",
+                                        plate=self.plate, outside="source" if self.plate else self.outside,
                                         interpolation=self.interpolation)
             blur_info = info.as_blur_info(camera, pixels.shape[1], check_profile(self.profile))
             return (info.plate.pixels if self.plate else out), blur_info
