@@ -227,6 +227,50 @@ def blur_estimate(context: bpy.types.Context,
             cf_estimate.half_resolution_error(request))
 
 
+def bake_estimate(context: bpy.types.Context) -> cf_estimate.BakeEstimate | None:
+    """What baking Lens Animated would cost with the panel's settings (seconds scaled to this machine), or None.
+
+    Read at the current frame, without stepping through the shot: one image when nothing animates the
+    camera (its object, parents, lens, or a marker), else up to one per frame. Scope Background with a
+    perspective camera and a plain texture rotation: the camera's own lens (`estimate_camera_blur`); else
+    the disk of the current frame's angle (`estimate_blur`).
+    """
+    scene, settings = context.scene, context.scene.world.cubefilt
+    width = properties.source_width(context)
+    alpha, _ = camera_view.camera_alpha_deg(scene)
+    if not width or alpha is None:
+        return None
+    size = (width, max(1, width // 2))
+    try:
+        request = cf_request.prepare_request(
+            alpha, from_lens=True, profile=settings.profile, method=settings.method, tolerance=settings.tolerance(),
+            scope=settings.scope, resolution=properties.choice_width(settings.resolution, context),
+            source_name="estimate", source_size=size)
+    except CubefiltError:
+        return None
+    frames = max(1, scene.frame_end - scene.frame_start + 1)
+    images = 1 if camera_view.camera_is_static(scene) else frames
+    env_node = _environment_node(scene.world)
+    rotation = None if env_node is None else world_nodes.texture_rotation(env_node)
+    camera = None if rotation is None else camera_view.scene_camera(scene, np.array(rotation))
+    if request.scope == "BACKGROUND" and camera is not None and camera.type == "PERSP":
+        per_image = cf_estimate.estimate_camera_blur(camera, request.width, size[0] * size[1])
+    else:
+        per_image = cf_estimate.estimate_blur(request, size)
+    if per_image is None or request.nothing_to_blur:
+        return None
+    estimate = cf_estimate.estimate_bake(images, per_image, request.width, upper_bound=images > 1)
+    return dataclasses.replace(estimate, seconds=SPEED.scale(estimate.seconds))
+
+
+def _environment_node(world: bpy.types.World):
+    """The world's Environment Texture, or None (the panel's setup check reports why)."""
+    try:
+        return world_nodes.find_environment_texture(world)[0]
+    except CubefiltError:
+        return None
+
+
 def learn_speed(req: SceneRequest, info: BlurInfo) -> None:
     """After a blur of the disk (not the camera's own lens: another engine), compare its wait with the estimate."""
     if req.blur.camera is None:

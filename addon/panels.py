@@ -12,7 +12,14 @@ from cubefilt_core.service.record import BlurRecord, RecordError
 from cubefilt_core.service.request import ACCURACY_TOLERANCES
 
 from . import camera_view, operators, world_nodes
-from .blurring import ESTIMATE_FROM_SECONDS, blur_estimate, nothing_to_blur, settings_changed, setup_problem
+from .blurring import (
+    ESTIMATE_FROM_SECONDS,
+    bake_estimate,
+    blur_estimate,
+    nothing_to_blur,
+    settings_changed,
+    setup_problem,
+)
 from .world_record import load_record, record_tree
 
 
@@ -134,6 +141,13 @@ class WORLD_PT_cubefilt(WorldPanel, bpy.types.Panel):
 def draw_estimate(layout, context) -> None:
     """Before the click, for a blur long enough to wait for: its time and memory, and what Half would take
     (with the error it would add) where that stays within Draft's accuracy."""
+    if context.world.cubefilt.lens == "ANIMATED":
+        bake = bake_estimate(context)
+        if bake is not None and bake.seconds >= ESTIMATE_FROM_SECONDS:
+            images = f"{'up to ' if bake.upper_bound else ''}{bake.images} image{'s' if bake.images > 1 else ''}"
+            _label(layout, context, f"This bake: {images}, about {_seconds(bake.seconds)} and "
+                   f"{format_bytes(bake.disk_bytes)} on disk.", icon="TIME")
+        return
     found = blur_estimate(context)
     if found is None or found[0].seconds < ESTIMATE_FROM_SECONDS:
         return

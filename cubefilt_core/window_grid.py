@@ -28,7 +28,7 @@ from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
 from .profiles import Profile, ProfileLike, check_profile
 
 __all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "RADIUS_NODES", "WindowGrid", "WindowPlate",
-           "pixel_span", "read_back", "widened_window", "window_plate", "window_values"]
+           "grid_layout", "pixel_span", "read_back", "widened_window", "window_plate", "window_values"]
 
 #: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
 RADIUS_NODES = 40.0
@@ -303,16 +303,18 @@ def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, radius_nodes: f
     return h.hexdigest()
 
 
-def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
-                  bounds: tuple[float, float, float, float], threads: int | None) -> WindowGrid:
-    """`window_values` without its cache."""
-    width = img.shape[1]
-    aperture = camera.aperture
+def grid_layout(camera: Camera, width: int, radius_nodes: float = RADIUS_NODES,
+                bounds: tuple[float, float, float, float] | None = None) -> tuple[float, int, int, int, int]:
+    """The grid `window_values` computes for a `width`-pixel-wide source, from the camera alone (no pixels).
+
+    Returns (h, nx, ny, kx, ky): the spacing on the plane z = 1, the result's nodes across and down, and
+    the kernel's half-extent in nodes (the source is read at (nx + 2 kx) x (ny + 2 ky) nodes).
+    """
     radius = camera.kernel_radius
-    hx, hy = aperture.half_extent
+    hx, hy = camera.aperture.half_extent
     texel = 2.0 * math.pi / width
     h = min(max(radius * min(hx, hy) / radius_nodes, texel * FINEST_SPACING), texel / 2.0)
-    x_lo, x_hi, y_lo, y_hi = bounds
+    x_lo, x_hi, y_lo, y_hi = widened_window(camera, width) if bounds is None else bounds
     # the source's nodes: the window and the kernel's half-extent beyond it on each side
     span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
     if span_x * span_y / (h * h) > MAX_NODES:
@@ -321,6 +323,16 @@ def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: 
     ny = int(math.ceil((y_hi - y_lo) / h)) + 1
     kx = int(math.ceil(radius * hx / h + 0.5))
     ky = int(math.ceil(radius * hy / h + 0.5))
+    return h, nx, ny, kx, ky
+
+
+def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
+                  bounds: tuple[float, float, float, float], threads: int | None) -> WindowGrid:
+    """`window_values` without its cache."""
+    aperture = camera.aperture
+    radius = camera.kernel_radius
+    x_lo, y_lo = bounds[0], bounds[2]
+    h, nx, ny, kx, ky = grid_layout(camera, img.shape[1], radius_nodes, bounds)
     kernel = cell_weights(aperture, radius, (np.arange(-kx, kx + 2) - 0.5) * h,
                           (np.arange(-ky, ky + 2) - 0.5) * h, prof)
     xs = x_lo + (np.arange(-kx, nx + kx)) * h

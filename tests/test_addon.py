@@ -793,6 +793,51 @@ def test_a_long_blur_says_its_time_and_memory_before_the_click(small_hdri, monke
     assert "This blur" not in drawn()
 
 
+def test_a_bake_says_its_images_time_and_size_before_the_click(small_hdri, monkeypatch, tmp_path):
+    from types import SimpleNamespace
+
+    from addon import properties
+    from cubefilt_core.service import estimate
+
+    world, env = make_world(small_hdri)
+    scene = bpy.context.scene
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "shot.blend"))  # a bake needs a saved file
+    context = SimpleNamespace(world=world, scene=scene, region=SimpleNamespace(width=2000),
+                              preferences=bpy.context.preferences)
+
+    def drawn():
+        log = []
+        panels.WORLD_PT_cubefilt.draw(SimpleNamespace(layout=_Layout(log)), context)
+        return " | ".join(log)
+
+    monkeypatch.setattr(properties, "source_width", lambda context: 8192)
+    data = scene.camera.data
+    data.lens, data.dof.focus_distance, data.dof.aperture_fstop = 24.0, 0.3, 1.4
+    scene.frame_start, scene.frame_end = 1, 48
+    world.cubefilt.lens = "ANIMATED"
+    # nothing animates the camera: one image; its cost is the camera's own lens at 8K, 8192 x 4096 float RGB
+    one = blurring.bake_estimate(context)
+    assert one.images == 1 and not one.upper_bound and one.disk_bytes == 8192 * 4096 * 12
+    from addon import camera_view
+
+    lens = estimate.estimate_camera_blur(camera_view.scene_camera(scene, np.eye(3)), 8192, 8192 * 4096)
+    assert abs(one.seconds - blurring.SPEED.scale(lens.seconds)) < 1e-9 * lens.seconds
+    assert "This bake: 1 image, about " in drawn()
+    # a pan: up to an image per frame, 48 times the time and the size
+    scene.camera.keyframe_insert("rotation_euler", frame=1)
+    try:
+        pan = blurring.bake_estimate(context)
+        assert pan.images == 48 and pan.upper_bound and pan.disk_bytes == 48 * one.disk_bytes
+        assert abs(pan.seconds - 48 * one.seconds) < 1e-6 * pan.seconds
+        assert "This bake: up to 48 images, about " in drawn() and " on disk." in drawn()
+        # Scope All: the disk of the angle over the whole sky, not the camera's lens
+        world.cubefilt.scope = "ALL"
+        assert blurring.bake_estimate(context).seconds != pan.seconds
+    finally:
+        scene.camera.animation_data_clear()
+        world.cubefilt.lens, world.cubefilt.scope = "STATIC", "BACKGROUND"
+
+
 def test_adjust_last_operation_shows_accuracy_and_resolution_by_name(small_hdri):
     from types import SimpleNamespace
 

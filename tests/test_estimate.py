@@ -88,3 +88,33 @@ def test_calibration_learns_this_machine_s_speed():
     assert speed.scale(10.0) == pytest.approx(5.0)
     speed.update(1.0, 1e6)
     assert speed.scale(1.0) == 20.0  # clamped
+
+
+def test_the_camera_s_own_lens_costs_the_grid_its_engine_computes():
+    import numpy as np
+
+    from cubefilt_core.camera import Camera, euler_xyz_matrix
+    from cubefilt_core.service.estimate import estimate_camera_blur
+    from cubefilt_core.thin_lens import blur_for_camera
+    from cubefilt_core.window_grid import grid_layout
+
+    wide = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, fstop=1.4, focus_distance=0.3, resolution_x=150,
+                  resolution_y=100)
+    long = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=100, fstop=2, focus_distance=1.0, resolution_x=150,
+                  resolution_y=100)
+    # the layout is the grid the engine computes, read from the camera alone
+    sky = np.random.default_rng(0).random((128, 256, 3)).astype(np.float32)
+    _, info = blur_for_camera(sky, wide, outside="source", return_info=True)
+    h, nx, ny, _, _ = grid_layout(wide, 256)
+    assert info.grid_shape == (ny, nx) and info.spacing == pytest.approx(h)
+    # a wider frame and a finer source are more nodes: more time and memory
+    costs = [estimate_camera_blur(cam, w, w * w // 2) for cam, w in ((long, 1024), (wide, 1024), (wide, 4096))]
+    assert costs[0].seconds < costs[1].seconds < costs[2].seconds
+    assert costs[0].peak_bytes < costs[1].peak_bytes < costs[2].peak_bytes
+
+
+def test_a_bake_costs_its_images():
+    from cubefilt_core.service.estimate import BlurEstimate, estimate_bake
+
+    bake = estimate_bake(48, BlurEstimate(1.25, 10**8), 2048, upper_bound=True)
+    assert (bake.images, bake.seconds, bake.disk_bytes, bake.upper_bound) == (48, 60.0, 48 * 2048 * 1024 * 12, True)

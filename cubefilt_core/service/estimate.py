@@ -18,6 +18,9 @@ Within about 25 % of the measured runs on that machine (the fit's table is in
 the docs); other machines differ by their speed, which `SpeedCalibration`
 learns from the session's blurs. Only the equirect methods (Auto, Exact) are
 estimated: the cube methods are the paper's, for comparison.
+
+The camera's own lens (`estimate_camera_blur`) costs its grid's nodes
+(`window_grid.grid_layout`); an animated bake (`estimate_bake`) its images.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..camera import Camera
 from ..memory import estimate_peak_bytes
 from ..planner import (
     DEFAULT_TOLERANCE,
@@ -34,9 +38,11 @@ from ..planner import (
     plan_equirect_blur,
 )
 from ..region import region_fraction
+from ..window_grid import grid_layout
 from .request import BlurRequest
 
-__all__ = ["BlurEstimate", "SpeedCalibration", "estimate_blur", "half_resolution_error"]
+__all__ = ["BakeEstimate", "BlurEstimate", "SpeedCalibration", "estimate_bake", "estimate_blur", "estimate_camera_blur",
+           "half_resolution_error"]
 
 #: The fit (seconds), docs/blender.md: per pixel, per (output row, input row) pair, per pixel and input row.
 _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
@@ -44,6 +50,9 @@ _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
 _CHECK_SECONDS, _CHECK_PER_PIXEL = 0.44, 1.4e-7
 #: The add-on's own steps per source pixel (read, hash, hand over, write the EXR, load and pack it).
 _PIPELINE_PER_PIXEL = 1.3e-7
+#: The camera's own lens per node its grid reads (seconds: 0.28-0.59 µs over ten cameras at 1K and 2K,
+#: docs/camera.md; bytes at its peak: 313 MiB for 3.2 M nodes under tracemalloc).
+_CAMERA_PER_NODE, _CAMERA_BYTES_PER_NODE = 4.5e-7, 100
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +75,41 @@ class BlurEstimate:
     seconds: float
     peak_bytes: int
     upper_bound: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class BakeEstimate:
+    """What an animated bake will cost.
+
+    Attributes
+    ----------
+    images : int
+        The distinct images it computes (at most one per frame).
+    seconds : float
+        Its time on the measured machine (`SpeedCalibration.scale` for this one).
+    disk_bytes : int
+        The files it writes, as raw float32 RGB (ZIP makes them smaller).
+    upper_bound : bool
+        Frames may turn out to share images: `images` is the frame count, the most there can be.
+    """
+
+    images: int
+    seconds: float
+    disk_bytes: int
+    upper_bound: bool
+
+
+def estimate_camera_blur(camera: Camera, width: int, source_pixels: int) -> BlurEstimate:
+    """The cost of the camera's own lens (`thin_lens.blur_for_camera`) at output `width`: its grid's nodes."""
+    _, nx, ny, kx, ky = grid_layout(camera, width)
+    nodes = (nx + 2 * kx) * (ny + 2 * ky)
+    return BlurEstimate(_CAMERA_PER_NODE * nodes + _PIPELINE_PER_PIXEL * source_pixels,
+                        int(_CAMERA_BYTES_PER_NODE * nodes + 2 * 12 * source_pixels))
+
+
+def estimate_bake(images: int, per_image: BlurEstimate, width: int, upper_bound: bool = False) -> BakeEstimate:
+    """An animated bake of `images` distinct images of `per_image`'s cost each, `width` pixels wide."""
+    return BakeEstimate(images, images * per_image.seconds, images * width * (width // 2) * 3 * 4, upper_bound)
 
 
 def _engine_seconds(width: int, alpha_deg: float) -> float:
