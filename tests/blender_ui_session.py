@@ -331,10 +331,23 @@ def steps():
     note("whole sky final")
     log["whole_sky_preview_s"] = preview_s
     log["whole_sky"] = world_state()["record"]
-    # a setting changed after the blur: the panel says the result no longer matches it
-    settings.blur_angle = math.radians(9.0)
-    redraw()
-    yield 0.5
+    # a setting changed after the blur: the panel says the result no longer matches it (the labels the real
+    # panel draws in this redraw are recorded on their way to the layout)
+    drawn_labels = []
+    label = addon.panels._label
+
+    def recording_label(layout, context, text, icon="NONE"):
+        drawn_labels.append(text)
+        label(layout, context, text, icon)
+
+    addon.panels._label = recording_label
+    try:
+        settings.blur_angle = math.radians(9.0)
+        redraw()
+        yield 0.5
+    finally:
+        addon.panels._label = label
+    log["changed_label"] = [text for text in drawn_labels if text.startswith("Changed since")]
     with override():
         log["changed_settings"] = list(addon.blurring.settings_changed(bpy.context, addon.world_record.load_record(
             world())))

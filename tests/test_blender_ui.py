@@ -55,6 +55,8 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     )
     log = json.loads(out.read_text())
     assert log["error"] is None, log["error"]
+    # no panel draw, handler or timer of the add-on raised (Blender prints those and goes on)
+    assert "Traceback" not in proc.stderr + proc.stdout, (proc.stdout + proc.stderr)[-4000:]
     sharp = log["sharp"]
     # the camera's own lens gives 0.12 degrees: the button is disabled and a click changes nothing
     assert log["poll_from_camera"] is False
@@ -88,6 +90,7 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     assert abs(whole["seconds"] - log["whole_sky_s"]) < 0.5, (whole["seconds"], log["whole_sky_s"])
     # a changed angle after the blur is named; Revert by its button: the sharp world, no image left over
     assert log["changed_settings"] == ["Blur"]
+    assert log["changed_label"] and log["changed_label"][-1] == "Changed since this blur: Blur. Blur again to see it."
     reverted = log["reverted"]
     assert reverted["record"] is None and reverted["images"] == sharp["images"] and reverted["nodes"] == sharp["nodes"]
     assert reverted["links"] == sharp["links"]

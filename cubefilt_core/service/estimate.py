@@ -50,8 +50,8 @@ _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
 _CHECK_SECONDS, _CHECK_PER_PIXEL = 0.44, 1.4e-7
 #: The add-on's own steps per source pixel (read, hash, hand over, write the EXR, load and pack it).
 _PIPELINE_PER_PIXEL = 1.3e-7
-#: The camera's own lens per node its grid reads (seconds: 0.28-0.59 µs over ten cameras at 1K and 2K,
-#: docs/camera.md; bytes at its peak: 313 MiB for 3.2 M nodes under tracemalloc).
+#: The camera's own lens per node its grid reads: seconds, and bytes at its peak (docs/blender.md,
+#: "Before the click"; docs/camera.md, "Speed and memory").
 _CAMERA_PER_NODE, _CAMERA_BYTES_PER_NODE = 4.5e-7, 100
 
 
