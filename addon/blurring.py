@@ -211,14 +211,8 @@ def blur_estimate(context: bpy.types.Context,
         if alpha is None:
             return None
     size = (width, max(1, width // 2))
-    try:
-        request = cf_request.prepare_request(
-            alpha, profile=settings.profile, method=settings.method, tolerance=settings.tolerance(),
-            scope=settings.scope, resolution=properties.choice_width(resolution or settings.resolution, context),
-            source_name="estimate", source_size=size)
-    except CubefiltError:
-        return None
-    if request.nothing_to_blur:
+    request = _panel_request(context, alpha, size, resolution)
+    if request is None:
         return None
     estimate = cf_estimate.estimate_blur(request, size)
     if estimate is None:
@@ -235,18 +229,14 @@ def bake_estimate(context: bpy.types.Context) -> cf_estimate.BakeEstimate | None
     perspective camera and a plain texture rotation: the camera's own lens (`estimate_camera_blur`); else
     the disk of the current frame's angle (`estimate_blur`).
     """
-    scene, settings = context.scene, context.scene.world.cubefilt
+    scene = context.scene
     width = properties.source_width(context)
     alpha, _ = camera_view.camera_alpha_deg(scene)
     if not width or alpha is None:
         return None
     size = (width, max(1, width // 2))
-    try:
-        request = cf_request.prepare_request(
-            alpha, from_lens=True, profile=settings.profile, method=settings.method, tolerance=settings.tolerance(),
-            scope=settings.scope, resolution=properties.choice_width(settings.resolution, context),
-            source_name="estimate", source_size=size)
-    except CubefiltError:
+    request = _panel_request(context, alpha, size)
+    if request is None:
         return None
     frames = max(1, scene.frame_end - scene.frame_start + 1)
     images = 1 if camera_view.camera_is_static(scene) else frames
@@ -257,10 +247,25 @@ def bake_estimate(context: bpy.types.Context) -> cf_estimate.BakeEstimate | None
         per_image = cf_estimate.estimate_camera_blur(camera, request.width, size[0] * size[1])
     else:
         per_image = cf_estimate.estimate_blur(request, size)
-    if per_image is None or request.nothing_to_blur:
+    if per_image is None:
         return None
     estimate = cf_estimate.estimate_bake(images, per_image, request.width, upper_bound=images > 1)
     return dataclasses.replace(estimate, seconds=SPEED.scale(estimate.seconds))
+
+
+def _panel_request(context: bpy.types.Context, alpha: float, size: tuple[int, int],
+                   resolution: str | None = None) -> cf_request.BlurRequest | None:
+    """The request the panel's settings make at `alpha` for a source of `size`, without its pixels; None where
+    they make none or there is nothing to blur. `resolution`: another Resolution choice than the panel's."""
+    settings = context.scene.world.cubefilt
+    try:
+        request = cf_request.prepare_request(
+            alpha, profile=settings.profile, method=settings.method, tolerance=settings.tolerance(),
+            scope=settings.scope, resolution=properties.choice_width(resolution or settings.resolution, context),
+            source_name="estimate", source_size=size)
+    except CubefiltError:
+        return None
+    return None if request.nothing_to_blur else request
 
 
 def _environment_node(world: bpy.types.World):

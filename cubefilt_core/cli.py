@@ -18,6 +18,7 @@ import numpy as np
 
 from .blur import METHODS, blur_cube, blur_equirect
 from .errors import CubefiltError
+from .thin_lens import INTERPOLATIONS
 
 __all__ = ["main"]
 
@@ -399,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="with --camera: also write the frame's plate (the blur on the camera's window plane, "
                            "finer than the equirect, for the camera's rays to read) to PLATE, its geometry to "
                            "PLATE.json")
-    blur.add_argument("--interpolation", choices=("Linear", "Closest", "Cubic"), default=None,
+    blur.add_argument("--interpolation", choices=INTERPOLATIONS, default=None,
                       help="with --camera: how the renderer reads IN (the world texture's interpolation; Linear)")
     blur.add_argument("--method", choices=METHODS, default="auto",
                       help="filter method (default: auto). exact: the continuous cap mean, on the equirect grid itself "
