@@ -48,7 +48,7 @@ def _sentence(text: str) -> str:
 
 
 def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_lens: bool = True,
-           **settings: Any) -> SceneRequest:
+           read: bool = True, **settings: Any) -> SceneRequest:
     """Find the source and everything the result depends on; raises CubefiltError with a user message.
 
     `settings`: the settings keywords of `cubefilt_core.service.request.prepare_request`
@@ -59,6 +59,8 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
     blurred by its own lens (`cubefilt_core.thin_lens`: plane of focus,
     blades, ratio); False: by the disk of the angle (the animated bake).
     Raises `NothingToDo` before reading any pixels when the blur is less than one.
+    `read`: False leaves the pixels to the interactive blur's worker: the request has their `layout`, no
+    pixels and no key yet (`BlurRequest.with_digest` once the worker tells the digest).
     """
     asked_at = time.perf_counter()
     scene = context.scene
@@ -69,10 +71,13 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
     sized = cf_request.prepare_request(**settings, source_name=source.name, source_size=size)
     if sized.nothing_to_blur:
         raise NothingToDo(_sentence(sized.nothing_to_blur))
-    pixels, note = cf_setup.invalid_pixels(image_pixels.read_equirect(source), source.name, invalid_as_black)
-    if note:
-        notes.append(note)
-    pixels = cf_request.reduce_to_width(pixels, sized.width)
+    layout = image_pixels.source_layout(source, invalid_as_black=invalid_as_black, output_width=sized.width)
+    pixels = digest = None
+    if read:
+        prepared = image_pixels.read_source(source, layout)
+        pixels, digest = prepared.pixels, prepared.digest
+        if prepared.note:
+            notes.append(prepared.note)
     region = camera = None
     visible, why = camera_view.world_visible_to_camera(scene)
     if sized.scope == "BACKGROUND":
@@ -91,9 +96,9 @@ def gather(context: bpy.types.Context, *, invalid_as_black: bool = False, own_le
     elif not visible:
         notes.append(f"{why} Only the lighting changes.")
     blur = cf_request.prepare_request(**settings, source_name=source.name, source_size=size,
-                                      source_digest=cf_request.pixels_digest(pixels), region=region, camera=camera,
+                                      source_digest=digest, region=region, camera=camera,
                                       interpolation=cf_request.renderer_interpolation(env_node.interpolation))
-    return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes), asked_at)
+    return SceneRequest(world, tree, env_node, source, pixels, blur, tuple(notes), asked_at, layout)
 
 
 def _source(world: bpy.types.World, notes: list[str]) -> tuple:
@@ -399,7 +404,7 @@ def plate_stage(req: SceneRequest, exr_path: str | None = None) -> Stage | None:
 
     `exr_path`: where the job writes it (`Stage.exr_path`)."""
     options = req.blur.plate_options()
-    return None if options is None else Stage("plate", int(req.pixels.shape[1]), options, exr_path)
+    return None if options is None else Stage("plate", req.blur.width, options, exr_path)
 
 
 def store_plate(req: SceneRequest, pixels: np.ndarray | None, info: BlurInfo,

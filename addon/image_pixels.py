@@ -10,14 +10,15 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import time
 
 import bpy
 import numpy as np
 
 from cubefilt_core.atomic_file import write_atomically
 from cubefilt_core.exr import FAST_LEVEL, write_exr
-from cubefilt_core.imageio import srgb_to_linear
 from cubefilt_core.service import setup as cf_setup
+from cubefilt_core.service.source import RawLayout, SourcePixels, prepare_source
 
 from .world_nodes import WorldSetupError
 
@@ -40,35 +41,79 @@ def missing_pixels(image) -> str:
             "Fix the path in the Image Editor (or File > External Data > Find Missing Files).")
 
 
-def read_equirect(image) -> np.ndarray:
-    """The image's RGB as a (H, W, 3) float32 scene-linear equirect, row 0 at the top.
+def source_layout(image, *, invalid_as_black: bool = False, output_width: int = 0) -> RawLayout:
+    """How the image's `Image.pixels` are laid out, and what the blur's input is made of them.
 
-    Raises WorldSetupError for an image with no pixels (a missing file) or
-    one that is not 2:1.
+    Raises WorldSetupError for an image with no pixels (a missing file), one
+    that is not 2:1, or an 8-bit sRGB image in a file whose working colour
+    space is not Rec.709 (cubefilt linearises sRGB to Rec.709 only).
     """
     width, height = check_pixels(image)
     problem = cf_setup.equirect_size_problem(image.name, width, height)
     if problem:
         raise WorldSetupError(problem)
-    channels = image.channels
-    buffer = np.empty(width * height * channels, dtype=np.float32)
+    srgb = not image.is_float and image.colorspace_settings.name == "sRGB"
+    if srgb and linear_colorspace() not in LINEAR_COLORSPACES:
+        raise WorldSetupError(
+            f"image {image.name!r} is 8-bit sRGB and this file's working colour space is {linear_colorspace()}: "
+            "cubefilt linearises sRGB to Rec.709 only. Convert the image to a float EXR first."
+        )
+    return RawLayout(image.name, width, height, image.channels, bottom_up=True, srgb=srgb,
+                     invalid_as_black=invalid_as_black, output_width=output_width)
+
+
+def read_source(image, layout: RawLayout) -> SourcePixels:
+    """The blur's input (`cubefilt_core.service.source.prepare_source`) of the image's pixels, read now."""
+    buffer = np.empty(layout.values, dtype=np.float32)
     image.pixels.foreach_get(buffer)
-    pixels = buffer.reshape(height, width, channels)[::-1]
-    rgb = pixels[..., :3] if channels >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
-    if not image.is_float and image.colorspace_settings.name == "sRGB":
-        if linear_colorspace() not in LINEAR_COLORSPACES:
-            raise WorldSetupError(
-                f"image {image.name!r} is 8-bit sRGB and this file's working colour space is {linear_colorspace()}: "
-                "cubefilt linearises sRGB to Rec.709 only. Convert the image to a float EXR first."
-            )
-        rgb = srgb_to_linear(rgb).astype(np.float32)
-    return np.ascontiguousarray(rgb)
+    return prepare_source(buffer, layout)
+
+
+class ChunkedRead:
+    """Copy an image's pixels into a buffer in short steps, so the main thread never stalls long.
+
+    Most of a large copy is the first write to each page of fresh memory
+    (an 8192 × 4096 RGBA float buffer: 0.3–0.7 s, the copy itself 0.05–0.2 s):
+    `step()` writes the buffer's pages a chunk at a time, about `seconds` a
+    call, then copies the pixels in one `foreach_get`. `buffer` is a flat
+    float32 array of the image's `len(pixels)` values (a job's `input_buffer()`).
+    """
+
+    #: Values written per chunk (64 MB): a few hundredths of a second.
+    CHUNK = 16 * 1024 * 1024
+
+    def __init__(self, image, buffer: np.ndarray, seconds: float = 0.1) -> None:
+        self.image = image
+        self.buffer: np.ndarray | None = buffer
+        self.seconds = seconds
+        self._written = 0
+
+    @property
+    def fraction(self) -> float:
+        return 1.0 if self.buffer is None else self._written / max(1, self.buffer.size)
+
+    def step(self) -> bool:
+        """Write chunks for about `seconds` (the copy, once they are all written); True once the buffer is full."""
+        if self.buffer is None:
+            return True
+        began = time.perf_counter()
+        while self._written < self.buffer.size:  # a chunk at least
+            self.buffer[self._written:self._written + self.CHUNK] = 0.0
+            self._written += self.CHUNK
+            if time.perf_counter() - began >= self.seconds:
+                break
+        if self._written < self.buffer.size:
+            return False
+        self.image.pixels.foreach_get(self.buffer)
+        self.buffer = None  # the job holds it: nothing here keeps it mapped
+        return True
 
 
 def _load(image) -> bool:
-    """Ask Blender to load an image's buffer; True if it has pixels afterwards."""
+    """Ask Blender to load an image's buffer; True if it has pixels afterwards (the length loads it; reading a
+    pixel would copy them all: 0.7 s for 8K)."""
     try:
-        image.pixels[0]
+        len(image.pixels)
     except (IndexError, RuntimeError):
         return False
     return image.has_data and image.size[0] > 0
@@ -119,7 +164,7 @@ def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | No
         image.name = name
         image.colorspace_settings.name = linear_colorspace()
         image.pack()
-        image.filepath = ""
+        image.filepath_raw = ""  # not `filepath`: that reloads the image (0.5 s for 8K)
     finally:
         if folder is not None:
             shutil.rmtree(folder, ignore_errors=True)

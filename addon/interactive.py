@@ -22,7 +22,6 @@ fail and leave an orphan image.
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 from typing import ClassVar
 
@@ -35,7 +34,7 @@ from cubefilt_core.service.record import BlurRecord
 
 from . import blurring, image_pixels
 from .scene_request import SceneRequest
-from .storage import storage_error
+from .storage import find_plate, storage_error
 from .world_record import RECORD_KEY, apply, rewire, stamp, unapply
 
 #: The interactive preview is computed on an equirect at most this wide.
@@ -50,10 +49,27 @@ def blur_running() -> bool:
     return InteractiveJob.current is not None and InteractiveJob.current.active
 
 
-def make_job(req: SceneRequest, folder: str) -> Job:
-    """The interactive blur's job: a preview stage (when the image is wider than it), the camera's plate (its own
-    lens), and the final one; the plate and the final are written as EXR files into `folder` by the job, so
-    Blender's main thread only loads and packs them.
+def world_shown(context: bpy.types.Context) -> bool:
+    """Whether a 3D viewport draws the world's shader now (Material Preview or Rendered shading).
+
+    Only then is a preview worth wiring in: every change of the world's nodes
+    has Blender compile its shaders again (for the World tab's preview icon
+    too), which under software OpenGL held Blender's main thread for 0.4–1 s
+    at a time over 4–5 s while an 8K blur computed.
+    """
+    for window in getattr(context.window_manager, "windows", ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D" and area.spaces.active.shading.type in {"MATERIAL", "RENDERED"}:
+                return True
+    return False
+
+
+def make_job(req: SceneRequest, folder: str, preview: bool = True) -> Job:
+    """The interactive blur's job: a preview stage (`preview`, and the image wider than it), the camera's plate (its
+    own lens), and the final one; the plate and the final are written as EXR files into `folder` by the job, so
+    Blender's main thread only loads and packs them. A request without pixels (`gather(read=False)`) gives a
+    job whose input is the source's raw buffer (`req.layout`), to fill (`input_buffer()`) before it starts: the
+    job makes the blur's input of it and tells its digest (`job.source`).
 
     In a child process (`cubefilt_core.service.worker`) wherever a Python with NumPy
     is found to run it: a Python thread computing beside Blender's main thread
@@ -61,15 +77,15 @@ def make_job(req: SceneRequest, folder: str) -> Job:
     worker thread (`cubefilt_core.service.job.BlurJob`). The same stages either way.
     """
     blur = req.blur
-    width = int(req.pixels.shape[1])
+    width = blur.width
     stages = [Stage("final", width, blur.options(), os.path.join(folder, "final.exr"))]
     plate = blurring.plate_stage(req, os.path.join(folder, "plate.exr"))
     if plate is not None:  # before the final: with the final, everything is there
         stages.insert(0, plate)
-    if width > PREVIEW_WIDTH:
+    if preview and width > PREVIEW_WIDTH:
         stages.insert(0, Stage("preview", blur.preview_width(PREVIEW_WIDTH), blur.options(preview=True)))
     runner = cf_worker.ProcessBlurJob if cf_worker.python_interpreter() is not None else BlurJob
-    return runner(req.pixels, stages)
+    return runner(req.pixels, stages, layout=None if req.pixels is not None else req.layout)
 
 
 class InteractiveJob:
@@ -91,15 +107,24 @@ class InteractiveJob:
     cancelled_by: str | None = None
 
     def _starting(self) -> None:
-        """Called on the main thread just before the worker starts."""
+        """Called on the main thread just before the worker starts (`_begin`)."""
+
+    def _begin(self) -> None:
+        """Start the worker (or the first step before it)."""
+        self._starting()
+        self.job.start()
 
     def start(self) -> InteractiveJob:
         """Start the worker; this is now `InteractiveJob.current`."""
         InteractiveJob.current = self
         self.active = True
-        self._starting()
-        self.job.start()
+        self._begin()
         return self
+
+    @property
+    def status(self) -> str:
+        """What it is doing, for the status bar: the stage and its progress."""
+        return f"{self.job.stage} {self.job.fraction:.0%}"
 
     def end(self) -> None:
         """No longer running (done, failed, cancelled, or its operator ended): others may start."""
@@ -184,25 +209,52 @@ class InteractiveBlur(InteractiveJob):
         Started and not yet done, failed or cancelled.
     """
 
-    def __init__(self, req: SceneRequest) -> None:
+    def __init__(self, req: SceneRequest, preview: bool = True) -> None:
         self.req = req
         self._files = tempfile.mkdtemp(prefix="cubefilt-result-")  # the job's EXR files, removed at the end
-        self.job = make_job(req, self._files)
+        self.job = make_job(req, self._files, preview)
+        # without pixels (`gather(read=False)`): the source is copied into the job's input in short steps
+        self._reading = None if req.pixels is not None else image_pixels.ChunkedRead(req.source,
+                                                                                     self.job.input_buffer())
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview: bpy.types.Image | None = None
-        self.plate: tuple | None = None  # the camera plate's (pixels, BlurInfo), once its stage is done
+        self.plate: bpy.types.Image | None = None  # the camera's plate, kept once its stage is done
         self.record: BlurRecord | None = None
+        self.reused = False  # the worker's digest found a result answering the request: it was wired in
+        self._pending: list = []  # results taken from the job, left for the next poll
         self.active = False
 
+    def _begin(self) -> None:
+        if self._reading is None or self._reading.step():
+            self._reading = None
+            super()._begin()
+
+    @property
+    def status(self) -> str:
+        if self._reading is not None:
+            return f"reading {self.req.source.name} {self._reading.fraction:.0%}"
+        return super().status
+
     def _poll(self) -> str:
+        if self._reading is not None:
+            self._begin()
+            return "running"
         finished = self.job.finished  # before taking results: a result that lands in between is not lost
-        results = self.job.take_results()
+        results, self._pending = self._pending + self.job.take_results(), []
+        if self.req.blur.key is None and self.job.source is not None:
+            self.req = self.req.with_source(self.job.source)  # the key: a result answering it may exist
+            if self._reuse():
+                return "done"
         if any(stage == "final" for stage, _ in results):
             results = [r for r in results if r[0] != "preview"]  # the final is here already: no preview flicker
-        for stage, (pixels, info) in results:
-            if stage == "plate":
-                self.plate = (pixels, info)
-                continue
+        for index, (stage, (pixels, info)) in enumerate(results):
+            if stage == "plate":  # kept now, the rest in the next poll (an 8K sky's plate and final: 0.6 s of packing)
+                try:
+                    self.plate = blurring.store_plate(self.req, None, info, os.path.join(self._files, "plate.exr"))
+                except (OSError, RuntimeError, MemoryError) as exc:
+                    return self._failed(exc)
+                self._pending = results[index + 1:]
+                return "running"
             if stage == "preview":
                 self._drop_preview()
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
@@ -210,26 +262,45 @@ class InteractiveBlur(InteractiveJob):
                 continue
             try:  # first: if keeping it fails, the world is as it was
                 image = blurring.store(self.req, None, os.path.join(self._files, "final.exr"))
-                plate = None if self.plate is None else blurring.store_plate(
-                    self.req, None, self.plate[1], os.path.join(self._files, "plate.exr"))
             except (OSError, RuntimeError, MemoryError) as exc:
-                self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
-                self._restore()
-                return "failed"
+                return self._failed(exc)
             self._drop_preview()
             info = blurring.waited(self.req, info)
             blurring.learn_speed(self.req, info)
             stamp(image, info)
-            self.record = apply(self.req, image, info, plate)
+            self.record = apply(self.req, image, info, self.plate)
+            self.plate = None  # the world's now
             return "done"
         if finished:
             self._restore()
             return "failed"
         return "running"
 
+    def _failed(self, exc: BaseException) -> str:
+        """Keeping a result failed (the disk, memory): the world as it was; "failed"."""
+        self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc
+        self._restore()
+        return "failed"
+
+    def _reuse(self) -> bool:
+        """Wire in a result (and plate) already answering the request's key, the worker stopped; False if none."""
+        cached = blurring.find_cached(self.req.blur.key)
+        plate = None
+        if cached is not None and blurring.plate_stage(self.req) is not None:
+            plate = find_plate(self.req.blur.key)
+            if plate is None:
+                return False
+        if cached is None:
+            return False
+        self.job.cancel()
+        self._drop_preview()
+        self.record, self.reused = apply(self.req, cached, plate=plate), True
+        return True
+
     def end(self) -> None:
         super().end()
-        shutil.rmtree(self._files, ignore_errors=True)
+        self._reading = None
+        cf_worker.remove_folder(self._files)
 
     def _undo(self) -> None:
         self._restore()
@@ -244,5 +315,8 @@ class InteractiveBlur(InteractiveJob):
         """Cancelled or failed: the world as it was before (the preview had replaced its earlier blur)."""
         had_preview = self.preview is not None
         self._drop_preview()
+        if self.plate is not None:  # kept before the final came: nothing uses it
+            bpy.data.images.remove(self.plate)
+            self.plate = None
         if self.previous is not None and had_preview:
             rewire(self.req, BlurRecord.from_json(self.previous))

@@ -21,7 +21,7 @@ from cubefilt_core.service.animation import parse_frames
 from cubefilt_core.service.request import ACCURACY_TOLERANCES
 
 from . import animated, camera_view, interactive
-from .blurring import NothingToDo, find_cached, gather, nothing_to_blur, run_blocking, setup_problem
+from .blurring import NothingToDo, gather, nothing_to_blur, run_blocking, setup_problem
 from .interactive import InteractiveBlur, blur_running
 from .properties import BlurOperatorSettings, choice_width
 from .scene_request import SceneRequest
@@ -122,7 +122,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         self.angle = math.radians(self.alpha)  # the Adjust Last Operation panel shows it
         return self.alpha
 
-    def _gather(self, context) -> SceneRequest | None:
+    def _gather(self, context, read: bool = True) -> SceneRequest | None:
+        """The request (`blurring.gather`); `read` False leaves the pixels to the interactive blur's worker."""
         type(self).last_reason = None
         alpha = self._alpha_deg()
         if self.alpha_from_camera:
@@ -133,7 +134,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         try:
             return gather(context, alpha_deg=alpha, from_lens=self.alpha_from_camera, profile=self.profile,
                           method=self.method, tolerance=self._tolerance(), scope=self.scope,
-                          resolution=self._width(context), invalid_as_black=self.invalid_as_black)
+                          resolution=self._width(context), invalid_as_black=self.invalid_as_black, read=read)
         except NothingToDo as exc:  # an expected outcome: the status bar, not a popup over the buttons
             type(self).last_reason = str(exc)  # for scripts (blend_examples/batch_blur.py says it)
             say(self, "INFO", str(exc))
@@ -217,17 +218,20 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
                 report_failure(self, exc)
                 return {"CANCELLED"}
         else:
-            req = self._gather(context)
+            req = self._gather(context, read=False)  # the worker reads the pixels and finds a reusable result
             if req is None:
                 return {"CANCELLED"}
-            if find_cached(req.blur.key) is not None:
-                return self.execute(context)
-            self._blur = InteractiveBlur(req).start()
+            try:
+                self._blur = InteractiveBlur(req, preview=interactive.world_shown(context)).start()
+            except Exception as exc:  # noqa: BLE001 - see report_failure
+                report_failure(self, exc)
+                return {"CANCELLED"}
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         wm.progress_begin(0, 100)
         self._preview_drawn = False
+        self._status = None
         redraw_panels()  # the Blur button greys out
         return {"RUNNING_MODAL"}
 
@@ -251,8 +255,11 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             self._finish(context)
             say(self, "ERROR", f"the scene changed while blurring; cancelled ({exc}).")
             return {"CANCELLED"}
-        context.window_manager.progress_update(int(blur.job.fraction * 100))
-        context.workspace.status_text_set(f"cubefilt: {blur.job.stage} {blur.job.fraction:.0%} (Esc to cancel)")
+        status = f"cubefilt: {blur.status} (Esc to cancel)"
+        if status != self._status:  # a redraw of the status bar only when its text changes (software GL: costly)
+            self._status = status
+            context.window_manager.progress_update(int(blur.job.fraction * 100))
+            context.workspace.status_text_set(status)
         if state == "running":
             if blur.preview is not None and not self._preview_drawn:  # the panel's summary shows the preview now
                 self._preview_drawn = True
@@ -261,7 +268,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         self._finish(context)
         if state == "done":
             extra = f" ({blur.record.notes[-1].rstrip('.')})" if blur.record.sequence is not None else ""
-            say(self, "INFO", f"{blur.record.summary()}{extra}.")
+            say(self, "INFO", f"{blur.record.summary(getattr(blur, 'reused', False))}{extra}.")
             return {"FINISHED"}
         report_failure(self, blur.job.error or RuntimeError("the blur stopped without a result"))
         return {"CANCELLED"}

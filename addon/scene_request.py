@@ -13,6 +13,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core.service.request import BlurRequest
+from cubefilt_core.service.source import RawLayout, SourceInfo
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -23,9 +24,17 @@ class SceneRequest:
     tree: bpy.types.NodeTree  # holding env_node: the world's tree or a node group's
     env_node: bpy.types.ShaderNodeTexEnvironment
     source: bpy.types.Image  # the original image
-    pixels: np.ndarray  # (H, W, 3) float32 linear, reduced to blur.width
+    #: (H, W, 3) float32 linear, reduced to blur.width; None when left to the worker (`layout`; blur.key None)
+    pixels: np.ndarray | None
     blur: BlurRequest
     notes: tuple[str, ...]  # for the artist, about what was gathered
     #: When the artist asked (`time.perf_counter`, as gathering began): a result's recorded seconds count from
     #: here, so the artist is told the time they waited, not only the computation's.
     asked_at: float = dataclasses.field(default_factory=time.perf_counter)
+    #: How the source's `Image.pixels` make the blur's input (`cubefilt_core.service.source`)
+    layout: RawLayout | None = None
+
+    def with_source(self, info: SourceInfo) -> SceneRequest:
+        """The request once a worker has prepared the pixels: its key from their digest, their note added."""
+        notes = self.notes + ((info.note,) if info.note else ())
+        return dataclasses.replace(self, blur=self.blur.with_digest(info.digest), notes=notes)

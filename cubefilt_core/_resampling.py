@@ -341,8 +341,10 @@ def upsample_equirect(img: np.ndarray, width: int, height: int, *, threads: int 
         for r in range(r0, r1):
             for k in [k for k in wide if k < y0[r]]:
                 del wide[k]
-            a = wide.setdefault(y0[r], widen(y0[r]))
-            b = wide.setdefault(y1[r], widen(y1[r]))
+            for k in (y0[r], y1[r]):  # each small row widened once (not setdefault: it widens every time)
+                if k not in wide:
+                    wide[k] = widen(k)
+            a, b = wide[y0[r]], wide[y1[r]]
             np.subtract(b, a, out=out[r])
             out[r] *= fy[r]
             out[r] += a

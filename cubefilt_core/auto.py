@@ -184,8 +184,10 @@ def blur_equirect_auto(img: np.ndarray, alpha: float, plan: Plan, region: tuple 
         sample = equirect_check_sample(coarse, width, height, EQUIRECT_CHECK_PIXELS, inside)
         reference = equirect_exact_values(img, alpha, sample.rows, sample.cols, profile=profile)
         out = _resampling.upsample_equirect(coarse, width, height, threads=threads)
-        if inside is not None:
-            np.copyto(out, img, where=~inside[:, :, None])
+        if inside is not None:  # the source beyond the region, bit for bit: the region's pixels into its copy
+            kept = img.copy()
+            kept[inside] = out[inside]
+            out = kept
         measured = relative_l1(out[sample.rows, sample.cols], reference, sample.weights)
         checked = int(sample.rows.size)
         finer = _refined(plan, measured, fits, notes)

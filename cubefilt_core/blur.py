@@ -341,10 +341,10 @@ def blur_equirect(
         blurred, info = _blur_cube(faces, alpha, method, None, cube_where, prof, scaled(progress, 0.1, 0.9), options)
         out = _resampling.cube_to_equirect(blurred, width, height, progress=scaled(progress, 0.9, 1.0))
         if region is not None:
-            out = _keep_outside(img, out, region)
+            out = _region_into(out, img.copy(), region)
     if region is not None and outside == "coarse":
         start, (coarse, work) = time.perf_counter(), coarse_blur(img, alpha, prof, threads)  # start: taken first
-        np.copyto(out, coarse, where=~equirect_region_mask(region, width, height)[:, :, None])
+        out = _region_into(out, coarse.astype(out.dtype, copy=False), region)
         info = dataclasses.replace(info, outside_work_size=work, seconds=info.seconds + time.perf_counter() - start)
     if notes:
         info = dataclasses.replace(info, notes=tuple(notes) + info.notes)
@@ -442,9 +442,9 @@ def _region_work_mask(region: tuple, size: int) -> np.ndarray:
     return upsampling_support_mask(cube_region_mask(region, size), size)
 
 
-def _keep_outside(img: np.ndarray, blurred: np.ndarray, region: tuple) -> np.ndarray:
-    """`blurred` inside the region, `img` (bit for bit) outside it."""
-    inside = equirect_region_mask(region, img.shape[1], img.shape[0])
-    out = img.copy()
-    out[inside] = blurred[inside]
-    return out
+def _region_into(blurred: np.ndarray, beyond: np.ndarray, region: tuple) -> np.ndarray:
+    """`beyond` (bit for bit) with `blurred`'s pixels inside the region written into it (a region's few pixels:
+    a tenth of the time of copying the rest)."""
+    inside = equirect_region_mask(region, beyond.shape[1], beyond.shape[0])
+    beyond[inside] = blurred[inside]
+    return beyond

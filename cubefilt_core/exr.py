@@ -116,9 +116,11 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
     planar = np.ascontiguousarray(pixels[:, :, ::-1].astype("<f4", copy=False).transpose(0, 2, 1))
     starts = range(0, height, lines)
 
-    def block(y: int) -> bytes:
-        raw = planar[y:y + lines].tobytes()
-        return _zip_block(raw, int(level)) if compress else raw
+    def raw_block(y: int) -> memoryview:  # the lines' bytes themselves: no copy of an 8K sky's 400 MB
+        return memoryview(planar[y:y + lines]).cast("B")
+
+    def block(y: int) -> bytes | memoryview:
+        return _zip_block(raw_block(y), int(level)) if compress else raw_block(y)
 
     if compress:
         with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
@@ -129,7 +131,7 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
             others = [i for i in range(len(starts)) if i not in tried]
             # float noise (a blurred float32 sky) hardly compresses, slowly: raw is nearly as small, 8x faster
             done = pool.map(block, [starts[i] for i in others]) if worth_it else (
-                planar[starts[i]:starts[i] + lines].tobytes() for i in others)
+                raw_block(starts[i]) for i in others)
             tried.update(zip(others, done))
         blocks = [tried[i] for i in range(len(starts))]
     else:

@@ -78,10 +78,13 @@ def _pole_padded(img: np.ndarray, rows: int = 1) -> np.ndarray:
     Row -k is row k - 1 half a turn away, row H - 1 + k row H - k (clamped to the image when H < rows).
     """
     height, width = img.shape[:2]
-    half = np.roll(img, width // 2, axis=1)
     beyond = np.minimum(np.arange(rows), height - 1)
-    padded = np.concatenate([half[beyond[::-1]], img, half[height - 1 - beyond]], axis=0)
-    return np.concatenate([padded, padded[:, :1]], axis=1).astype(np.float32, copy=False)
+    padded = np.empty((height + 2 * rows, width + 1, img.shape[2]), dtype=np.float32)  # one copy of the image
+    padded[rows:rows + height, :width] = img
+    padded[:rows, :width] = np.roll(img[beyond[::-1]], width // 2, axis=1)
+    padded[rows + height:, :width] = np.roll(img[height - 1 - beyond], width // 2, axis=1)
+    padded[:, width] = padded[:, 0]
+    return padded
 
 
 def _bspline_weights(t: np.ndarray) -> tuple[np.ndarray, ...]:

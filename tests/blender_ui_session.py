@@ -194,19 +194,26 @@ def steps():
     log["blurred"] = world_state()
     yield 0.5
     screenshot("panel_after_first.png")
-    # the next click at once, the mouse still on the button: it must work (the same request: reused, instant)
+    # the next click at once, the mouse still on the button: it must work (the same request: the worker's digest
+    # finds the result, which is wired in again, nothing computed)
     calls = {"n": 0}
-    real = addon.operators.run_blocking
+    real = addon.interactive.InteractiveBlur._reuse
 
-    def counted(req):
-        calls["n"] += 1
-        return real(req)
+    def counted(self):
+        reused = real(self)
+        calls["n"] += int(reused)
+        return reused
 
-    addon.operators.run_blocking = counted
+    addon.interactive.InteractiveBlur._reuse = counted
+    shown = world_state()
+    shown = (shown["images"], shown["links"], shown["record"]["result"])
     yield from click(blur, arrive=False)
     yield 0.5
+    yield from until(lambda: not running(), 30, "the reused blur to end")
     log["second_click_ran"] = calls["n"]
-    addon.operators.run_blocking = real
+    after = world_state()
+    log["second_click_same"] = (after["images"], after["links"], after["record"]["result"]) == shown
+    addon.interactive.InteractiveBlur._reuse = real
     # an artist changes the angle and clicks again: a new blur
     settings.blur_angle = math.radians(5.0)
     redraw()

@@ -98,7 +98,7 @@ def tree_snapshot(tree) -> dict:
 
 
 def result_pixels(image) -> np.ndarray:
-    return image_pixels.read_equirect(image)
+    return image_pixels.read_source(image, image_pixels.source_layout(image)).pixels
 
 
 def record_of(world) -> BlurRecord:
@@ -240,6 +240,57 @@ def test_unchanged_request_reuses_the_result(small_hdri, monkeypatch):
     bpy.ops.world.cubefilt_revert()
     with pytest.raises(RuntimeError, match="recomputed"):
         bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+
+
+def test_the_button_s_blur_finds_an_unchanged_request_by_the_worker_s_digest(small_hdri, monkeypatch):
+    # the Blur button leaves reading and hashing the pixels to the worker (no freeze for an 8K sky); the key
+    # then finds the result of the same request, which is wired in, the worker stopped, nothing recomputed
+    import time
+
+    from addon import storage
+
+    world, env = make_world(small_hdri)
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA, scope="ALL")
+    first, names = env.image, sorted(i.name for i in bpy.data.images)
+    req = blurring.gather(bpy.context, alpha_deg=ALPHA, method="AUTO", tolerance=0.005, scope="ALL", resolution=0,
+                          read=False)
+    assert req.pixels is None and req.blur.key is None and req.layout.width == req.source.size[0]
+    blur = interactive.InteractiveBlur(req).start()
+    deadline, state = time.monotonic() + 60, "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "done" and blur.reused and blur.job.cancelled
+    assert env.image == first and sorted(i.name for i in bpy.data.images) == names
+    assert blur.req.blur.key == record_of(world).key == first[storage.IMAGE_KEY]
+    # another angle computes: the same pixels as the blocking blur's
+    blur = _interactive(ALPHA + 1.0, "ALL")
+    deadline, state = time.monotonic() + 60, "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "done" and not blur.reused and env.image != first
+    computed = result_pixels(env.image)
+    bpy.ops.world.cubefilt_revert()
+    bpy.ops.world.cubefilt_blur(alpha=ALPHA + 1.0, scope="ALL")
+    np.testing.assert_array_equal(result_pixels(env.image), computed)
+
+
+def test_the_source_is_copied_in_short_steps_exactly(small_hdri, monkeypatch):
+    # the interactive blur's copy of the source: a chunk of the buffer per step, then the pixels as they are
+    world, env = make_world(small_hdri)
+    monkeypatch.setattr(image_pixels.ChunkedRead, "CHUNK", 4096)
+    image = env.image
+    buffer = np.full(len(image.pixels), np.nan, dtype=np.float32)
+    reading = image_pixels.ChunkedRead(image, buffer, seconds=0.0)  # one chunk a step
+    steps = 1
+    while not reading.step():
+        assert 0 < reading.fraction < 1
+        steps += 1
+    assert steps == -(-buffer.size // 4096) and reading.fraction == 1.0
+    expected = np.empty_like(buffer)
+    image.pixels.foreach_get(expected)
+    np.testing.assert_array_equal(buffer, expected)
 
 
 def test_a_stored_result_holds_the_floats_exactly(tmp_path, monkeypatch):
@@ -563,8 +614,10 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
     assert rel(everything, sharp, sphere) > 10 * max(rel(background, sharp, sphere), 1e-5)
 
 
-def _interactive(alpha: float, scope: str):
-    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope=scope, resolution=0)
+def _interactive(alpha: float, scope: str, read: bool = False):
+    # as the Blur button gathers: the worker reads the pixels (`read` False) and tells their digest
+    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope=scope, resolution=0,
+                          read=read)
     return interactive.InteractiveBlur(req).start()
 
 
@@ -589,6 +642,18 @@ def test_interactive_blur_shows_a_preview_then_the_final_result():
     assert "cubefilt preview" not in bpy.data.images
     np.testing.assert_allclose(result_pixels(env.image), cf.blur_equirect(source, 40.0), rtol=1e-6, atol=1e-5)
     assert record_of(world).result == env.image.name
+
+
+def test_no_preview_is_computed_where_no_viewport_shows_the_world(tmp_path):
+    # a preview is worth its wiring (a shader compile in Blender) only where a viewport draws the world's shader
+    world, env = make_world(EXAMPLE_HDRI)
+    assert interactive.world_shown(bpy.context) is False  # no window here, as in a Solid viewport
+    req = blurring.gather(bpy.context, alpha_deg=20.0, method="AUTO", tolerance=0.005, scope="ALL", resolution=0,
+                          read=False)
+    for preview, names in ((True, ("preview", "final")), (False, ("final",))):
+        job = interactive.make_job(req, str(tmp_path), preview)
+        assert job.stage_names == names
+        job.cancel()
 
 
 def test_cancelling_an_interactive_blur_leaves_the_world_as_it_was():
@@ -1230,7 +1295,7 @@ def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri)
     bpy.context.view_layer.update()
     alpha, _ = blurring.camera_view.camera_alpha_deg(scene)
     req = blurring.gather(bpy.context, alpha_deg=alpha, from_lens=True, method="AUTO", tolerance=0.005,
-                          scope="BACKGROUND", resolution=0)
+                          scope="BACKGROUND", resolution=0, read=False)
     blur = interactive.InteractiveBlur(req).start()
     deadline, state = time.monotonic() + 120, "running"
     while state == "running" and time.monotonic() < deadline:

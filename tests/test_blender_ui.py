@@ -63,7 +63,8 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     assert log["after_click_from_camera"] == sharp
     # a blur; a click at once after it (the mouse still on the button) works; a new angle, a new blur
     events = {e[1]: e[2:] for e in log["events"]}
-    assert events["final"] == [4.0] and log["second_click_ran"] == 1 and events["second"] == [5.0]
+    assert events["final"] == [4.0] and log["second_click_ran"] == 1 and log["second_click_same"]
+    assert events["second"] == [5.0]
     blurred = log["blurred"]
     assert blurred["record"]["scope"] == "BACKGROUND" and "cubefilt camera mix" in blurred["nodes"]
     assert "cubefilt preview" not in blurred["images"]

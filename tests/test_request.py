@@ -141,6 +141,21 @@ def test_the_camera_s_request_follows_how_the_renderer_reads_the_source():
         "Linear", "Closest", "Cubic", "Cubic"]
 
 
+def test_a_digest_learnt_later_gives_the_key_the_request_would_have_had():
+    # the interactive blur's worker tells the digest after the request is made: the same key as made with it
+    from cubefilt_core.camera import Camera
+
+    camera = Camera(np.eye(3), lens_mm=24, focus_distance=0.3, fstop=1.4, resolution_x=150, resolution_y=100)
+    for kwargs in (dict(alpha_deg=15.0), dict(alpha_deg=15.0, region=[CONE], tolerance=0.02),
+                   dict(alpha_deg=4.0, method="EXACT", scope="ALL", profile="BRIGHT_RIM"),
+                   dict(alpha_deg=camera.alpha_deg, from_lens=True, camera=camera, interpolation="Cubic")):
+        later = rq.prepare_request(**kwargs, **SKY)
+        assert later.key is None
+        known = rq.prepare_request(**kwargs, **SKY, source_digest="d")
+        assert later.with_digest("d") == known and known.key is not None
+        assert later.with_digest("e").key != known.key
+
+
 def test_prepare_request_region():
     req = rq.prepare_request(15.0, **SKY, source_digest="d", region=[CONE])
     assert req.outside == "coarse" and req.region_list == [[0.0, 1.0, 0.0, 30.0]]

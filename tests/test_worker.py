@@ -42,6 +42,24 @@ def run_to_end(job, timeout: float = 60.0) -> dict:
     return results
 
 
+def gone(folder: Path, timeout: float = 30.0) -> bool:
+    """Whether `folder` is removed within `timeout` (`worker.remove_folder` removes it in a child process)."""
+    start = time.monotonic()
+    while folder.exists() and time.monotonic() - start < timeout:
+        time.sleep(0.02)
+    return not folder.exists()
+
+
+def test_a_folder_is_removed_without_waiting_for_it(tmp_path):
+    from cubefilt_core.service.worker import remove_folder
+
+    folder = tmp_path / "job"
+    (folder / "deep").mkdir(parents=True)
+    np.save(folder / "deep" / "input.npy", sky())
+    remove_folder(folder)
+    assert gone(folder) and tmp_path.exists()
+
+
 def test_python_interpreter_is_found_here():
     assert python_interpreter() is not None
 
@@ -111,13 +129,97 @@ def test_a_stage_with_a_file_is_written_by_the_job_exactly(tmp_path, runner):
     assert sorted(os.listdir(tmp_path)) == ["final.exr"]
 
 
+def _raw_job(runner: str, img: np.ndarray, stages: list[Stage], **layout):
+    """A job whose input is an application's raw buffer (RGBA, the bottom row first), filled as the add-on does."""
+    from cubefilt_core.service.job import BlurJob
+    from cubefilt_core.service.source import RawLayout
+
+    rgba = np.concatenate([img, np.ones(img.shape[:2] + (1,), np.float32)], axis=2)[::-1]
+    job = (ProcessBlurJob if runner == "process" else BlurJob)(
+        None, stages, layout=RawLayout("sky.exr", img.shape[1], img.shape[0], 4, **layout))
+    buffer = job.input_buffer()
+    assert buffer.shape == (rgba.size,) and buffer.dtype == np.float32
+    buffer[:] = rgba.ravel()
+    del buffer
+    return job.start()
+
+
+@pytest.mark.parametrize("runner", ["process", "thread"])
+def test_a_raw_buffer_is_prepared_by_the_job_which_tells_its_digest_first(runner):
+    # the add-on's interactive blur hands over Blender's buffer: the job flips it, drops alpha, reduces it to
+    # the blur's width, and tells the digest (the request's key) before any stage's result
+    from cubefilt_core.service.request import pixels_digest
+    from cubefilt_core.service.source import SourceInfo
+
+    img = sky()
+    job = _raw_job(runner, img, [Stage("preview", 32, BlurOptions(20.0, "exact")),
+                                 Stage("final", 64, BlurOptions(20.0, "exact"))], output_width=64)
+    results, start = {}, time.monotonic()
+    while not (job.finished and job.stage == "done") and time.monotonic() - start < 60:
+        for name, value in job.take_results():
+            assert job.source is not None  # never a result before the digest
+            results[name] = value
+        time.sleep(0.01)
+    results.update(job.take_results())
+    reduced = reduce_to_width(img, 64)
+    assert job.error is None and job.source == SourceInfo(pixels_digest(reduced), None)
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(reduced, 20.0, "exact"))
+    np.testing.assert_array_equal(results["preview"][0], cf.blur_equirect(reduce_to_width(img, 32), 20.0, "exact"))
+
+
+@pytest.mark.parametrize("runner", ["process", "thread"])
+def test_a_nan_in_a_raw_buffer_is_the_artists_error_or_black_with_a_note(runner):
+    img = sky()
+    img[5, 7] = np.nan
+    job = _raw_job(runner, img, [Stage("final", 128, BlurOptions(20.0, "exact"))])
+    run_to_end(job)
+    assert isinstance(job.error, cf.CubefiltError) and job.source is None
+    assert "1 pixel of 'sky.exr' is not a number (NaN) or infinite, the first at column 7, row 5" in str(job.error)
+    job = _raw_job(runner, img, [Stage("final", 128, BlurOptions(20.0, "exact"))], invalid_as_black=True)
+    results = run_to_end(job)
+    assert job.error is None and "1 pixel of 'sky.exr' (NaN or infinite) blurred as black" in job.source.note
+    black = img.copy()
+    black[5, 7] = 0
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(black, 20.0, "exact"))
+
+
+def test_a_job_cancelled_before_it_starts_leaves_nothing():
+    from cubefilt_core.service.job import BlurJob
+    from cubefilt_core.service.source import RawLayout
+
+    layout = RawLayout("sky.exr", 128, 64, 4)
+    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
+    job.input_buffer()
+    folder = job._folder
+    job.cancel()
+    assert gone(folder) and not job.finished and job.take_results() == []
+    thread = BlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
+    thread.cancel()
+    assert not thread.wait(0.1) and thread.take_results() == []
+
+
+@pytest.mark.skipif(not hasattr(os, "getpriority"), reason="POSIX priorities (Windows: a priority class)")
+def test_the_child_yields_the_cpu_to_the_application():
+    # Blender's own thread first (its redraws under software GL stalled for 1.5 s beside an equal child)
+    from cubefilt_core.service.worker import NICENESS
+
+    img = np.tile(sky(), (8, 8, 1))
+    job = ProcessBlurJob(img, [Stage("final", 1024, BlurOptions(30.0, "angular"))]).start()
+    want = min(19, os.getpriority(os.PRIO_PROCESS, 0) + NICENESS)
+    start = time.monotonic()
+    while os.getpriority(os.PRIO_PROCESS, job._proc.pid) != want and time.monotonic() - start < 30:
+        time.sleep(0.02)
+    assert os.getpriority(os.PRIO_PROCESS, job._proc.pid) == want
+    job.cancel()
+
+
 def test_cancel_kills_the_child_and_leaves_nothing():
     img = np.tile(sky(), (8, 8, 1))  # 512 x 1024: the cube method takes seconds
     job = ProcessBlurJob(img, [Stage("final", 1024, BlurOptions(30.0, "angular"))]).start()
     time.sleep(0.3)
     folder = job._folder
     job.cancel()
-    assert job.finished and job.take_results() == [] and not folder.exists()
+    assert job.finished and job.take_results() == [] and gone(folder)
 
 
 def test_an_error_in_the_child_is_reported():

@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import Cancelled
 from ..exr import FAST_LEVEL, write_exr
 from .request import BlurOptions, reduce_to_width
+from .source import RawLayout, SourceInfo, prepare_source
 
 __all__ = ["BlurJob", "Stage"]
 
@@ -62,10 +63,13 @@ class BlurJob:
 
     Parameters
     ----------
-    pixels : (H, W, C) ndarray of float
-        The full-resolution equirect.
+    pixels : (H, W, C) ndarray of float, or None
+        The full-resolution equirect; with `layout`, the raw buffer it describes, or None: filled through
+        `input_buffer()` before `start()`.
     stages : sequence of Stage
         Possibly none: the job is then done as soon as it starts.
+    layout : RawLayout, optional
+        `pixels` is a raw image buffer laid out so: the worker prepares it first (`source.prepare_source`).
 
     Attributes
     ----------
@@ -75,10 +79,16 @@ class BlurJob:
         Name of the stage running now ("" before the start, "done" at the end).
     error : BaseException or None
         The exception a stage raised (other than a cancellation).
+    source : SourceInfo or None
+        With a `layout`: the prepared input's digest and note, once prepared (before any stage's result).
     """
 
-    def __init__(self, pixels: np.ndarray, stages: Sequence[Stage]) -> None:
+    def __init__(self, pixels: np.ndarray | None, stages: Sequence[Stage], layout: RawLayout | None = None) -> None:
+        if pixels is None and layout is None:
+            raise ValueError("a BlurJob without pixels needs the layout of the buffer to be filled.")
         self._pixels = pixels
+        self._layout = layout
+        self.source: SourceInfo | None = None
         self._stages = list(stages)
         self._ready: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
@@ -87,6 +97,16 @@ class BlurJob:
         self.fraction = 0.0
         self.stage = ""
         self.error: BaseException | None = None
+
+    @property
+    def stage_names(self) -> tuple[str, ...]:
+        return tuple(stage.name for stage in self._stages)
+
+    def input_buffer(self) -> np.ndarray:
+        """A writable flat float32 buffer of the layout's values, to fill before `start()` (the job's input)."""
+        if self._pixels is None:
+            self._pixels = np.empty(self._layout.values, dtype=np.float32)
+        return self._pixels
 
     def start(self) -> "BlurJob":
         """Start the worker thread; returns self."""
@@ -107,8 +127,9 @@ class BlurJob:
         return self._thread.ident is not None and not self._thread.is_alive()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Block until the worker stops; returns `finished`."""
-        self._thread.join(timeout)
+        """Block until the worker stops; returns `finished` (at once when it never started)."""
+        if self._thread.ident is not None:
+            self._thread.join(timeout)
         return self.finished
 
     def take_results(self) -> list[tuple[str, Any]]:
@@ -118,6 +139,13 @@ class BlurJob:
         return ready
 
     def _run(self) -> None:
+        if self._layout is not None:
+            try:
+                prepared = prepare_source(self._pixels, self._layout)
+            except BaseException as exc:  # handed to the polling thread
+                self.error = exc
+                return
+            self._pixels, self.source = prepared.pixels, prepared.info
         count = len(self._stages)
         for index, stage in enumerate(self._stages):
             self.stage = stage.name

@@ -147,6 +147,20 @@ class BlurRequest:
             return None
         return self.options()._replace(plate=True)
 
+    def with_digest(self, source_digest: str) -> BlurRequest:
+        """This request with its key: `request_key` of the source's `pixels_digest` and every parameter that
+        changes the result (what `prepare_request` gives with `source_digest`, for a digest learnt later)."""
+        region = self.region
+        key = request_key(
+            source_digest, alpha=self.alpha_deg, method=self.method,
+            tolerance=self.tolerance if self.method == "AUTO" else None, scope=self.scope, profile=self.profile,
+            region=None if region is None else np.round(region_to_list(region), 6),
+            **({} if self.camera is None else {"camera": self.camera.to_dict()}),
+            **({"interpolation": self.interpolation}
+               if self.camera is not None and self.interpolation != "Linear" else {}),
+        )
+        return dataclasses.replace(self, key=key)
+
     def preview_width(self, most: int) -> int:
         """The width a quick preview is computed at, for a preview at most `most` wide: half that with a
         lens profile (it costs several disks)."""
@@ -291,22 +305,15 @@ def prepare_request(alpha_deg: float, *, from_lens: bool = False, profile: str =
         region = _unit_region(region)
         if any(half >= 180.0 for _, half in region):
             region = None
-    key = None
-    if source_digest is not None:
-        key = request_key(
-            source_digest, alpha=alpha, method=method, tolerance=tolerance if method == "AUTO" else None,
-            scope=scope, profile=profile, region=None if region is None else np.round(region_to_list(region), 6),
-            **({} if camera is None else {"camera": camera.to_dict()}),
-            **({"interpolation": interpolation} if camera is not None and interpolation != "Linear" else {}),
-        )
-    return BlurRequest(
+    request = BlurRequest(
         alpha_deg=alpha, from_lens=bool(from_lens), profile=profile, method=method, tolerance=tolerance,
         scope=scope, resolution=int(resolution), width=width, height=height, region=region,
         outside="coarse" if region is not None or camera is not None else "source",
         result_name=result_image_name(source_name, alpha, profile),
         nothing_to_blur=nothing_to_blur(alpha if alpha > 0 else raw_alpha, width, from_lens),
-        key=key, camera=camera, interpolation=interpolation,
+        key=None, camera=camera, interpolation=interpolation,
     )
+    return request if source_digest is None else request.with_digest(source_digest)
 
 
 def renderer_interpolation(node_interpolation: str) -> str:

@@ -10,6 +10,10 @@ which also uses every core without the lock. It has `BlurJob`'s interface, and
 it uses no thread and no pipe: the input and the results are .npy files in a
 temporary folder, the child writes its progress to a small JSON file there
 (atomically), and the parent reads both when it polls (from a modal timer).
+Given a `source.RawLayout`, the input is the application's own image buffer
+(`input_buffer()`, a memory map of the input file the parent fills), and the
+child makes the blur's input of it (`source.prepare_source`) and tells its
+digest (`source`) before the first stage.
 `cancel()` kills the child; nothing it wrote is used. Nothing here imports bpy.
 """
 
@@ -31,8 +35,9 @@ import numpy as np
 from ..errors import CubefiltError
 from .job import Stage
 from .request import BlurOptions
+from .source import RawLayout, SourceInfo, prepare_source
 
-__all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "main"]
+__all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "remove_folder", "main"]
 
 
 class WorkerError(CubefiltError):
@@ -79,6 +84,42 @@ def _package_root() -> str:
     return str(Path(__file__).resolve().parents[2])
 
 
+#: The child's niceness (POSIX; below-normal priority on Windows): the application's own thread is served first,
+#: and the child has every core it leaves idle. (At equal priority, Blender under software OpenGL went 1.3–1.6 s
+#: without running a timer whenever it redrew while the child computed an 8K sky on both cores.)
+NICENESS = 10
+
+
+def _lower_priority() -> None:
+    """The child runs at `NICENESS` (POSIX; on Windows its priority class is set when it is started)."""
+    if hasattr(os, "nice"):
+        try:
+            os.nice(NICENESS)
+        except OSError:
+            pass
+
+
+def _start_options() -> dict[str, Any]:
+    """Popen's options for a child below the application's priority (Windows; POSIX: `_lower_priority`)."""
+    flag = getattr(subprocess, "BELOW_NORMAL_PRIORITY_CLASS", None)
+    return {} if flag is None else {"creationflags": flag}
+
+
+def remove_folder(path: str | os.PathLike) -> None:
+    """Remove a folder and everything in it, in a child process where one can be started: the caller waits for
+    nothing (removing the files of an 8192 × 4096 blur took Blender's main thread 0.7 s)."""
+    python = python_interpreter()
+    if python is not None:
+        try:
+            subprocess.Popen([python, "-c", "import shutil, sys; shutil.rmtree(sys.argv[1], ignore_errors=True)",
+                              os.fspath(path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+            return
+        except OSError:
+            pass
+    shutil.rmtree(path, ignore_errors=True)
+
+
 def _write_json(path: Path, data: dict) -> None:
     """Write JSON atomically (temporary file, then rename): a reader never sees half of it."""
     tmp = path.with_name(path.name + ".tmp")
@@ -98,11 +139,14 @@ class ProcessBlurJob:
 
     Parameters
     ----------
-    pixels : (H, W, C) ndarray of float
-        The full-resolution equirect (written once to the job's folder).
+    pixels : (H, W, C) ndarray of float, or None
+        The full-resolution equirect (written once to the job's folder); with `layout`, the raw buffer it
+        describes, or None: filled through `input_buffer()` before `start()`.
     stages : sequence of Stage
     python : str, optional
         The interpreter (default `python_interpreter()`).
+    layout : RawLayout, optional
+        `pixels` is a raw image buffer laid out so: the child prepares it (`source.prepare_source`).
 
     Attributes
     ----------
@@ -113,18 +157,29 @@ class ProcessBlurJob:
     error : BaseException or None
         The child's error: a `WorkerError` with its message where the child
         raised a `CubefiltError`, else a `RuntimeError` naming its type (a bug).
+    source : SourceInfo or None
+        With a `layout`: the prepared input's digest and note, once the child has told them (no stage's
+        result is handed out before); None before, and without a layout.
     """
 
-    def __init__(self, pixels: np.ndarray, stages: list[Stage], python: str | None = None) -> None:
+    def __init__(self, pixels: np.ndarray | None, stages: list[Stage], python: str | None = None,
+                 layout: RawLayout | None = None) -> None:
         if not stages:
             raise ValueError("a ProcessBlurJob needs at least one stage; got none.")
+        if pixels is None and layout is None:
+            raise ValueError("a ProcessBlurJob without pixels needs the layout of the buffer to be filled.")
         self._python = python or python_interpreter()
         if self._python is None:
             raise RuntimeError("no Python interpreter with NumPy found to run the blur in.")
         self._folder = Path(tempfile.mkdtemp(prefix="cubefilt-job-"))
-        np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
+        self._layout = layout
+        self._input: np.ndarray | None = None
+        if pixels is not None:
+            np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
         _write_json(self._folder / "request.json",
-                    {"stages": [[s.name, s.width, s.options._asdict(), s.exr_path] for s in stages]})
+                    {"stages": [[s.name, s.width, s.options._asdict(), s.exr_path] for s in stages],
+                     "layout": None if layout is None else layout.to_dict()})
+        self.source: SourceInfo | None = None
         self._names = [s.name for s in stages]
         self._exr_paths = {s.name: s.exr_path for s in stages}
         self._taken: set[str] = set()
@@ -134,13 +189,29 @@ class ProcessBlurJob:
         self.stage = ""
         self.error: BaseException | None = None
 
+    @property
+    def stage_names(self) -> tuple[str, ...]:
+        return tuple(self._names)
+
+    def input_buffer(self) -> np.ndarray:
+        """The input file as a writable flat float32 memory map of the layout's values, to fill before `start()`.
+
+        Writing it is the copy of the image itself: nothing is written a second time, and the child reads the
+        same pages. (Made by the first call, when the job was made without pixels.)"""
+        if self._input is None:
+            self._input = np.lib.format.open_memmap(self._folder / "input.npy", mode="w+", dtype=np.float32,
+                                                    shape=(self._layout.values,))
+        return self._input
+
     def start(self) -> "ProcessBlurJob":
+        self._input = None  # unmapped (not synced to the disk: the child reads the pages the parent wrote)
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([_package_root()] + [p for p in [env.get("PYTHONPATH")] if p])
         env.pop("PYTHONHOME", None)
         with open(self._folder / "stderr.txt", "wb") as stderr:  # the child keeps its own copy of the handle
             self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.service.worker", str(self._folder)],
-                                          env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
+                                          env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr,
+                                          **_start_options())
         return self
 
     def cancel(self) -> None:
@@ -149,7 +220,7 @@ class ProcessBlurJob:
         if self._proc is not None and self._proc.poll() is None:
             self._proc.kill()
             self._proc.wait()
-        shutil.rmtree(self._folder, ignore_errors=True)
+        remove_folder(self._folder)
 
     @property
     def cancelled(self) -> bool:
@@ -181,8 +252,11 @@ class ProcessBlurJob:
         status = _read_json(self._folder / "status.json")
         if status:
             self.fraction, self.stage = float(status["fraction"]), str(status["stage"])
+        if self._layout is not None and self.source is None:
+            told = _read_json(self._folder / "source.json")
+            self.source = None if told is None else SourceInfo.from_dict(told)
         ready = []
-        for name in self._names:
+        for name in (self._names if self._layout is None or self.source is not None else ()):
             info = _read_json(self._folder / f"{name}.json")
             if name in self._taken or info is None:
                 continue
@@ -199,15 +273,17 @@ class ProcessBlurJob:
                 self.error = RuntimeError(f"the blur process stopped (exit code {self._proc.returncode}): {tail}")
         if self.finished and len(self._taken) == len(self._names):
             self.stage, self.fraction = "done", 1.0
-            shutil.rmtree(self._folder, ignore_errors=True)
+            remove_folder(self._folder)
         return ready
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The child: run the stages of DIR/request.json on DIR/input.npy; results, progress and errors into DIR."""
+    """The child: run the stages of DIR/request.json on DIR/input.npy (prepared first where the request has a
+    layout: DIR/source.json); results, progress and errors into DIR."""
     folder = Path((argv if argv is not None else sys.argv[1:])[0])
+    if argv is None:  # the child process (not a test calling this in its own)
+        _lower_priority()
     request = _read_json(folder / "request.json")
-    pixels = np.load(folder / "input.npy", mmap_mode="r")
     stages = [Stage(name, width, BlurOptions.from_json(options), exr_path)
               for name, width, options, exr_path in request["stages"]]
     last = [0.0]
@@ -222,6 +298,11 @@ def main(argv: list[str] | None = None) -> int:
         return progress
 
     try:
+        pixels = np.load(folder / "input.npy", mmap_mode="r")
+        if request.get("layout") is not None:
+            prepared = prepare_source(pixels, RawLayout.from_dict(request["layout"]))
+            pixels = prepared.pixels
+            _write_json(folder / "source.json", prepared.info.to_dict())
         for index, stage in enumerate(stages):
             out, info = stage.run(pixels, progress_of(index))
             stage.finish(out)

@@ -108,7 +108,8 @@ def test_a_blur_too_big_for_memory_is_refused_with_the_scene_unchanged(small_hdr
 
 
 def _interactive(alpha: float):
-    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope="ALL", resolution=0)
+    req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope="ALL", resolution=0,
+                          read=False)  # as the Blur button: the worker reads the pixels
     return interactive.InteractiveBlur(req).start()
 
 
