@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-import time
 
 import bpy
 import numpy as np
@@ -70,42 +69,32 @@ def read_source(image, layout: RawLayout) -> SourcePixels:
 
 
 class ChunkedRead:
-    """Copy an image's pixels into a buffer in short steps, so the main thread never stalls long.
+    """Copy an image's pixels into a job's input in short steps, so the main thread never stalls long.
 
     Most of a large copy is the first write to each page of fresh memory
     (an 8192 × 4096 RGBA float buffer: 0.3–0.7 s, the copy itself 0.05–0.2 s):
-    `step()` writes the buffer's pages a chunk at a time, about `seconds` a
-    call, then copies the pixels in one `foreach_get`. `buffer` is a flat
-    float32 array of the image's `len(pixels)` values (a job's `input_buffer()`).
+    `step()` has the job make its input a chunk at a time, about `seconds` a
+    call (`allocate_input`), then copies the pixels into it in one `foreach_get`.
     """
 
-    #: Values written per chunk (64 MB): a few hundredths of a second.
-    CHUNK = 16 * 1024 * 1024
-
-    def __init__(self, image, buffer: np.ndarray, seconds: float = 0.1) -> None:
+    def __init__(self, image, job, seconds: float = 0.1) -> None:
         self.image = image
-        self.buffer: np.ndarray | None = buffer
+        self.job = job
         self.seconds = seconds
-        self._written = 0
+        self.done = False
 
     @property
     def fraction(self) -> float:
-        return 1.0 if self.buffer is None else self._written / max(1, self.buffer.size)
+        return 1.0 if self.done else self.job.input_fraction
 
     def step(self) -> bool:
-        """Write chunks for about `seconds` (the copy, once they are all written); True once the buffer is full."""
-        if self.buffer is None:
-            return True
-        began = time.perf_counter()
-        while self._written < self.buffer.size:  # a chunk at least
-            self.buffer[self._written:self._written + self.CHUNK] = 0.0
-            self._written += self.CHUNK
-            if time.perf_counter() - began >= self.seconds:
-                break
-        if self._written < self.buffer.size:
-            return False
-        self.image.pixels.foreach_get(self.buffer)
-        self.buffer = None  # the job holds it: nothing here keeps it mapped
+        """One step; True once the pixels are in the job's input (it may start)."""
+        if not self.done:
+            buffer = self.job.allocate_input(self.seconds)
+            if buffer is None:
+                return False
+            self.image.pixels.foreach_get(buffer)
+            self.done = True  # the job holds the buffer: nothing here keeps it mapped
         return True
 
 

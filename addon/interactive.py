@@ -5,7 +5,9 @@ The Blur operator's modal loop (`operators`) drives an `InteractiveBlur`:
 "failed", or `cancel()` on Esc. The computation never runs on Blender's
 main thread: a child process (`cubefilt_core.service.worker`) where a Python with
 NumPy can be found, else a worker thread (`cubefilt_core.service.job.BlurJob`). Only
-`poll()` and `cancel()` touch Blender data, from the main thread.
+`start()`, `poll()` and `cancel()` touch Blender data, from the main thread: the
+source's pixels are copied into the worker's input over the first ticks
+(`image_pixels.ChunkedRead`), then the worker starts.
 
 One runs at a time (a second would take the first's preview for the world's
 earlier blur): `InteractiveJob.current` is the one running (a blur, or an
@@ -50,7 +52,8 @@ def blur_running() -> bool:
 
 
 def world_shown(context: bpy.types.Context) -> bool:
-    """Whether a 3D viewport draws the world's shader now (Material Preview or Rendered shading).
+    """Whether a 3D viewport draws the world's shader now (Material Preview or Rendered shading, with the scene's
+    world rather than a studio light).
 
     Only then is a preview worth wiring in: every change of the world's nodes
     has Blender compile its shaders again (for the World tab's preview icon
@@ -59,17 +62,28 @@ def world_shown(context: bpy.types.Context) -> bool:
     """
     for window in getattr(context.window_manager, "windows", ()):
         for area in window.screen.areas:
-            if area.type == "VIEW_3D" and area.spaces.active.shading.type in {"MATERIAL", "RENDERED"}:
+            shading = area.spaces.active.shading if area.type == "VIEW_3D" else None
+            if shading is not None and (shading.type == "MATERIAL" and shading.use_scene_world
+                                        or shading.type == "RENDERED" and shading.use_scene_world_render):
                 return True
     return False
+
+
+def _alive(image: bpy.types.Image) -> bool:
+    """Whether the data-block behind this Python object still exists."""
+    try:
+        image.name
+    except ReferenceError:
+        return False
+    return True
 
 
 def make_job(req: SceneRequest, folder: str, preview: bool = True) -> Job:
     """The interactive blur's job: a preview stage (`preview`, and the image wider than it), the camera's plate (its
     own lens), and the final one; the plate and the final are written as EXR files into `folder` by the job, so
     Blender's main thread only loads and packs them. A request without pixels (`gather(read=False)`) gives a
-    job whose input is the source's raw buffer (`req.layout`), to fill (`input_buffer()`) before it starts: the
-    job makes the blur's input of it and tells its digest (`job.source`).
+    job whose input is the source's raw buffer (`req.layout`), made and filled (`allocate_input()`) before it
+    starts: the job makes the blur's input of it and tells its digest (`job.source`).
 
     In a child process (`cubefilt_core.service.worker`) wherever a Python with NumPy
     is found to run it: a Python thread computing beside Blender's main thread
@@ -115,11 +129,21 @@ class InteractiveJob:
         self.job.start()
 
     def start(self) -> InteractiveJob:
-        """Start the worker; this is now `InteractiveJob.current`."""
+        """Start (the worker, or what comes before it: `_begin`); this is now `InteractiveJob.current`. If that
+        raises, nothing is left running."""
         InteractiveJob.current = self
         self.active = True
-        self._begin()
+        try:
+            self._begin()
+        except BaseException:
+            self.stop_worker()
+            self.end()
+            raise
         return self
+
+    def stop_worker(self) -> None:
+        """Stop the worker, touching no Blender data (Blender is ending the operator, or the scene changed)."""
+        self.job.cancel()
 
     @property
     def status(self) -> str:
@@ -145,7 +169,7 @@ class InteractiveJob:
     def cancel(self) -> None:
         """Stop the worker and undo at once what it changed (the worker touches only NumPy; it ends on its own)."""
         self.end()
-        self.job.cancel()
+        self.stop_worker()
         self.job.wait(0.2)
         self._undo()
 
@@ -214,12 +238,12 @@ class InteractiveBlur(InteractiveJob):
         self._files = tempfile.mkdtemp(prefix="cubefilt-result-")  # the job's EXR files, removed at the end
         self.job = make_job(req, self._files, preview)
         # without pixels (`gather(read=False)`): the source is copied into the job's input in short steps
-        self._reading = None if req.pixels is not None else image_pixels.ChunkedRead(req.source,
-                                                                                     self.job.input_buffer())
+        self._reading = None if req.pixels is not None else image_pixels.ChunkedRead(req.source, self.job)
         self.previous = req.world.get(RECORD_KEY)  # the JSON text, restored as it was on cancel
         self.preview: bpy.types.Image | None = None
-        self.plate: bpy.types.Image | None = None  # the camera's plate, kept once its stage is done
+        self._plate_info = None  # the camera plate's BlurInfo, once its stage is done (its file is in _files)
         self.record: BlurRecord | None = None
+        self._plate: bpy.types.Image | None = None  # the plate packed, one poll before the final is
         self.reused = False  # the worker's digest found a result answering the request: it was wired in
         self._pending: list = []  # results taken from the job, left for the next poll
         self.active = False
@@ -237,7 +261,10 @@ class InteractiveBlur(InteractiveJob):
 
     def _poll(self) -> str:
         if self._reading is not None:
-            self._begin()
+            try:
+                self._begin()
+            except (OSError, RuntimeError, TypeError, ReferenceError, MemoryError) as exc:  # the disk, the image
+                return self._failed(exc)
             return "running"
         finished = self.job.finished  # before taking results: a result that lands in between is not lost
         results, self._pending = self._pending + self.job.take_results(), []
@@ -248,19 +275,22 @@ class InteractiveBlur(InteractiveJob):
         if any(stage == "final" for stage, _ in results):
             results = [r for r in results if r[0] != "preview"]  # the final is here already: no preview flicker
         for index, (stage, (pixels, info)) in enumerate(results):
-            if stage == "plate":  # kept now, the rest in the next poll (an 8K sky's plate and final: 0.6 s of packing)
-                try:
-                    self.plate = blurring.store_plate(self.req, None, info, os.path.join(self._files, "plate.exr"))
-                except (OSError, RuntimeError, MemoryError) as exc:
-                    return self._failed(exc)
-                self._pending = results[index + 1:]
-                return "running"
+            if stage == "plate":
+                self._plate_info = info
+                continue
             if stage == "preview":
                 self._drop_preview()
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
                 apply(self.req, self.preview)
                 continue
             try:  # first: if keeping it fails, the world is as it was
+                if self._plate_info is not None and self._plate is None:
+                    # packed in this poll, the final in the next (an 8K sky's plate and final: 0.6 s of packing);
+                    # only now, so no save in between finds it unused and removes it
+                    self._plate = blurring.store_plate(self.req, None, self._plate_info,
+                                                       os.path.join(self._files, "plate.exr"))
+                    self._pending = results[index:]
+                    return "running"
                 image = blurring.store(self.req, None, os.path.join(self._files, "final.exr"))
             except (OSError, RuntimeError, MemoryError) as exc:
                 return self._failed(exc)
@@ -268,8 +298,11 @@ class InteractiveBlur(InteractiveJob):
             info = blurring.waited(self.req, info)
             blurring.learn_speed(self.req, info)
             stamp(image, info)
-            self.record = apply(self.req, image, info, self.plate)
-            self.plate = None  # the world's now
+            if self._plate is not None and not _alive(self._plate):  # a save between the polls removed it
+                self._plate = blurring.store_plate(self.req, None, self._plate_info,
+                                                   os.path.join(self._files, "plate.exr"))
+            self.record = apply(self.req, image, info, self._plate)
+            self._plate = None  # the world's now
             return "done"
         if finished:
             self._restore()
@@ -297,6 +330,10 @@ class InteractiveBlur(InteractiveJob):
         self.record, self.reused = apply(self.req, cached, plate=plate), True
         return True
 
+    def stop_worker(self) -> None:
+        self._reading = None  # first: its buffer is the job's input file
+        super().stop_worker()
+
     def end(self) -> None:
         super().end()
         self._reading = None
@@ -315,8 +352,9 @@ class InteractiveBlur(InteractiveJob):
         """Cancelled or failed: the world as it was before (the preview had replaced its earlier blur)."""
         had_preview = self.preview is not None
         self._drop_preview()
-        if self.plate is not None:  # kept before the final came: nothing uses it
-            bpy.data.images.remove(self.plate)
-            self.plate = None
+        if self._plate is not None:  # packed one poll before the final: nothing uses it
+            if _alive(self._plate):  # else removed already (a save's clean-up)
+                bpy.data.images.remove(self._plate)
+            self._plate = None
         if self.previous is not None and had_preview:
             rewire(self.req, BlurRecord.from_json(self.previous))

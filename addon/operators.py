@@ -251,7 +251,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         try:
             state = blur.poll()
         except (ReferenceError, KeyError, RuntimeError) as exc:  # the scene changed under the blur (file loaded...)
-            blur.job.cancel()
+            blur.stop_worker()
             self._finish(context)
             say(self, "ERROR", f"the scene changed while blurring; cancelled ({exc}).")
             return {"CANCELLED"}
@@ -276,7 +276,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
     def cancel(self, context):
         """Blender ends the modal (a file is loaded, the window closes): stop the worker, touch no scene data."""
         if self._blur is not None:
-            self._blur.job.cancel()
+            self._blur.stop_worker()
         self._finish(context)
 
     def _finish(self, context) -> None:

@@ -277,20 +277,31 @@ def test_the_button_s_blur_finds_an_unchanged_request_by_the_worker_s_digest(sma
 
 
 def test_the_source_is_copied_in_short_steps_exactly(small_hdri, monkeypatch):
-    # the interactive blur's copy of the source: a chunk of the buffer per step, then the pixels as they are
+    # the interactive blur's copy of the source: the job's input made a chunk a step, then the pixels as they are
+    from cubefilt_core.service import job as cf_job
+    from cubefilt_core.service.job import BlurJob, Stage
+    from cubefilt_core.service.request import BlurOptions
+
     world, env = make_world(small_hdri)
-    monkeypatch.setattr(image_pixels.ChunkedRead, "CHUNK", 4096)
     image = env.image
-    buffer = np.full(len(image.pixels), np.nan, dtype=np.float32)
-    reading = image_pixels.ChunkedRead(image, buffer, seconds=0.0)  # one chunk a step
-    steps = 1
-    while not reading.step():
-        assert 0 < reading.fraction < 1
-        steps += 1
-    assert steps == -(-buffer.size // 4096) and reading.fraction == 1.0
-    expected = np.empty_like(buffer)
-    image.pixels.foreach_get(expected)
-    np.testing.assert_array_equal(buffer, expected)
+    monkeypatch.setattr(cf_job, "INPUT_CHUNK_BYTES", 4096 * 4)
+    for runner in ("process", "thread"):
+        layout = image_pixels.source_layout(image)
+        job = (interactive.cf_worker.ProcessBlurJob if runner == "process" else BlurJob)(
+            None, [Stage("final", layout.width, BlurOptions(20.0))], layout=layout)
+        if runner == "process":
+            monkeypatch.setattr(interactive.cf_worker, "INPUT_CHUNK_BYTES", 4096 * 4)
+        reading = image_pixels.ChunkedRead(image, job, seconds=0.0)  # one chunk a step
+        steps = 1
+        while not reading.step():
+            assert 0 <= reading.fraction < 1
+            steps += 1
+        assert steps == -(-layout.values // 4096) and reading.fraction == 1.0
+        expected = np.empty(layout.values, dtype=np.float32)
+        image.pixels.foreach_get(expected)
+        buffer = job.allocate_input() if runner == "thread" else np.load(job._folder / "input.npy")
+        np.testing.assert_array_equal(buffer, expected)
+        job.cancel()
 
 
 def test_a_stored_result_holds_the_floats_exactly(tmp_path, monkeypatch):
@@ -1297,11 +1308,17 @@ def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri)
     req = blurring.gather(bpy.context, alpha_deg=alpha, from_lens=True, method="AUTO", tolerance=0.005,
                           scope="BACKGROUND", resolution=0, read=False)
     blur = interactive.InteractiveBlur(req).start()
-    deadline, state = time.monotonic() + 120, "running"
+    deadline, state, packed_first = time.monotonic() + 120, "running", False
     while state == "running" and time.monotonic() < deadline:
         state = blur.poll()
+        if blur._plate is not None and state == "running" and not packed_first:
+            # the plate is packed one poll before the final; a save in between removes it as unused ...
+            packed_first = True
+            storage.drop_unused_results(files=False)
+            assert storage.find_plate(blur.req.blur.key) is None
         time.sleep(0.01)
     assert state == "done", blur.job.error
+    assert packed_first  # ... and the final's poll packs it again
     record = record_of(world)
     plate = storage.find_plate(record.key)
     assert record.method == "camera" and plate is not None

@@ -137,8 +137,12 @@ def _raw_job(runner: str, img: np.ndarray, stages: list[Stage], **layout):
     rgba = np.concatenate([img, np.ones(img.shape[:2] + (1,), np.float32)], axis=2)[::-1]
     job = (ProcessBlurJob if runner == "process" else BlurJob)(
         None, stages, layout=RawLayout("sky.exr", img.shape[1], img.shape[0], 4, **layout))
-    buffer = job.input_buffer()
-    assert buffer.shape == (rgba.size,) and buffer.dtype == np.float32
+    steps, buffer = 1, job.allocate_input(0.0)  # a chunk a step
+    while buffer is None:
+        assert 0.0 <= job.input_fraction < 1.0
+        steps, buffer = steps + 1, job.allocate_input(0.0)
+    assert buffer.shape == (rgba.size,) and buffer.dtype == np.float32 and job.input_fraction == 1.0
+    assert not buffer.any()  # every page written once, with zeros
     buffer[:] = rgba.ravel()
     del buffer
     return job.start()
@@ -183,13 +187,34 @@ def test_a_nan_in_a_raw_buffer_is_the_artists_error_or_black_with_a_note(runner)
     np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(black, 20.0, "exact"))
 
 
+def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
+    # plain writes first (a full disk is an OSError, not a crash as the map is filled), a chunk per step
+    from cubefilt_core.service import worker
+    from cubefilt_core.service.source import RawLayout
+
+    monkeypatch.setattr(worker, "INPUT_CHUNK_BYTES", 4096)
+    layout = RawLayout("sky.exr", 128, 64, 4)
+    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
+    sizes = []
+    while (buffer := job.allocate_input(0.0)) is None:
+        sizes.append((job._folder / "input.npy").stat().st_size)
+    assert len(sizes) == 4 * layout.values // 4096 - 1 and sizes == sorted(sizes) and len(set(sizes)) == len(sizes)
+    assert buffer.size == layout.values
+    buffer[:] = np.arange(layout.values, dtype=np.float32)
+    del buffer
+    np.testing.assert_array_equal(np.load(job._folder / "input.npy"), np.arange(layout.values, dtype=np.float32))
+    job.cancel()
+    with pytest.raises(ValueError, match="has its input already"):
+        ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0))], layout=layout).allocate_input()
+
+
 def test_a_job_cancelled_before_it_starts_leaves_nothing():
     from cubefilt_core.service.job import BlurJob
     from cubefilt_core.service.source import RawLayout
 
     layout = RawLayout("sky.exr", 128, 64, 4)
     job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
-    job.input_buffer()
+    assert job.allocate_input() is not None
     folder = job._folder
     job.cancel()
     assert gone(folder) and not job.finished and job.take_results() == []

@@ -14,6 +14,7 @@ child process, with the same interface.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -24,7 +25,10 @@ from ..exr import FAST_LEVEL, write_exr
 from .request import BlurOptions, reduce_to_width
 from .source import RawLayout, SourceInfo, prepare_source
 
-__all__ = ["BlurJob", "Stage"]
+__all__ = ["BlurJob", "Stage", "INPUT_CHUNK_BYTES"]
+
+#: Bytes of a job's input written per allocation step (`allocate_input`): 64 MB, a few hundredths of a second.
+INPUT_CHUNK_BYTES = 64 * 1024 * 1024
 
 
 class Stage(NamedTuple):
@@ -64,8 +68,8 @@ class BlurJob:
     Parameters
     ----------
     pixels : (H, W, C) ndarray of float, or None
-        The full-resolution equirect; with `layout`, the raw buffer it describes, or None: filled through
-        `input_buffer()` before `start()`.
+        The full-resolution equirect; with `layout`, the raw buffer it describes, or None: made by
+        `allocate_input()` and filled before `start()`.
     stages : sequence of Stage
         Possibly none: the job is then done as soon as it starts.
     layout : RawLayout, optional
@@ -88,6 +92,7 @@ class BlurJob:
             raise ValueError("a BlurJob without pixels needs the layout of the buffer to be filled.")
         self._pixels = pixels
         self._layout = layout
+        self._allocated: int | None = None  # values of the input made so far by `allocate_input`, while it makes it
         self.source: SourceInfo | None = None
         self._stages = list(stages)
         self._ready: list[tuple[str, Any]] = []
@@ -102,10 +107,30 @@ class BlurJob:
     def stage_names(self) -> tuple[str, ...]:
         return tuple(stage.name for stage in self._stages)
 
-    def input_buffer(self) -> np.ndarray:
-        """A writable flat float32 buffer of the layout's values, to fill before `start()` (the job's input)."""
+    @property
+    def input_fraction(self) -> float:
+        """How much of the input `allocate_input` has made (1 for a job made with its pixels)."""
+        return 1.0 if self._pixels is not None and self._allocated is None else (
+            (self._allocated or 0) / max(1, self._layout.values))
+
+    def allocate_input(self, seconds: float = 0.1) -> np.ndarray | None:
+        """The input buffer (flat float32, the layout's values, to fill before `start()`), made a step at a time:
+        None until every page of it has been written once (about `seconds` a call, a chunk at least: most of a
+        large copy is the first write to each page of fresh memory), then the buffer. A job made with its pixels
+        gives them at once."""
         if self._pixels is None:
-            self._pixels = np.empty(self._layout.values, dtype=np.float32)
+            self._pixels, self._allocated = np.empty(self._layout.values, dtype=np.float32), 0
+        if self._allocated is None:
+            return self._pixels
+        chunk, began = INPUT_CHUNK_BYTES // 4, time.perf_counter()
+        while self._allocated < self._pixels.size:
+            self._pixels[self._allocated:self._allocated + chunk] = 0.0
+            self._allocated += chunk
+            if time.perf_counter() - began >= seconds:
+                break
+        if self._allocated < self._pixels.size:
+            return None
+        self._allocated = None
         return self._pixels
 
     def start(self) -> "BlurJob":

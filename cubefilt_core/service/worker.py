@@ -11,7 +11,7 @@ it uses no thread and no pipe: the input and the results are .npy files in a
 temporary folder, the child writes its progress to a small JSON file there
 (atomically), and the parent reads both when it polls (from a modal timer).
 Given a `source.RawLayout`, the input is the application's own image buffer
-(`input_buffer()`, a memory map of the input file the parent fills), and the
+(`allocate_input()`, a memory map of the input file the parent fills), and the
 child makes the blur's input of it (`source.prepare_source`) and tells its
 digest (`source`) before the first stage.
 `cancel()` kills the child; nothing it wrote is used. Nothing here imports bpy.
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import CubefiltError
-from .job import Stage
+from .job import INPUT_CHUNK_BYTES, Stage
 from .request import BlurOptions
 from .source import RawLayout, SourceInfo, prepare_source
 
@@ -99,10 +99,12 @@ def _lower_priority() -> None:
             pass
 
 
-def _start_options() -> dict[str, Any]:
-    """Popen's options for a child below the application's priority (Windows; POSIX: `_lower_priority`)."""
-    flag = getattr(subprocess, "BELOW_NORMAL_PRIORITY_CLASS", None)
-    return {} if flag is None else {"creationflags": flag}
+def _start_options(priority: bool = True) -> dict[str, Any]:
+    """Popen's options on Windows: no console window, and (`priority`) below the application's priority (POSIX:
+    `_lower_priority`, in the child)."""
+    flags = getattr(subprocess, "CREATE_NO_WINDOW", 0) | (
+        getattr(subprocess, "BELOW_NORMAL_PRIORITY_CLASS", 0) if priority else 0)
+    return {"creationflags": flags} if flags else {}
 
 
 def remove_folder(path: str | os.PathLike) -> None:
@@ -113,7 +115,7 @@ def remove_folder(path: str | os.PathLike) -> None:
         try:
             subprocess.Popen([python, "-c", "import shutil, sys; shutil.rmtree(sys.argv[1], ignore_errors=True)",
                               os.fspath(path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
+                             stderr=subprocess.DEVNULL, **_start_options(priority=False))
             return
         except OSError:
             pass
@@ -141,7 +143,7 @@ class ProcessBlurJob:
     ----------
     pixels : (H, W, C) ndarray of float, or None
         The full-resolution equirect (written once to the job's folder); with `layout`, the raw buffer it
-        describes, or None: filled through `input_buffer()` before `start()`.
+        describes, or None: made by `allocate_input()` and filled before `start()`.
     stages : sequence of Stage
     python : str, optional
         The interpreter (default `python_interpreter()`).
@@ -173,7 +175,11 @@ class ProcessBlurJob:
             raise RuntimeError("no Python interpreter with NumPy found to run the blur in.")
         self._folder = Path(tempfile.mkdtemp(prefix="cubefilt-job-"))
         self._layout = layout
-        self._input: np.ndarray | None = None
+        self._input: np.ndarray | None = None  # the input file's memory map, once `allocate_input` has made it
+        self._written: int | None = None  # bytes of the input file written so far (None: not begun)
+        self._header = 0
+        self._needs_input = pixels is None
+        self._removed = False
         if pixels is not None:
             np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
         _write_json(self._folder / "request.json",
@@ -193,14 +199,46 @@ class ProcessBlurJob:
     def stage_names(self) -> tuple[str, ...]:
         return tuple(self._names)
 
-    def input_buffer(self) -> np.ndarray:
-        """The input file as a writable flat float32 memory map of the layout's values, to fill before `start()`.
+    @property
+    def input_fraction(self) -> float:
+        """How much of the input file `allocate_input` has written (1 once it is mapped, or made with pixels)."""
+        if not self._needs_input or self._input is not None:
+            return 1.0
+        return (self._written or 0) / max(1, 4 * self._layout.values)
 
-        Writing it is the copy of the image itself: nothing is written a second time, and the child reads the
-        same pages. (Made by the first call, when the job was made without pixels.)"""
-        if self._input is None:
-            self._input = np.lib.format.open_memmap(self._folder / "input.npy", mode="w+", dtype=np.float32,
-                                                    shape=(self._layout.values,))
+    def allocate_input(self, seconds: float = 0.1) -> np.ndarray | None:
+        """The input file, made a step at a time: None until it is written in full (zeros, about `seconds` a
+        call and a chunk at least), then a writable flat float32 memory map of the layout's values over it, to
+        fill before `start()`.
+
+        Filling the map is the copy of the image itself: nothing is written a second time, and the child reads
+        the same pages. Writing the file first with plain writes makes a full disk an OSError here (a map of
+        missing space would kill the process as it is filled) and leaves no page to be found as the map is
+        filled.
+        """
+        if not self._needs_input or self._proc is not None:
+            raise ValueError("this job has its input already (made with pixels, or started).")
+        path = self._folder / "input.npy"
+        if self._input is not None:
+            return self._input
+        total = 4 * self._layout.values
+        if self._written is None:
+            with open(path, "wb") as handle:
+                np.lib.format.write_array_header_1_0(
+                    handle, {"descr": "<f4", "fortran_order": False, "shape": (self._layout.values,)})
+                self._header = handle.tell()
+            self._written = 0
+        began = time.perf_counter()
+        with open(path, "ab") as handle:
+            while self._written < total:
+                size = min(INPUT_CHUNK_BYTES, total - self._written)
+                handle.write(bytes(size))
+                self._written += size
+                if time.perf_counter() - began >= seconds:
+                    break
+        if self._written < total:
+            return None
+        self._input = np.memmap(path, dtype="<f4", mode="r+", offset=self._header, shape=(self._layout.values,))
         return self._input
 
     def start(self) -> "ProcessBlurJob":
@@ -217,10 +255,16 @@ class ProcessBlurJob:
     def cancel(self) -> None:
         """Kill the child; its results are never read, and its folder is removed."""
         self._cancelled = True
+        self._input = None  # unmapped first: a mapped file cannot be removed on Windows
         if self._proc is not None and self._proc.poll() is None:
             self._proc.kill()
             self._proc.wait()
-        remove_folder(self._folder)
+        self._remove()
+
+    def _remove(self) -> None:
+        if not self._removed:
+            self._removed = True
+            remove_folder(self._folder)
 
     @property
     def cancelled(self) -> bool:
@@ -273,7 +317,7 @@ class ProcessBlurJob:
                 self.error = RuntimeError(f"the blur process stopped (exit code {self._proc.returncode}): {tail}")
         if self.finished and len(self._taken) == len(self._names):
             self.stage, self.fraction = "done", 1.0
-            remove_folder(self._folder)
+            self._remove()
         return ready
 
 
