@@ -145,6 +145,9 @@ class InteractiveJob:
         """Stop the worker, touching no Blender data (Blender is ending the operator, or the scene changed)."""
         self.job.cancel()
 
+    #: Still copying the source's pixels into the worker's input (the worker not started).
+    reading = False
+
     @property
     def status(self) -> str:
         """What it is doing, for the status bar: the stage and its progress."""
@@ -252,6 +255,10 @@ class InteractiveBlur(InteractiveJob):
         if self._reading is None or self._reading.step():
             self._reading = None
             super()._begin()
+
+    @property
+    def reading(self) -> bool:
+        return self._reading is not None
 
     @property
     def status(self) -> str:

@@ -62,6 +62,11 @@ def report_failure(operator: bpy.types.Operator, exc: BaseException) -> None:
                            "system console.")
 
 
+#: Seconds between the modal blur's timer ticks: while the source is copied in steps (each about 0.1 s, the UI
+#: served in between), and afterwards, while the worker computes.
+READING_TICK, TICK = 0.02, 0.1
+
+
 class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
     """Blur the world's HDRI by the lens's circle of confusion, a disk on the sphere"""
 
@@ -227,7 +232,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
                 report_failure(self, exc)
                 return {"CANCELLED"}
         wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
+        self._timer = wm.event_timer_add(READING_TICK if self._blur.reading else TICK, window=context.window)
         wm.modal_handler_add(self)
         wm.progress_begin(0, 100)
         self._preview_drawn = False
@@ -249,7 +254,12 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}  # Ctrl Z too: the undo handler cancels the blur before the undo loads
         try:
+            reading = blur.reading
             state = blur.poll()
+            if reading and not blur.reading:  # the source is copied: the worker's progress needs fewer ticks
+                wm = context.window_manager
+                wm.event_timer_remove(self._timer)
+                self._timer = wm.event_timer_add(TICK, window=context.window)
         except (ReferenceError, KeyError, RuntimeError) as exc:  # the scene changed under the blur (file loaded...)
             blur.stop_worker()
             self._finish(context)

@@ -444,7 +444,7 @@ def _region_work_mask(region: tuple, size: int) -> np.ndarray:
 
 def _region_into(blurred: np.ndarray, beyond: np.ndarray, region: tuple) -> np.ndarray:
     """`beyond` (bit for bit) with `blurred`'s pixels inside the region written into it (a region's few pixels:
-    a tenth of the time of copying the rest)."""
+    faster than copying the rest through a mask)."""
     inside = equirect_region_mask(region, beyond.shape[1], beyond.shape[0])
     beyond[inside] = blurred[inside]
     return beyond

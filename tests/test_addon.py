@@ -296,7 +296,8 @@ def test_the_source_is_copied_in_short_steps_exactly(small_hdri, monkeypatch):
         while not reading.step():
             assert 0 <= reading.fraction < 1
             steps += 1
-        assert steps == -(-layout.values // 4096) and reading.fraction == 1.0
+        chunks = -(-layout.values // 4096)  # the process's input file is written, then its map touched
+        assert steps == (2 * chunks if runner == "process" else chunks) and reading.fraction == 1.0
         expected = np.empty(layout.values, dtype=np.float32)
         image.pixels.foreach_get(expected)
         buffer = job.allocate_input() if runner == "thread" else np.load(job._folder / "input.npy")

@@ -195,11 +195,15 @@ def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
     monkeypatch.setattr(worker, "INPUT_CHUNK_BYTES", 4096)
     layout = RawLayout("sky.exr", 128, 64, 4)
     job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
-    sizes = []
+    sizes, fractions = [], []
     while (buffer := job.allocate_input(0.0)) is None:
         sizes.append((job._folder / "input.npy").stat().st_size)
-    assert len(sizes) == 4 * layout.values // 4096 - 1 and sizes == sorted(sizes) and len(set(sizes)) == len(sizes)
-    assert buffer.size == layout.values
+        fractions.append(job.input_fraction)
+    chunks = 4 * layout.values // 4096  # written a chunk a step, then the map touched a chunk a step
+    assert len(sizes) == 2 * chunks - 1 and sizes[:chunks] == sorted(set(sizes[:chunks]))
+    assert set(sizes[chunks - 1:]) == {sizes[-1]} and sizes[-1] >= 4 * layout.values
+    assert fractions == sorted(fractions) and 0 < fractions[0] < fractions[-1] < 1
+    assert buffer.size == layout.values and job.input_fraction == 1.0
     buffer[:] = np.arange(layout.values, dtype=np.float32)
     del buffer
     np.testing.assert_array_equal(np.load(job._folder / "input.npy"), np.arange(layout.values, dtype=np.float32))

@@ -178,6 +178,7 @@ class ProcessBlurJob:
         self._input: np.ndarray | None = None  # the input file's memory map, once `allocate_input` has made it
         self._written: int | None = None  # bytes of the input file written so far (None: not begun)
         self._header = 0
+        self._touched = 0  # values of the map touched so far
         self._needs_input = pixels is None
         self._removed = False
         if pixels is not None:
@@ -201,44 +202,50 @@ class ProcessBlurJob:
 
     @property
     def input_fraction(self) -> float:
-        """How much of the input file `allocate_input` has written (1 once it is mapped, or made with pixels)."""
-        if not self._needs_input or self._input is not None:
+        """How much of the input `allocate_input` has made: the file written, then its map touched (1 for a job
+        made with pixels)."""
+        if not self._needs_input:
             return 1.0
-        return (self._written or 0) / max(1, 4 * self._layout.values)
+        return ((self._written or 0) + 4 * min(self._touched, self._layout.values)) / max(1, 8 * self._layout.values)
 
     def allocate_input(self, seconds: float = 0.1) -> np.ndarray | None:
-        """The input file, made a step at a time: None until it is written in full (zeros, about `seconds` a
-        call and a chunk at least), then a writable flat float32 memory map of the layout's values over it, to
-        fill before `start()`.
+        """The input file, made a step at a time (about `seconds` a call, a chunk at least): None until it is
+        written in full (zeros) and every page of its memory map touched once, then that map, a writable flat
+        float32 array of the layout's values, to fill before `start()`.
 
         Filling the map is the copy of the image itself: nothing is written a second time, and the child reads
         the same pages. Writing the file first with plain writes makes a full disk an OSError here (a map of
-        missing space would kill the process as it is filled) and leaves no page to be found as the map is
-        filled.
+        missing space would kill the process as it is filled); touching the map's pages beforehand keeps
+        their faults out of the one call that fills it (8K: 0.6 s of a 0.8 s `foreach_get` otherwise).
         """
         if not self._needs_input or self._proc is not None:
             raise ValueError("this job has its input already (made with pixels, or started).")
         path = self._folder / "input.npy"
-        if self._input is not None:
-            return self._input
         total = 4 * self._layout.values
+        began = time.perf_counter()
         if self._written is None:
             with open(path, "wb") as handle:
                 np.lib.format.write_array_header_1_0(
                     handle, {"descr": "<f4", "fortran_order": False, "shape": (self._layout.values,)})
                 self._header = handle.tell()
             self._written = 0
-        began = time.perf_counter()
-        with open(path, "ab") as handle:
-            while self._written < total:
-                size = min(INPUT_CHUNK_BYTES, total - self._written)
-                handle.write(bytes(size))
-                self._written += size
-                if time.perf_counter() - began >= seconds:
-                    break
         if self._written < total:
-            return None
-        self._input = np.memmap(path, dtype="<f4", mode="r+", offset=self._header, shape=(self._layout.values,))
+            with open(path, "ab") as handle:
+                while self._written < total:
+                    size = min(INPUT_CHUNK_BYTES, total - self._written)
+                    handle.write(bytes(size))
+                    self._written += size
+                    if time.perf_counter() - began >= seconds:
+                        return None
+        if self._input is None:
+            self._input = np.memmap(path, dtype="<f4", mode="r+", offset=self._header, shape=(self._layout.values,))
+            self._touched = 0
+        chunk = INPUT_CHUNK_BYTES // 4
+        while self._touched < self._input.size:
+            self._input[self._touched:self._touched + chunk] = 0.0
+            self._touched += chunk
+            if self._touched < self._input.size and time.perf_counter() - began >= seconds:
+                return None
         return self._input
 
     def start(self) -> "ProcessBlurJob":
