@@ -30,6 +30,7 @@ from typing import ClassVar
 import bpy
 from bpy.app.handlers import persistent
 
+from cubefilt_core.errors import CubefiltError
 from cubefilt_core.service import worker as cf_worker
 from cubefilt_core.service.job import BlurJob, Stage
 from cubefilt_core.service.record import BlurRecord
@@ -67,6 +68,17 @@ def world_shown(context: bpy.types.Context) -> bool:
                                         or shading.type == "RENDERED" and shading.use_scene_world_render):
                 return True
     return False
+
+
+def _reading_error(source: bpy.types.Image, exc: BaseException) -> CubefiltError:
+    """What to tell the artist when the source's pixels could not be handed to the worker."""
+    if isinstance(exc, (OSError, MemoryError)):
+        error = CubefiltError(f"the HDRI's pixels could not be handed to the blur ({exc}): the temporary folder "
+                              f"({tempfile.gettempdir()}) needs room for them, about "
+                              f"{4 * len(source.pixels) / 1e6:.0f} MB.")
+    else:
+        error = CubefiltError(f"the HDRI changed while its pixels were read ({exc}): blur again.")
+    return error
 
 
 def _alive(image: bpy.types.Image) -> bool:
@@ -252,9 +264,15 @@ class InteractiveBlur(InteractiveJob):
         self.active = False
 
     def _begin(self) -> None:
-        if self._reading is None or self._reading.step():
+        if self._reading is not None:
+            try:
+                done = self._reading.step()
+            except (OSError, RuntimeError, TypeError, ReferenceError, MemoryError) as exc:  # the disk, the image
+                raise _reading_error(self.req.source, exc) from exc
+            if not done:
+                return
             self._reading = None
-            super()._begin()
+        super()._begin()
 
     @property
     def reading(self) -> bool:
@@ -270,8 +288,11 @@ class InteractiveBlur(InteractiveJob):
         if self._reading is not None:
             try:
                 self._begin()
-            except (OSError, RuntimeError, TypeError, ReferenceError, MemoryError) as exc:  # the disk, the image
-                return self._failed(exc)
+            except Exception as exc:  # noqa: BLE001 - the artist's (`_reading_error`), else a bug: reported
+                self.stop_worker()  # its input file removed
+                self.job.error = exc
+                self._restore()
+                return "failed"
             return "running"
         finished = self.job.finished  # before taking results: a result that lands in between is not lost
         results, self._pending = self._pending + self.job.take_results(), []

@@ -276,6 +276,40 @@ def test_the_button_s_blur_finds_an_unchanged_request_by_the_worker_s_digest(sma
     np.testing.assert_array_equal(result_pixels(env.image), computed)
 
 
+def test_a_failure_while_the_source_is_copied_says_why_and_changes_nothing(small_hdri, monkeypatch):
+    # a full temporary disk (or the image changed under the copy): the artist's words, the world as it was
+    import time
+
+    world, env = make_world(small_hdri)
+    before = tree_snapshot(world.node_tree)
+    for error, words in ((OSError(28, "No space left on device"), "the temporary folder"),
+                         (TypeError("expected sequence size 262144"), "changed while its pixels were read")):
+        steps = {"before": 0}
+
+        def failing(self, error=error):
+            if steps["before"] > 0:
+                steps["before"] -= 1
+                return False
+            raise error
+
+        monkeypatch.setattr(image_pixels.ChunkedRead, "step", failing)
+        req = blurring.gather(bpy.context, alpha_deg=ALPHA, method="AUTO", tolerance=0.005, scope="ALL",
+                              resolution=0, read=False)
+        with pytest.raises(cf.CubefiltError, match=words):  # the first step, at the click: nothing left running
+            interactive.InteractiveBlur(req).start()
+        assert not interactive.blur_running()
+        steps["before"] = 1  # the failing step comes with the first poll
+        blur = interactive.InteractiveBlur(req).start()
+        folder = blur.job._folder
+        assert blur.poll() == "failed" and not interactive.blur_running()
+        assert isinstance(blur.job.error, cf.CubefiltError) and words in str(blur.job.error)
+        deadline = time.monotonic() + 30  # the job's input file is removed (by a child process)
+        while folder.exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not folder.exists()
+        assert tree_snapshot(world.node_tree) == before and "cubefilt_record" not in world
+
+
 def test_the_source_is_copied_in_short_steps_exactly(small_hdri, monkeypatch):
     # the interactive blur's copy of the source: the job's input made a chunk a step, then the pixels as they are
     from cubefilt_core.service import job as cf_job
