@@ -104,6 +104,7 @@ def click(xy, arrive: bool = True):
         yield 0.1
     window().event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
     yield 0.1
+    log["pressed_at"] = time.monotonic()  # the artist's wait starts here, not with the mouse on its way
     window().event_simulate(type="LEFTMOUSE", value="PRESS", x=x, y=y)
     window().event_simulate(type="LEFTMOUSE", value="RELEASE", x=x, y=y)
     yield 0.05
@@ -322,9 +323,9 @@ def steps():
     meter = StallMeter()
     yield 0.2
     meter.start()
-    start = time.monotonic()
     note("whole sky click")
     yield from click(blur)
+    start = log.pop("pressed_at")
     preview_s = None
     while not (result_alpha() == 20.0 and not running()):
         if preview_s is None and any(i.name.startswith("cubefilt preview") for i in bpy.data.images):
