@@ -422,19 +422,28 @@ def waited(req: SceneRequest, info: BlurInfo) -> BlurInfo:
     return dataclasses.replace(info, seconds=time.perf_counter() - req.asked_at)
 
 
-def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
-    """Blur (or reuse) and apply; returns (record, reused). The recorded seconds are the wait (`waited`)."""
+def find_reusable(req: SceneRequest) -> tuple[bpy.types.Image, bpy.types.Image | None] | None:
+    """(result, plate or None) already answering the request's key, the plate too where the request has one;
+    or None."""
     cached = find_cached(req.blur.key)
     stage = plate_stage(req)
     plate = None if stage is None else find_plate(req.blur.key)
     if cached is not None and (stage is None or plate is not None):
-        return apply(req, cached, plate=plate), True
+        return cached, plate
+    return None
+
+
+def run_blocking(req: SceneRequest) -> tuple[BlurRecord, bool]:
+    """Blur (or reuse) and apply; returns (record, reused). The recorded seconds are the wait (`waited`)."""
+    reusable = find_reusable(req)
+    if reusable is not None:
+        return apply(req, reusable[0], plate=reusable[1]), True
+    stage = plate_stage(req)
     plate_result = None if stage is None else stage.run(req.pixels)  # first: the final reuses its grid
     pixels, info = compute(req)
     try:
         image = store(req, pixels)
-        if plate_result is not None:
-            plate = store_plate(req, *plate_result)
+        plate = None if plate_result is None else store_plate(req, *plate_result)
     except (OSError, RuntimeError) as exc:
         raise storage_error(exc) from exc
     info = waited(req, info)

@@ -37,7 +37,7 @@ from cubefilt_core.service.record import BlurRecord
 
 from . import blurring, image_pixels
 from .scene_request import SceneRequest
-from .storage import find_plate, storage_error
+from .storage import storage_error
 from .world_record import RECORD_KEY, apply, rewire, stamp, unapply
 
 #: The interactive preview is computed on an equirect at most this wide.
@@ -345,17 +345,12 @@ class InteractiveBlur(InteractiveJob):
 
     def _reuse(self) -> bool:
         """Wire in a result (and plate) already answering the request's key, the worker stopped; False if none."""
-        cached = blurring.find_cached(self.req.blur.key)
-        plate = None
-        if cached is not None and blurring.plate_stage(self.req) is not None:
-            plate = find_plate(self.req.blur.key)
-            if plate is None:
-                return False
-        if cached is None:
+        reusable = blurring.find_reusable(self.req)
+        if reusable is None:
             return False
         self.job.cancel()
         self._drop_preview()
-        self.record, self.reused = apply(self.req, cached, plate=plate), True
+        self.record, self.reused = apply(self.req, reusable[0], plate=reusable[1]), True
         return True
 
     def stop_worker(self) -> None:

@@ -189,10 +189,12 @@ def test_a_nan_in_a_raw_buffer_is_the_artists_error_or_black_with_a_note(runner)
 
 def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
     # plain writes first (a full disk is an OSError, not a crash as the map is filled), a chunk per step
+    from cubefilt_core.service import job as cf_job
     from cubefilt_core.service import worker
     from cubefilt_core.service.source import RawLayout
 
     monkeypatch.setattr(worker, "INPUT_CHUNK_BYTES", 4096)
+    monkeypatch.setattr(cf_job, "INPUT_CHUNK_BYTES", 4096)
     layout = RawLayout("sky.exr", 128, 64, 4)
     job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
     sizes, fractions = [], []

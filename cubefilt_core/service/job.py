@@ -31,6 +31,18 @@ __all__ = ["BlurJob", "Stage", "INPUT_CHUNK_BYTES"]
 INPUT_CHUNK_BYTES = 64 * 1024 * 1024
 
 
+def touch_chunks(buffer: np.ndarray, done: int, seconds: float) -> int:
+    """Write zeros into flat `buffer` from `done` on, `INPUT_CHUNK_BYTES` at a time, for about `seconds` (a chunk
+    at least): each page's first write, most of a large copy into fresh memory. Returns how far it got."""
+    chunk, began = INPUT_CHUNK_BYTES // buffer.itemsize, time.perf_counter()
+    while done < buffer.size:
+        buffer[done:done + chunk] = 0
+        done += chunk
+        if time.perf_counter() - began >= seconds:
+            break
+    return min(done, buffer.size)
+
+
 class Stage(NamedTuple):
     """One stage of a blur job: `blur_equirect` of the input reduced to `width`, with `options`.
 
@@ -122,12 +134,7 @@ class BlurJob:
             self._pixels, self._allocated = np.empty(self._layout.values, dtype=np.float32), 0
         if self._allocated is None:
             return self._pixels
-        chunk, began = INPUT_CHUNK_BYTES // 4, time.perf_counter()
-        while self._allocated < self._pixels.size:
-            self._pixels[self._allocated:self._allocated + chunk] = 0.0
-            self._allocated += chunk
-            if time.perf_counter() - began >= seconds:
-                break
+        self._allocated = touch_chunks(self._pixels, self._allocated, seconds)
         if self._allocated < self._pixels.size:
             return None
         self._allocated = None

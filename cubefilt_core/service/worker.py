@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import CubefiltError
-from .job import INPUT_CHUNK_BYTES, Stage
+from .job import INPUT_CHUNK_BYTES, Stage, touch_chunks
 from .request import BlurOptions
 from .source import RawLayout, SourceInfo, prepare_source
 
@@ -240,13 +240,8 @@ class ProcessBlurJob:
         if self._input is None:
             self._input = np.memmap(path, dtype="<f4", mode="r+", offset=self._header, shape=(self._layout.values,))
             self._touched = 0
-        chunk = INPUT_CHUNK_BYTES // 4
-        while self._touched < self._input.size:
-            self._input[self._touched:self._touched + chunk] = 0.0
-            self._touched += chunk
-            if self._touched < self._input.size and time.perf_counter() - began >= seconds:
-                return None
-        return self._input
+        self._touched = touch_chunks(self._input, self._touched, max(0.0, seconds - (time.perf_counter() - began)))
+        return self._input if self._touched >= self._input.size else None
 
     def start(self) -> "ProcessBlurJob":
         self._input = None  # unmapped (not synced to the disk: the child reads the pages the parent wrote)
