@@ -215,10 +215,21 @@ def cancel_for_redo(*args) -> None:
 #: The handler lists, and what each gets.
 _HANDLERS = (("undo_pre", cancel_for_undo), ("redo_pre", cancel_for_redo))
 
+#: Seconds after the add-on is enabled (Blender started) before the first spare worker is started.
+WARM_UP_DELAY = 1.0
+
+
+def _warm_up() -> None:
+    """A timer, once: a worker process waits for the first click (`cubefilt_core.service.worker.warm_up`: finding
+    its Python, 0.1-0.2 s once, and starting it, 0.25-0.5 s, leave the click); each blur's end starts the next."""
+    cf_worker.warm_up()
+
 
 def register() -> None:
     for name, handler in _HANDLERS:
         getattr(bpy.app.handlers, name).append(handler)
+    if not bpy.app.background:  # with a UI: in the background a blur runs in Blender's own process
+        bpy.app.timers.register(_warm_up, first_interval=WARM_UP_DELAY)
 
 
 def unregister() -> None:
@@ -226,6 +237,9 @@ def unregister() -> None:
         handlers = getattr(bpy.app.handlers, name)
         if handler in handlers:
             handlers.remove(handler)
+    if bpy.app.timers.is_registered(_warm_up):
+        bpy.app.timers.unregister(_warm_up)
+    cf_worker.stop_spare()  # an updated add-on's next blur runs its own core
 
 
 class InteractiveBlur(InteractiveJob):

@@ -12,6 +12,7 @@ first, and Esc cancels with the scene unchanged.
 from __future__ import annotations
 
 import math
+import time
 import traceback
 
 import bpy
@@ -65,6 +66,11 @@ def report_failure(operator: bpy.types.Operator, exc: BaseException) -> None:
 #: Seconds between the modal blur's timer ticks: while the source is copied in steps (each about 0.1 s, the UI
 #: served in between), and afterwards, while the worker computes.
 READING_TICK, TICK = 0.02, 0.1
+
+#: Seconds between the status bar's progress updates, the first this long after the click: a redraw of the
+#: window each (under software GL, updating it on every change of a 1024-px blur's progress made the wait
+#: 1.26-1.35 s instead of 0.79-0.98 s); the greyed Blur button says at once that a blur runs.
+STATUS_SECONDS = 0.5
 
 
 class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
@@ -236,7 +242,7 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
         wm.modal_handler_add(self)
         wm.progress_begin(0, 100)
         self._preview_drawn = False
-        self._status = None
+        self._status, self._status_due = None, time.monotonic() + STATUS_SECONDS
         redraw_panels()  # the Blur button greys out
         return {"RUNNING_MODAL"}
 
@@ -266,8 +272,8 @@ class WORLD_OT_cubefilt_blur(BlurOperatorSettings, bpy.types.Operator):
             say(self, "ERROR", f"the scene changed while blurring; cancelled ({exc}).")
             return {"CANCELLED"}
         status = f"cubefilt: {blur.status} (Esc to cancel)"
-        if status != self._status:  # a redraw of the status bar only when its text changes (software GL: costly)
-            self._status = status
+        if status != self._status and time.monotonic() >= self._status_due:  # a redraw (`STATUS_SECONDS`)
+            self._status, self._status_due = status, time.monotonic() + STATUS_SECONDS
             context.window_manager.progress_update(int(blur.job.fraction * 100))
             context.workspace.status_text_set(status)
         if state == "running":

@@ -127,8 +127,8 @@ def redraw():
 class StallMeter:
     """The longest the main thread went without running a 10 ms timer while on: a stall the artist feels."""
 
-    def __init__(self):
-        self.on, self.last, self.longest = False, None, 0.0
+    def __init__(self, key: str = "stalls"):
+        self.on, self.last, self.longest, self.key = False, None, 0.0, key
         bpy.app.timers.register(self._tick, first_interval=0.01, persistent=True)
 
     def _tick(self):
@@ -136,7 +136,7 @@ class StallMeter:
         if self.on and self.last is not None:
             self.longest = max(self.longest, now - self.last)
             if now - self.last > 0.2:
-                log.setdefault("stalls", []).append([round(self.last - t0, 2), round(now - self.last, 3)])
+                log.setdefault(self.key, []).append([round(self.last - t0, 2), round(now - self.last, 3)])
         self.last = now
         return 0.01
 
@@ -411,6 +411,34 @@ def steps():
     yield 0.5
     log["no_camera"] = world_state()["record"]
     screenshot("panel_no_camera.png")
+
+    # last, the artist's wait for the whole sky: from an idle UI (the viewport done redrawing after the last
+    # change: Workbench draws 8 anti-aliasing samples, each 0.2-0.5 s under software GL), and without event
+    # simulation after the press (with it, Blender's event loop never sleeps: a core busy, idle or not)
+    settings.scope = "ALL"
+    redraw()
+    settings.blur_angle = math.radians(21.0)
+    redraw()
+    yield 0.5
+    blur = yield from find_button("bpy.ops.world.cubefilt_blur(")
+    drawn = [time.monotonic()]
+
+    def viewport_drawn():
+        drawn[0] = time.monotonic()
+
+    handle = bpy.types.SpaceView3D.draw_handler_add(viewport_drawn, (), "WINDOW", "POST_PIXEL")
+    yield from until(lambda: time.monotonic() - drawn[0] > 1.0, 30, "the viewport to be idle")
+    meter = StallMeter("idle_stalls")
+    yield 0.2
+    meter.start()
+    yield from click(blur)
+    bpy.app.use_event_simulate = False  # no simulated event after this one (it can only be switched off)
+    start = log.pop("pressed_at")
+    yield from until(lambda: result_alpha() == 21.0 and not running(), 60, "the timed whole-sky blur")
+    log["idle_wait_s"] = round(time.monotonic() - start, 2)
+    log["idle_longest_stall_s"] = meter.stop()
+    log["idle"] = world_state()["record"]
+    bpy.types.SpaceView3D.draw_handler_remove(handle, "WINDOW")
 
 
 def finish(error) -> None:

@@ -660,11 +660,11 @@ def test_cycles_render_background_blurred_lighting_unchanged(small_hdri, tmp_pat
     assert rel(everything, sharp, sphere) > 10 * max(rel(background, sharp, sphere), 1e-5)
 
 
-def _interactive(alpha: float, scope: str, read: bool = False):
+def _interactive(alpha: float, scope: str, read: bool = False, preview: bool = True):
     # as the Blur button gathers: the worker reads the pixels (`read` False) and tells their digest
     req = blurring.gather(bpy.context, alpha_deg=alpha, method="AUTO", tolerance=0.005, scope=scope, resolution=0,
                           read=read)
-    return interactive.InteractiveBlur(req).start()
+    return interactive.InteractiveBlur(req, preview=preview).start()
 
 
 @pytest.mark.slow

@@ -106,8 +106,15 @@ def test_the_world_panel_through_its_buttons(tmp_path):
     no_camera = log["no_camera"]
     assert no_camera["scope"] == "BACKGROUND" and no_camera["computed_fraction"] == 1.0
     assert any("the scene has no camera" in n for n in no_camera["notes"])
+    # the timed whole-sky blur from an idle UI, event simulation off after the press: the same blur, exact
+    idle = log["idle"]
+    assert idle["alpha"] == 21.0 and idle["scope"] == "ALL" and idle["method"] == "exact", idle
+    assert abs(idle["seconds"] - log["idle_wait_s"]) < 0.5, (idle["seconds"], log["idle_wait_s"])
     for name in SCREENSHOTS:
         assert (tmp_path / name).is_file(), name
+    print(f"\nUI: the whole sky at alpha 21 from an idle UI, event simulation off after the press: final image "
+          f"{log['idle_wait_s']} s after the click (reported {idle['seconds']} s), longest main-thread stall "
+          f"{log['idle_longest_stall_s']} s (over 0.2 s at [s, length]: {log.get('idle_stalls')})")
     print(f"\nUI: whole sky, alpha 20, auto: preview {log['whole_sky_preview_s']} s, final image "
           f"{log['whole_sky_s']} s after the click, longest main-thread stall {log['whole_sky_longest_stall_s']} s "
           f"(stalls over 0.2 s at [s, length]: {log.get('stalls')}) "

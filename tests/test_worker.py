@@ -188,7 +188,7 @@ def test_a_nan_in_a_raw_buffer_is_the_artists_error_or_black_with_a_note(runner)
 
 
 def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
-    # plain writes first (a full disk is an OSError, not a crash as the map is filled), a chunk per step
+    # its space reserved first (a full disk is an OSError, not a crash as the map is filled), a chunk per step
     from cubefilt_core.service import job as cf_job
     from cubefilt_core.service import worker
     from cubefilt_core.service.source import RawLayout
@@ -212,6 +212,108 @@ def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
     job.cancel()
     with pytest.raises(ValueError, match="has its input already"):
         ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0))], layout=layout).allocate_input()
+
+
+@pytest.mark.parametrize("refusal", [None, "EOPNOTSUPP", "ENOSPC"])
+def test_the_input_s_space_is_reserved_or_written_and_a_full_disk_is_an_error(monkeypatch, refusal):
+    # os.posix_fallocate where the file system has it, plain writes where it refuses; a full disk is an OSError
+    # from allocate_input (before anything is mapped), which the add-on reports
+    import errno
+
+    from cubefilt_core.service.source import RawLayout
+
+    if refusal is not None:
+        def refuse(fd, offset, size):
+            raise OSError(getattr(errno, refusal), os.strerror(getattr(errno, refusal)))
+        monkeypatch.setattr(os, "posix_fallocate", refuse, raising=False)
+    layout = RawLayout("sky.exr", 128, 64, 4)
+    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=layout)
+    if refusal == "ENOSPC":
+        with pytest.raises(OSError, match=os.strerror(errno.ENOSPC)):
+            while job.allocate_input() is None:
+                pass
+        job.cancel()
+        return
+    while (buffer := job.allocate_input()) is None:
+        pass
+    assert buffer.size == layout.values and not buffer.any()
+    buffer[:] = np.arange(layout.values, dtype=np.float32)
+    del buffer
+    np.testing.assert_array_equal(np.load(job._folder / "input.npy"), np.arange(layout.values, dtype=np.float32))
+    job.cancel()
+
+
+def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
+    # the spare has Python, NumPy and the blur loaded before the click; one waits at a time
+    from cubefilt_core.service import worker
+
+    worker.stop_spare()
+    assert worker.warm_up()
+    spare = worker._spare
+    assert spare.poll() is None and worker.warm_up() and worker._spare is spare
+    img = sky()
+    job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    assert job._proc is spare and worker._spare is None
+    results = run_to_end(job)
+    assert job.error is None and spare.returncode == 0
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
+    following = worker._spare  # started as the job ended
+    assert following is not None and following is not spare and following.poll() is None
+    worker.stop_spare()  # its stdin closed: it exits by itself
+    assert following.wait(10) == 0 and worker._spare is None
+
+
+def test_a_spare_started_for_another_core_is_not_used(monkeypatch, tmp_path):
+    # started with another core on its path (an add-on updated since): a job starts a child of its own
+    from cubefilt_core.service import worker
+
+    monkeypatch.setattr(worker, "_package_root", lambda: str(tmp_path))
+    assert worker.warm_up()
+    other = worker._spare
+    monkeypatch.undo()
+    img = sky()
+    job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    assert job._proc is not other and other.wait(10) is not None
+    results = run_to_end(job)
+    assert job.error is None
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
+
+
+def test_a_spare_that_died_is_not_used():
+    from cubefilt_core.service import worker
+
+    assert worker.warm_up()
+    dead = worker._spare
+    dead.kill()
+    dead.wait()
+    img = sky()
+    job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    assert job._proc is not dead
+    results = run_to_end(job)
+    assert job.error is None
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads the child's state from /proc (Linux)")
+def test_a_spare_child_never_outlives_its_parent(tmp_path):
+    # a parent that ends without any clean-up (a crash: no atexit) closes the spare's stdin; the spare exits
+    script = ("import os, sys; from cubefilt_core.service import worker; assert worker.warm_up(); "
+              "print(worker._spare.pid, flush=True); os._exit(0)")
+    out = subprocess.run([python_interpreter(), "-c", script], capture_output=True, text=True, timeout=60,
+                         env=dict(os.environ, PYTHONPATH=str(Path(cf.__file__).resolve().parents[1])))
+    pid = int(out.stdout.split()[0])
+    start = time.monotonic()
+
+    def alive() -> bool:
+        try:
+            state = Path(f"/proc/{pid}/status").read_text()
+        except OSError:
+            return False
+        return "State:\tZ" not in state
+
+    while alive() and time.monotonic() - start < 30:
+        time.sleep(0.05)
+    assert not alive()
 
 
 def test_a_job_cancelled_before_it_starts_leaves_nothing():

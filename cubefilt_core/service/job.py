@@ -27,8 +27,9 @@ from .source import RawLayout, SourceInfo, prepare_source
 
 __all__ = ["BlurJob", "Stage", "INPUT_CHUNK_BYTES"]
 
-#: Bytes of a job's input written per allocation step (`allocate_input`): 64 MB, a few hundredths of a second.
-INPUT_CHUNK_BYTES = 64 * 1024 * 1024
+#: Bytes of a job's input made per allocation step (`allocate_input`): 16 MB, about a hundredth of a second (64 MB
+#: of plain writes took 0.2–0.4 s in Blender's UI on the project's machine).
+INPUT_CHUNK_BYTES = 16 * 1024 * 1024
 
 
 def touch_chunks(buffer: np.ndarray, done: int, seconds: float) -> int:

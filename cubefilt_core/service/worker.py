@@ -14,11 +14,16 @@ Given a `source.RawLayout`, the input is the application's own image buffer
 (`allocate_input()`, a memory map of the input file the parent fills), and the
 child makes the blur's input of it (`source.prepare_source`) and tells its
 digest (`source`) before the first stage.
-`cancel()` kills the child; nothing it wrote is used. Nothing here imports bpy.
+`cancel()` kills the child; nothing it wrote is used. A job starts in a
+spare child where one waits (`warm_up`: an interpreter started beforehand,
+NumPy and the blur imported, blocked on its stdin for a job's folder), so a
+click does not wait for Python to start (0.25–0.5 s). Nothing here imports bpy.
 """
 
 from __future__ import annotations
 
+import atexit
+import errno
 import functools
 import json
 import os
@@ -37,7 +42,7 @@ from .job import INPUT_CHUNK_BYTES, Stage, touch_chunks
 from .request import BlurOptions
 from .source import RawLayout, SourceInfo, prepare_source
 
-__all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "remove_folder", "main"]
+__all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "remove_folder", "warm_up", "stop_spare", "main"]
 
 
 class WorkerError(CubefiltError):
@@ -122,6 +127,102 @@ def remove_folder(path: str | os.PathLike) -> None:
     shutil.rmtree(path, ignore_errors=True)
 
 
+def _child_env() -> dict[str, str]:
+    """The child's environment: this core first on its path, no PYTHONHOME (Blender's would break another Python)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([_package_root()] + [p for p in [env.get("PYTHONPATH")] if p])
+    env.pop("PYTHONHOME", None)
+    return env
+
+
+#: The spare child `warm_up` started: waiting on its stdin for a job's folder (None: none started, or taken), and
+#: the environment it was started with (a job takes it only with the same: the same core on its path).
+_spare: subprocess.Popen | None = None
+_spare_env: dict[str, str] | None = None
+
+
+def warm_up(python: str | None = None) -> bool:
+    """Start a spare child unless one waits already: Python started, NumPy and the blur imported, at `NICENESS`,
+    blocked on its stdin until a job's `start()` hands it its folder. False where no Python can run it.
+
+    The next job starts in it at once. It costs an idle process (about 30 MB); it exits when its stdin
+    closes, so it never outlives the application (`stop_spare` ends it earlier).
+    """
+    global _spare, _spare_env
+    python = python or python_interpreter()
+    if python is None:
+        return False
+    env = _child_env()
+    if _spare is not None and _spare.poll() is None and _spare.args[0] == python and _spare_env == env:
+        return True
+    stop_spare()
+    try:
+        _spare = subprocess.Popen([python, "-m", "cubefilt_core.service.worker", "--wait"], env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  **_start_options())
+    except OSError:
+        _spare = None
+        return False
+    _spare_env = env
+    return True
+
+
+def _take_spare(python: str, folder: Path) -> subprocess.Popen | None:
+    """The spare child of `python`, handed `folder` (then it is the job's), or None where none waits."""
+    global _spare
+    spare, _spare = _spare, None
+    if spare is None or spare.args[0] != python or _spare_env != _child_env() or spare.poll() is not None:
+        if spare is not None:
+            _end(spare)
+        return None
+    try:
+        spare.stdin.write(os.fsencode(folder) + b"\n")
+        spare.stdin.close()
+    except OSError:  # it died in between
+        _end(spare)
+        return None
+    return spare
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """Stop a child that has no job (its stdin closed: it exits), killing it if it does not within a moment."""
+    try:
+        if proc.stdin is not None and not proc.stdin.closed:
+            proc.stdin.close()
+        proc.wait(0.5)
+    except (OSError, subprocess.TimeoutExpired):
+        proc.kill()
+        proc.wait()
+
+
+def stop_spare() -> None:
+    """End the spare child, if any (the add-on's unregister; at exit)."""
+    global _spare
+    spare, _spare = _spare, None
+    if spare is not None:
+        _end(spare)
+
+
+atexit.register(stop_spare)
+
+
+def _wait_for_job() -> int:
+    """The spare child: lower its priority, import what a blur needs, then run the job whose folder comes on stdin
+    (nothing comes: the parent ended or stopped it; exit)."""
+    _lower_priority()
+    try:
+        from .. import auto, blur, thin_lens  # noqa: F401 - imported now, not after the click
+    except Exception:  # noqa: BLE001 - the job reports it, as a child started for it would
+        pass
+    line = sys.stdin.buffer.readline().strip()
+    if not line:
+        return 0
+    folder = os.fsdecode(line)
+    with open(os.path.join(folder, "stderr.txt"), "wb") as stderr:  # where a started child's stderr goes
+        os.dup2(stderr.fileno(), 2)
+    return main([folder])
+
+
 def _write_json(path: Path, data: dict) -> None:
     """Write JSON atomically (temporary file, then rename): a reader never sees half of it."""
     tmp = path.with_name(path.name + ".tmp")
@@ -134,6 +235,21 @@ def _read_json(path: Path) -> dict | None:
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
+
+
+def _reserve(handle: Any, offset: int, size: int) -> None:
+    """Give the open file `size` bytes at `offset` on the disk (zeros): `os.posix_fallocate` where the system
+    has it (no data written: 8K's 537 MB in milliseconds, against 0.2–2 s of plain writes here), else plain
+    writes. A full disk raises OSError either way, before the file is mapped."""
+    if hasattr(os, "posix_fallocate"):
+        try:
+            os.posix_fallocate(handle.fileno(), offset, size)
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):  # ENOSPC: the disk is full
+                raise
+    handle.seek(offset)
+    handle.write(bytes(size))
 
 
 class ProcessBlurJob:
@@ -214,8 +330,8 @@ class ProcessBlurJob:
         float32 array of the layout's values, to fill before `start()`.
 
         Filling the map is the copy of the image itself: nothing is written a second time, and the child reads
-        the same pages. Writing the file first with plain writes makes a full disk an OSError here (a map of
-        missing space would kill the process as it is filled); touching the map's pages beforehand keeps
+        the same pages. Reserving the file's space first (`_reserve`) makes a full disk an OSError here (a map
+        of missing space would kill the process as it is filled); touching the map's pages beforehand keeps
         their faults out of the one call that fills it (8K: 0.6 s of a 0.8 s `foreach_get` otherwise).
         """
         if not self._needs_input or self._proc is not None:
@@ -230,10 +346,10 @@ class ProcessBlurJob:
                 self._header = handle.tell()
             self._written = 0
         if self._written < total:
-            with open(path, "ab") as handle:
+            with open(path, "r+b") as handle:
                 while self._written < total:
                     size = min(INPUT_CHUNK_BYTES, total - self._written)
-                    handle.write(bytes(size))
+                    _reserve(handle, self._header + self._written, size)
                     self._written += size
                     if time.perf_counter() - began >= seconds:
                         return None
@@ -244,14 +360,14 @@ class ProcessBlurJob:
         return self._input if self._touched >= self._input.size else None
 
     def start(self) -> "ProcessBlurJob":
+        """Run the stages: in the spare child (`warm_up`) where one waits, else in a child started now."""
         self._input = None  # unmapped (not synced to the disk: the child reads the pages the parent wrote)
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([_package_root()] + [p for p in [env.get("PYTHONPATH")] if p])
-        env.pop("PYTHONHOME", None)
-        with open(self._folder / "stderr.txt", "wb") as stderr:  # the child keeps its own copy of the handle
-            self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.service.worker", str(self._folder)],
-                                          env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr,
-                                          **_start_options())
+        self._proc = _take_spare(self._python, self._folder)
+        if self._proc is None:
+            with open(self._folder / "stderr.txt", "wb") as stderr:  # the child keeps its own copy of the handle
+                self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.service.worker", str(self._folder)],
+                                              env=_child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                              stderr=stderr, **_start_options())
         return self
 
     def cancel(self) -> None:
@@ -264,9 +380,11 @@ class ProcessBlurJob:
         self._remove()
 
     def _remove(self) -> None:
+        """The job is over (done, failed or cancelled): its folder removed, a spare child started for the next."""
         if not self._removed:
             self._removed = True
             remove_folder(self._folder)
+            warm_up(self._python)
 
     @property
     def cancelled(self) -> bool:
@@ -315,7 +433,10 @@ class ProcessBlurJob:
                 self.error = (WorkerError(failure["message"]) if failure.get("expected")
                               else RuntimeError(f"{failure['type']}: {failure['message']}"))
             elif self._proc.returncode != 0:
-                tail = (self._folder / "stderr.txt").read_text(errors="replace")[-2000:]
+                try:
+                    tail = (self._folder / "stderr.txt").read_text(errors="replace")[-2000:]
+                except OSError:  # a spare child that died before it was handed the folder
+                    tail = ""
                 self.error = RuntimeError(f"the blur process stopped (exit code {self._proc.returncode}): {tail}")
         if self.finished and len(self._taken) == len(self._names):
             self.stage, self.fraction = "done", 1.0
@@ -325,8 +446,12 @@ class ProcessBlurJob:
 
 def main(argv: list[str] | None = None) -> int:
     """The child: run the stages of DIR/request.json on DIR/input.npy (prepared first where the request has a
-    layout: DIR/source.json); results, progress and errors into DIR."""
-    folder = Path((argv if argv is not None else sys.argv[1:])[0])
+    layout: DIR/source.json); results, progress and errors into DIR. With ``--wait`` instead of DIR: a spare
+    child (`warm_up`), DIR read from stdin."""
+    args = argv if argv is not None else sys.argv[1:]
+    if args == ["--wait"]:
+        return _wait_for_job()
+    folder = Path(args[0])
     if argv is None:  # the child process (not a test calling this in its own)
         _lower_priority()
     request = _read_json(folder / "request.json")
