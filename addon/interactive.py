@@ -229,7 +229,8 @@ def register() -> None:
     for name, handler in _HANDLERS:
         getattr(bpy.app.handlers, name).append(handler)
     if not bpy.app.background:  # with a UI: in the background a blur runs in Blender's own process
-        bpy.app.timers.register(_warm_up, first_interval=WARM_UP_DELAY)
+        # persistent: the file Blender opens at its start (after the add-ons register) would drop it otherwise
+        bpy.app.timers.register(_warm_up, first_interval=WARM_UP_DELAY, persistent=True)
 
 
 def unregister() -> None:

@@ -128,10 +128,12 @@ class StallMeter:
     """The longest the main thread went without running a 10 ms timer while on: a stall the artist feels."""
 
     def __init__(self, key: str = "stalls"):
-        self.on, self.last, self.longest, self.key = False, None, 0.0, key
+        self.on, self.last, self.longest, self.key, self.stopped = False, None, 0.0, key, False
         bpy.app.timers.register(self._tick, first_interval=0.01, persistent=True)
 
     def _tick(self):
+        if self.stopped:
+            return None  # its timer ends
         now = time.monotonic()
         if self.on and self.last is not None:
             self.longest = max(self.longest, now - self.last)
@@ -144,7 +146,7 @@ class StallMeter:
         self.on, self.last, self.longest = True, None, 0.0
 
     def stop(self) -> float:
-        self.on = False
+        self.on, self.stopped = False, True
         return round(self.longest, 3)
 
 

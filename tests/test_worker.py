@@ -259,8 +259,12 @@ def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
     np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
     following = worker._spare  # started as the job ended
     assert following is not None and following is not spare and following.poll() is None
-    worker.stop_spare()  # its stdin closed: it exits by itself
-    assert following.wait(10) == 0 and worker._spare is None
+    following.stdin.close()  # as at the application's end: the spare reads the end of its stdin and exits
+    assert following.wait(60) == 0
+    worker.stop_spare()  # no more spares: a job's end starts none
+    job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    run_to_end(job)
+    assert job.error is None and worker._spare is None
 
 
 def test_a_spare_started_for_another_core_is_not_used(monkeypatch, tmp_path):
@@ -271,9 +275,10 @@ def test_a_spare_started_for_another_core_is_not_used(monkeypatch, tmp_path):
     assert worker.warm_up()
     other = worker._spare
     monkeypatch.undo()
+    assert other.poll() is None  # waiting, usable but for its environment
     img = sky()
     job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
-    assert job._proc is not other and other.wait(10) is not None
+    assert job._proc is not other and other.returncode is not None  # ended
     results = run_to_end(job)
     assert job.error is None
     np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
@@ -358,6 +363,7 @@ def test_cancel_kills_the_child_and_leaves_nothing():
 def test_an_error_in_the_child_is_reported():
     job = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(200.0, "exact"))]).start()
     run_to_end(job)
+    assert gone(job._folder)  # its input and files are not left behind
     # the child's CubefiltError comes back as one, with its message alone (no type name for the artist)
     assert isinstance(job.error, cf.CubefiltError)
     assert str(job.error).startswith("alpha_deg must be in (0, 180]")

@@ -139,16 +139,21 @@ def _child_env() -> dict[str, str]:
 #: the environment it was started with (a job takes it only with the same: the same core on its path).
 _spare: subprocess.Popen | None = None
 _spare_env: dict[str, str] | None = None
+#: Whether a spare is wanted: set by `warm_up`, cleared by `stop_spare`; a job's end starts the next one only then.
+_wanted = False
 
 
 def warm_up(python: str | None = None) -> bool:
     """Start a spare child unless one waits already: Python started, NumPy and the blur imported, at `NICENESS`,
     blocked on its stdin until a job's `start()` hands it its folder. False where no Python can run it.
 
-    The next job starts in it at once. It costs an idle process (about 30 MB); it exits when its stdin
-    closes, so it never outlives the application (`stop_spare` ends it earlier).
+    The next job starts in it at once, and each job's end starts the next spare, until `stop_spare`. It costs
+    an idle process (about 40 MB); it exits when its stdin closes, so it does not outlive the application (a
+    process forked from the application without exec would keep the pipe open). The first call finds the
+    Python (`python_interpreter`: a probe of 0.1-0.2 s, once).
     """
-    global _spare, _spare_env
+    global _spare, _spare_env, _wanted
+    _wanted = True
     python = python or python_interpreter()
     if python is None:
         return False
@@ -159,6 +164,7 @@ def warm_up(python: str | None = None) -> bool:
     try:
         _spare = subprocess.Popen([python, "-m", "cubefilt_core.service.worker", "--wait"], env=env,
                                   stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  cwd=tempfile.gettempdir(),  # long-lived: it holds no folder of the caller's
                                   **_start_options())
     except OSError:
         _spare = None
@@ -185,19 +191,22 @@ def _take_spare(python: str, folder: Path) -> subprocess.Popen | None:
 
 
 def _end(proc: subprocess.Popen) -> None:
-    """Stop a child that has no job (its stdin closed: it exits), killing it if it does not within a moment."""
+    """Stop a spare child that has no job: killed (it holds nothing; waiting for it to exit could hold the caller
+    while it still imports)."""
     try:
         if proc.stdin is not None and not proc.stdin.closed:
             proc.stdin.close()
-        proc.wait(0.5)
-    except (OSError, subprocess.TimeoutExpired):
+    except OSError:
+        pass
+    if proc.poll() is None:
         proc.kill()
-        proc.wait()
+    proc.wait()
 
 
 def stop_spare() -> None:
-    """End the spare child, if any (the add-on's unregister; at exit)."""
-    global _spare
+    """End the spare child, if any, and start no more at jobs' ends (the add-on's unregister; at exit)."""
+    global _spare, _wanted
+    _wanted = False
     spare, _spare = _spare, None
     if spare is not None:
         _end(spare)
@@ -380,11 +389,13 @@ class ProcessBlurJob:
         self._remove()
 
     def _remove(self) -> None:
-        """The job is over (done, failed or cancelled): its folder removed, a spare child started for the next."""
+        """The job is over (done, failed or cancelled): its folder removed, and the next spare child started where
+        spares are wanted (`warm_up`)."""
         if not self._removed:
             self._removed = True
             remove_folder(self._folder)
-            warm_up(self._python)
+            if _wanted:
+                warm_up(self._python)
 
     @property
     def cancelled(self) -> bool:
@@ -440,6 +451,8 @@ class ProcessBlurJob:
                 self.error = RuntimeError(f"the blur process stopped (exit code {self._proc.returncode}): {tail}")
         if self.finished and len(self._taken) == len(self._names):
             self.stage, self.fraction = "done", 1.0
+            self._remove()
+        elif self.finished and self.error is not None:  # failed: its input (537 MB for 8K) is not left behind
             self._remove()
         return ready
 
