@@ -56,7 +56,8 @@ test-fast: $(STAMP)
 
 # Blender 4.2, 4.5 and 5.2 LTS as the bpy module (Python 3.11, 3.11, 3.13; NumPy 2.4, 1.26, 2.5): the add-on's
 # tests under each; the core's fast tier under NumPy 2.5 and under Python 3.10 with NumPy 1.23; the bench's
-# cases under NumPy 1.23 and 2.5, bit for bit against the main environment's 1.26 (tests/numpy_compat.py).
+# cases under NumPy 1.23 and 2.5 against the main environment's 1.26, to a float32 result's last bit and a float64
+# one's 1e-12 (tests/numpy_compat.py).
 test-matrix: $(STAMP) $(foreach v,$(MATRIX),.venv-$(v)/.installed)
 	@for v in bpy4.2 bpy4.5 bpy5.2; do \
 	  echo "== the add-on under $$v"; \

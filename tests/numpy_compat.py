@@ -1,7 +1,7 @@
 """Same bits under every NumPy: the bench's cases run here, their results compared across two environments.
 
     python tests/numpy_compat.py run OUT.npz        # every case, under this interpreter's NumPy
-    python tests/numpy_compat.py compare A.npz B.npz  # one line per case; exit 1 if any differs by > 1e-12
+    python tests/numpy_compat.py compare A.npz B.npz  # one line per case; exit 1 past the limits below
 
 `make test-matrix` runs ``run`` under the main environment (NumPy 1.26) and
 under Python 3.13 with the newest NumPy 2, then ``compare``. The cases are
@@ -31,8 +31,11 @@ from cubefilt_core.imageio import read_image
 from cubefilt_core.resample import downsample_equirect
 from cubefilt_core.tools.brute_force import continuous_cap_mean
 
-#: Largest relative difference (max |a - b| / max |a|) accepted where the bits differ.
+#: Largest relative difference (max |a - b| / max |a|) accepted where the bits of a float64 result differ.
 TOLERANCE = 1e-12
+#: Largest difference of a float32 result's value, in units in its last place (a float64 intermediate's last
+#: bit, from another transcendental implementation, can turn one rounding to float32 the other way).
+FLOAT32_ULPS = 1.0
 
 #: The quick bench's cube configurations (face size, alpha) and its cube method settings.
 CUBE_CONFIGS = ((64, 15.0), (96, 25.0), (128, 15.0))
@@ -110,7 +113,7 @@ def compare(path_a: str, path_b: str) -> int:
     if set(names) != other:
         print(f"numpy_compat: the two runs hold different cases: {sorted(set(names) ^ other)}")
         return 1
-    worst, identical = 0.0, 0
+    worst, worst_ulps, identical = 0.0, 0.0, 0
     for name in names:
         x, y = a[name], b[name]
         if x.shape != y.shape or x.dtype != y.dtype:
@@ -119,13 +122,20 @@ def compare(path_a: str, path_b: str) -> int:
         if np.array_equal(x, y):
             identical += 1
             continue
-        scale = float(np.abs(x.astype(np.float64)).max()) or 1.0
-        diff = float(np.abs(x.astype(np.float64) - y.astype(np.float64)).max()) / scale
+        wide_x, wide_y = x.astype(np.float64), y.astype(np.float64)
+        if x.dtype == np.float32:
+            ulps = float((np.abs(wide_x - wide_y) / np.spacing(np.maximum(np.abs(x), np.abs(y)))).max())
+            worst_ulps = max(worst_ulps, ulps)
+            print(f"  {name} (float32): {int(np.count_nonzero(x != y))} of {x.size} values differ, by at most "
+                  f"{ulps:g} ulp")
+            continue
+        scale = float(np.abs(wide_x).max()) or 1.0
+        diff = float(np.abs(wide_x - wide_y).max()) / scale
         worst = max(worst, diff)
         print(f"  {name} ({x.dtype}): differs, max |a - b| / max |a| = {diff:.2e}")
     print(f"numpy_compat: {identical} of {len(names)} cases bit-identical; largest relative difference {worst:.2e} "
-          f"(limit {TOLERANCE:g})")
-    return 1 if worst > TOLERANCE else 0
+          f"(limit {TOLERANCE:g}), largest float32 difference {worst_ulps:g} ulp (limit {FLOAT32_ULPS:g})")
+    return 1 if worst > TOLERANCE or worst_ulps > FLOAT32_ULPS else 0
 
 
 def main(argv: list[str]) -> int:
