@@ -248,9 +248,9 @@ def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
     from cubefilt_core.service import worker
 
     worker.stop_spare()
-    assert worker.warm_up()
+    assert worker.warm_up()  # once, as the add-on does: every job's end starts the next spare from here on
     spare = worker._spare
-    assert spare.poll() is None and worker.warm_up() and worker._spare is spare
+    assert spare.poll() is None
     img = sky()
     job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
     assert job._proc is spare and worker._spare is None
@@ -259,6 +259,7 @@ def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
     np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
     following = worker._spare  # started as the job ended
     assert following is not None and following is not spare and following.poll() is None
+    assert worker.warm_up() and worker._spare is following  # one waits at a time
     following.stdin.close()  # as at the application's end: the spare reads the end of its stdin and exits
     assert following.wait(60) == 0
     worker.stop_spare()  # no more spares: a job's end starts none

@@ -157,10 +157,10 @@ def warm_up(python: str | None = None) -> bool:
     python = python or python_interpreter()
     if python is None:
         return False
-    env = _child_env()
-    if _spare is not None and _spare.poll() is None and _spare.args[0] == python and _spare_env == env:
+    if _spare_fits(python):
         return True
     stop_spare()
+    _wanted, env = True, _child_env()
     try:
         _spare = subprocess.Popen([python, "-m", "cubefilt_core.service.worker", "--wait"], env=env,
                                   stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -173,11 +173,18 @@ def warm_up(python: str | None = None) -> bool:
     return True
 
 
+def _spare_fits(python: str) -> bool:
+    """Whether the spare child waits, started with `python` and the environment a child would be started with now."""
+    return (_spare is not None and _spare.args[0] == python and _spare_env == _child_env()
+            and _spare.poll() is None)
+
+
 def _take_spare(python: str, folder: Path) -> subprocess.Popen | None:
     """The spare child of `python`, handed `folder` (then it is the job's), or None where none waits."""
     global _spare
+    fits = _spare_fits(python)
     spare, _spare = _spare, None
-    if spare is None or spare.args[0] != python or _spare_env != _child_env() or spare.poll() is not None:
+    if not fits:
         if spare is not None:
             _end(spare)
         return None
