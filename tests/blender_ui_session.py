@@ -150,6 +150,20 @@ class StallMeter:
         return round(self.longest, 3)
 
 
+#: When the 3D viewport last drew (a draw handler's stamp, `viewport_idle`).
+viewport_drawn_at = [0.0]
+
+
+def _viewport_drawn():
+    viewport_drawn_at[0] = time.monotonic()
+
+
+def viewport_idle(seconds: float = 1.0):
+    """Wait until the viewport has not drawn for `seconds`: a changed world (or a setting on it) has Workbench
+    draw 8 anti-aliasing samples, each 0.2-0.5 s under software GL, and a click among them waits for them."""
+    yield from until(lambda: time.monotonic() - viewport_drawn_at[0] > seconds, 30, "the viewport to be idle")
+
+
 def result_alpha():
     record = world_state()["record"]
     return None if record is None else record["alpha"]
@@ -159,6 +173,7 @@ def steps():
     window().event_simulate(type="ESC", value="PRESS")  # the splash screen
     window().event_simulate(type="ESC", value="RELEASE")
     addon.register()
+    bpy.types.SpaceView3D.draw_handler_add(_viewport_drawn, (), "WINDOW", "POST_PIXEL")
     settings = world().cubefilt
     area_of("PROPERTIES").spaces.active.context = "WORLD"
     view = area_of("VIEW_3D").spaces.active
@@ -322,6 +337,7 @@ def steps():
     settings.blur_angle = math.radians(20.0)
     redraw()
     yield 0.5
+    yield from viewport_idle()
     meter = StallMeter()
     yield 0.2
     meter.start()
@@ -423,13 +439,7 @@ def steps():
     redraw()
     yield 0.5
     blur = yield from find_button("bpy.ops.world.cubefilt_blur(")
-    drawn = [time.monotonic()]
-
-    def viewport_drawn():
-        drawn[0] = time.monotonic()
-
-    handle = bpy.types.SpaceView3D.draw_handler_add(viewport_drawn, (), "WINDOW", "POST_PIXEL")
-    yield from until(lambda: time.monotonic() - drawn[0] > 1.0, 30, "the viewport to be idle")
+    yield from viewport_idle()
     meter = StallMeter("idle_stalls")
     yield 0.2
     meter.start()
@@ -440,7 +450,6 @@ def steps():
     log["idle_wait_s"] = round(time.monotonic() - start, 2)
     log["idle_longest_stall_s"] = meter.stop()
     log["idle"] = world_state()["record"]
-    bpy.types.SpaceView3D.draw_handler_remove(handle, "WINDOW")
 
 
 def finish(error) -> None:
