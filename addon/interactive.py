@@ -166,8 +166,11 @@ class InteractiveJob:
         return f"{self.job.stage} {self.job.fraction:.0%}"
 
     def end(self) -> None:
-        """No longer running (done, failed, cancelled, or its operator ended): others may start."""
+        """No longer running (done, failed, cancelled, or its operator ended): others may start; the worker's
+        files removed."""
         self.active = False
+        if self.job is not None:
+            self.job.close()
         if InteractiveJob.current is self:
             InteractiveJob.current = None
 

@@ -44,7 +44,10 @@ import argparse
 import json
 import math
 import os
+import re
+import shutil
 import sys
+import tempfile
 import traceback
 
 import bpy
@@ -314,9 +317,16 @@ if __name__ == "__main__":
     if not bpy.app.binary_path:
         # Under the bpy module the process ends here. Its own exit handlers free the add-on's classes after
         # Python has shut down: bpy 4.2 crashes there (SIGSEGV), bpy 4.5 deadlocks. Everything is saved by
-        # now, so leave without them and keep the exit code.
+        # now, so leave without them and keep the exit code; the session's temporary folder, which they would
+        # remove, is removed here (else each run leaves an empty blender_XXXXXX in the system's).
         sys.stdout.flush()
         sys.stderr.flush()
+        session = os.path.normpath(bpy.app.tempdir)
+        roots = {os.path.normpath(tempfile.gettempdir()),
+                 os.path.normpath(bpy.context.preferences.filepaths.temporary_directory or tempfile.gettempdir())}
+        # the folder Blender made for this session (mkdtemp's blender_XXXXXX), not one it fell back to
+        if re.fullmatch(r"blender_\w{6}", os.path.basename(session)) and os.path.dirname(session) in roots:
+            shutil.rmtree(session, ignore_errors=True)
         os._exit(code)
     if code:  # under blender, exit only on failure (the rest of its command line runs)
         sys.stdout.flush()

@@ -11,8 +11,8 @@ What it writes: a single-part scanline file (version 2), channels R, G, B
 increasing Y, ZIP compression (blocks of 16 lines; per block the bytes split
 into even and odd halves, a byte-delta predictor, then zlib), each block kept
 raw where compression would not make it smaller (and all of them raw where
-eight blocks spread over the image saved less than a fifth: float noise
-compresses little, slowly). The layout is OpenEXR's
+eight samples of two lines spread over the image saved less than a fifth:
+float noise compresses little, slowly). The layout is OpenEXR's
 "OpenEXR File Layout" document; the predictor is OpenEXR's ``ImfZip.cpp``.
 The floats are written bit for bit: a reader gets back exactly the array given.
 """
@@ -23,6 +23,7 @@ import os
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
@@ -35,14 +36,17 @@ __all__ = ["FAST_LEVEL", "write_exr"]
 #: time, the files 12 % larger and 7 % smaller (measured when the writer was added, 2026-12-21).
 FAST_LEVEL = 1
 
+#: Values of raw lines copied at a time into the one buffer a raw file is written from (no copy of the image).
+_RAW_CHUNK_VALUES = 1 << 20
 _MAGIC = b"\x76\x2f\x31\x01"
 _VERSION = b"\x02\x00\x00\x00"  # version 2, scanline, short names, single part
 _FLOAT = 2  # the channel pixel type FLOAT
 _NO_COMPRESSION, _ZIP_COMPRESSION = 0, 3
 _ZIP_LINES = 16  # scanlines per ZIP block
-#: Blocks compressed first, spread over the image, to judge it: the others are compressed only if ZIP saved
-#: a fifth or more on those (a blurred float32 sky: 5-8 % on the studio HDRIs, at 8x the time of a raw write).
-_TRIAL_BLOCKS, _WORTH_IT = 8, 0.8
+#: Samples of a few lines, spread over the image, compressed first to judge it: the blocks are compressed only if
+#: ZIP saved a fifth or more on those (a blurred float32 sky: 5-8 % on the studio HDRIs, at 8x the time of a raw
+#: write). Whole blocks as samples took an 8192 x 4096 sky's write 0.24 s of 0.6 s.
+_TRIAL_BLOCKS, _TRIAL_LINES, _WORTH_IT = 8, 2, 0.8
 
 
 def _attribute(name: str, kind: str, value: bytes) -> bytes:
@@ -77,6 +81,16 @@ def _zip_block(raw: bytes, level: int) -> bytes:
     return packed if len(packed) < len(raw) else raw
 
 
+def _lines(pixels: np.ndarray, y: int, count: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Lines y to y + count (fewer at the bottom) as the file stores them: (n, 3, W) little-endian float32, per
+    line per channel in the file's order (B, G, R). Into `out` (at least n lines) where given."""
+    view = pixels[y:y + count, :, ::-1].transpose(0, 2, 1)
+    if out is None:
+        return np.ascontiguousarray(view, dtype="<f4")
+    np.copyto(out[:len(view)], view)
+    return out[:len(view)]
+
+
 def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = True, level: int = 4,
               threads: int | None = None) -> None:
     """Write an (H, W, 3) scene-linear RGB image as a 32-bit float OpenEXR file at `path`, atomically.
@@ -91,8 +105,9 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
         Row 0 is the top of the image. Converted to float32 (float16 and
         float32 exactly; float64 rounded to nearest).
     compress : bool
-        ZIP compression (default), where it pays: the blocks beyond eight trial ones spread over the image
-        only if those shrank by a fifth or more. False stores the floats raw (faster, larger).
+        ZIP compression (default), where it pays: the blocks are compressed only if eight samples of two
+        lines spread over the image shrank by a fifth or more, else stored raw. False stores the floats raw
+        without trying (faster, larger).
     level : int
         zlib's level, 1 (fastest) to 9; OpenEXR's own default is 4.
     threads : int, optional
@@ -112,43 +127,47 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
         raise InvalidCubeError(f"level must be an integer from 1 to 9; got {level!r}.")
     height, width = pixels.shape[:2]
     lines = _ZIP_LINES if compress else 1
-    # per line, per channel in the file's order (B, G, R), the line's floats, little-endian
-    planar = np.ascontiguousarray(pixels[:, :, ::-1].astype("<f4", copy=False).transpose(0, 2, 1))
     starts = range(0, height, lines)
+    sizes = [min(lines, height - y) * width * 12 for y in starts]
 
-    def raw_block(y: int) -> memoryview:  # the lines' bytes themselves: no copy of an 8K sky's 400 MB
-        return memoryview(planar[y:y + lines]).cast("B")
+    def zipped(y: int) -> bytes:
+        return _zip_block(memoryview(_lines(pixels, y, lines)).cast("B"), int(level))
 
-    def block(y: int) -> bytes | memoryview:
-        return _zip_block(raw_block(y), int(level)) if compress else raw_block(y)
-
+    blocks = None  # every block raw, made as it is written: no copy of an 8K sky's 400 MB in memory
     if compress:
         with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
-            trial = sorted({round(i * (len(starts) - 1) / max(1, _TRIAL_BLOCKS - 1)) for i in range(_TRIAL_BLOCKS)})
-            tried = dict(zip(trial, pool.map(block, [starts[i] for i in trial])))
-            raw_size = sum(min(lines, height - starts[i]) for i in trial) * width * 12
-            worth_it = sum(len(data) for data in tried.values()) <= _WORTH_IT * raw_size
-            others = [i for i in range(len(starts)) if i not in tried]
+            trial = sorted({round(i * (height - 1) / max(1, _TRIAL_BLOCKS - 1)) for i in range(_TRIAL_BLOCKS)})
+            samples = [_lines(pixels, y, _TRIAL_LINES) for y in trial]
+            packed = pool.map(lambda lines_: len(_zip_block(memoryview(lines_).cast("B"), int(level))), samples)
             # float noise (a blurred float32 sky) hardly compresses, slowly: raw is nearly as small, 8x faster
-            done = pool.map(block, [starts[i] for i in others]) if worth_it else (
-                raw_block(starts[i]) for i in others)
-            tried.update(zip(others, done))
-        blocks = [tried[i] for i in range(len(starts))]
-    else:
-        blocks = [block(y) for y in starts]
+            if sum(packed) <= _WORTH_IT * sum(sample.nbytes for sample in samples):
+                blocks = list(pool.map(zipped, starts))
     header = _header(width, height, _ZIP_COMPRESSION if compress else _NO_COMPRESSION)
-    offset = len(header) + 8 * len(blocks)
+    offset = len(header) + 8 * len(starts)
     offsets = []
-    for data in blocks:
+    for size in (sizes if blocks is None else [len(data) for data in blocks]):
         offsets.append(offset)
-        offset += 8 + len(data)
+        offset += 8 + size
+
+    def write_raw(handle: Any) -> None:
+        per_fill = max(1, _RAW_CHUNK_VALUES // (lines * width * 3))  # blocks a fill of the buffer holds
+        buffer = np.empty((per_fill * lines, 3, width), dtype="<f4")
+        for first in range(0, len(starts), per_fill):
+            y0 = starts[first]
+            chunk = _lines(pixels, y0, per_fill * lines, buffer)
+            for y, size in zip(starts[first:first + per_fill], sizes[first:first + per_fill]):
+                handle.write(struct.pack("<ii", y, size))
+                handle.write(memoryview(chunk[y - y0:y - y0 + lines]).cast("B"))
 
     def write(temp: str) -> None:
         with open(temp, "wb") as handle:
             handle.write(header)
             handle.write(np.asarray(offsets, dtype="<u8").tobytes())
-            for y, data in zip(starts, blocks):
-                handle.write(struct.pack("<ii", y, len(data)))
-                handle.write(data)
+            if blocks is None:
+                write_raw(handle)
+            else:
+                for y, data in zip(starts, blocks):
+                    handle.write(struct.pack("<ii", y, len(data)))
+                    handle.write(data)
 
     write_atomically(path, write)

@@ -667,6 +667,29 @@ def _interactive(alpha: float, scope: str, read: bool = False, preview: bool = T
     return interactive.InteractiveBlur(req, preview=preview).start()
 
 
+def test_a_finished_interactive_blur_leaves_no_files_behind(small_hdri):
+    # the final result is read before the child exits; the job's folder (an 8K sky's input alone is 537 MB) and
+    # the result's EXR folder go all the same
+    import time
+    from pathlib import Path
+
+    from cubefilt_core.service.worker import ProcessBlurJob
+
+    make_world(small_hdri)
+    blur = _interactive(ALPHA + 2.5, "ALL")
+    deadline, state = time.monotonic() + 60, "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "done" and not blur.reused
+    assert isinstance(blur.job, ProcessBlurJob)  # the add-on's runner wherever a Python with NumPy is found
+    folders = [blur.job._folder, Path(blur._files)]
+    deadline = time.monotonic() + 30
+    while any(f.exists() for f in folders) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not any(f.exists() for f in folders), [str(f) for f in folders if f.exists()]
+
+
 @pytest.mark.slow
 def test_interactive_blur_shows_a_preview_then_the_final_result():
     import time

@@ -70,8 +70,10 @@ def _env(tmp: Path) -> dict:
     """The environment without Python overrides, with Blender's user folders in tmp (no user add-ons)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "BLENDER_"))}
     user = tmp / "blender_user"
+    temp = tmp / "temp"  # Blender's session folder and the worker's job folders: what a run leaves, seen
+    temp.mkdir(exist_ok=True)
     env.update(BLENDER_USER_RESOURCES=str(user), BLENDER_USER_CONFIG=str(user / "config"),
-               BLENDER_USER_SCRIPTS=str(user / "scripts"))
+               BLENDER_USER_SCRIPTS=str(user / "scripts"), TMPDIR=str(temp))
     return env
 
 
@@ -179,6 +181,7 @@ def test_batch_blur_writes_output(scenes, runner, built_by, tmp_path):
     assert digest(scene) == before and sorted(os.listdir(scene.parent)) == listing  # the input is untouched
     assert sorted(os.listdir(out_dir)) == ["blurred.blend", "cubefilt"]  # no temporary .blend left behind
     assert len(os.listdir(out_dir / "cubefilt")) == 1
+    assert not list((tmp_path / "temp").glob("blender_*"))  # Blender's session folder removed, bpy module too
     _check_blurred(inspect(runner, output, tmp_path), out_dir)
 
 

@@ -46,6 +46,21 @@ def test_written_floats_read_back_exactly(tmp_path, shape, compress):
     np.testing.assert_array_equal(back, img)
 
 
+@pytest.mark.parametrize("fill_lines", [7, 40])
+@pytest.mark.parametrize("compress", [True, False], ids=["zip", "raw"])
+def test_raw_lines_written_a_buffer_fill_at_a_time_read_back_exactly(tmp_path, monkeypatch, compress, fill_lines):
+    # a raw file is written from one small buffer filled again and again: fills smaller than a block of ZIP
+    # lines (one block each) and of two blocks, the last fill and the last block short
+    from cubefilt_core import exr
+
+    img = hdr_sky((53, 10, 3), seed=4)
+    monkeypatch.setattr(exr, "_RAW_CHUNK_VALUES", 10 * 3 * fill_lines)
+    monkeypatch.setattr(exr, "_WORTH_IT", 0.0)  # nothing is worth compressing: every block raw
+    write_exr(tmp_path / "sky.exr", img, compress=compress)
+    np.testing.assert_array_equal(read_back(tmp_path / "sky.exr")[0], img)
+    assert os.path.getsize(tmp_path / "sky.exr") < img.nbytes + 16 * len(img) + 512  # raw: floats, offsets, header
+
+
 def test_smooth_images_compress_and_noise_is_stored_raw(tmp_path):
     # a blurred sky is smooth: ZIP makes it several times smaller; white noise does not compress, and such
     # blocks are kept raw (the reader tells them apart by their size), still exact

@@ -127,6 +127,9 @@ print("RESULT " + json.dumps({
     "roughness": [roughness(rgb(bpy.data.images[record["original"]])), roughness(rgb(image))],
 }))
 sys.stdout.flush()
+import shutil
+if os.path.basename(os.path.normpath(bpy.app.tempdir)).startswith("blender_"):  # what the exit handlers remove
+    shutil.rmtree(bpy.app.tempdir, ignore_errors=True)
 os._exit(0)  # past the bpy module's exit handlers, which crash (4.2) or hang (4.5): see blend_examples/batch_blur.py
 '''
 

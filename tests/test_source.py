@@ -7,7 +7,7 @@ import pytest
 
 from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.service.request import pixels_digest, reduce_to_width
-from cubefilt_core.service.source import RawLayout, SourceInfo, prepare_source
+from cubefilt_core.service.source import RawLayout, SourceInfo, copy_shape, prepare_pixels, prepare_source
 
 
 def sky(height: int = 32) -> np.ndarray:
@@ -34,6 +34,33 @@ def test_a_blender_buffer_gives_the_image_top_down_without_alpha_and_its_digest(
     assert prepared.digest == pixels_digest(img) and prepared.note is None
     assert prepared.info == SourceInfo(pixels_digest(img), None)
     np.testing.assert_array_equal(raw, kept)  # the caller's buffer is not modified
+
+
+@pytest.mark.parametrize("bands", [1, 2, 7])
+def test_a_large_buffer_copied_in_row_bands_is_the_same_image(monkeypatch, bands):
+    from cubefilt_core.service import source
+
+    img = sky(37)  # rows that do not split evenly
+    monkeypatch.setattr(source, "THREADED_COPY_VALUES", img.size // bands)
+    monkeypatch.setattr(source._validate.os, "cpu_count", lambda: 8)
+    layout = layout_of(img)
+    copy = np.full(copy_shape(layout), np.nan, np.float32)  # a buffer made ready beforehand (a worker's)
+    for given in (None, copy):
+        pixels, note = prepare_pixels(blender_buffer(img), layout, given)
+        np.testing.assert_array_equal(pixels, img)
+        assert pixels.flags.c_contiguous and pixels.dtype == np.float32 and note is None
+        assert (pixels is copy) == (given is copy)
+
+
+def test_the_copy_s_shape_is_known_before_the_buffer_is_filled():
+    img = sky()
+    assert copy_shape(layout_of(img)) == img.shape
+    assert copy_shape(layout_of(img, 3, bottom_up=False)) is None  # the buffer itself is the input
+    assert copy_shape(layout_of(img, 1)) is None and copy_shape(layout_of(img, srgb=True)) is None
+    wrong = np.zeros((3, 3, 3), np.float32)  # a buffer that does not fit is not used
+    pixels, _ = prepare_pixels(blender_buffer(img), layout_of(img), wrong)
+    np.testing.assert_array_equal(pixels, img)
+    assert not np.any(wrong)
 
 
 def test_a_top_down_rgb_buffer_is_taken_as_it_is():

@@ -68,10 +68,10 @@ def test_the_child_runs_this_python_with_its_numpy_and_this_core():
     """Under every bpy (Python 3.11 or 3.13, NumPy 1 or 2) the child is the same Python, NumPy and cubefilt_core."""
     import sys
 
-    from cubefilt_core.service.worker import _package_root
+    from cubefilt_core.service.child_process import package_root
 
     probe = "import sys, numpy, cubefilt_core; print(sys.version_info[:2], numpy.__version__, cubefilt_core.__file__)"
-    env = dict(os.environ, PYTHONPATH=_package_root())
+    env = dict(os.environ, PYTHONPATH=package_root())
     env.pop("PYTHONHOME", None)
     out = subprocess.run([python_interpreter(), "-c", probe], capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr
@@ -83,9 +83,9 @@ def test_the_child_is_pointed_at_the_folder_holding_this_core():
     # an editable install or a start in the repository would hide a wrong one, an installed extension not
     from pathlib import Path
 
-    from cubefilt_core.service.worker import _package_root
+    from cubefilt_core.service.child_process import package_root
 
-    assert Path(_package_root()) / "cubefilt_core" == Path(cf.__file__).resolve().parent
+    assert Path(package_root()) / "cubefilt_core" == Path(cf.__file__).resolve().parent
 
 
 def test_stages_give_what_blur_equirect_gives_in_process():
@@ -245,36 +245,170 @@ def test_the_input_s_space_is_reserved_or_written_and_a_full_disk_is_an_error(mo
 
 def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
     # the spare has Python, NumPy and the blur loaded before the click; one waits at a time
-    from cubefilt_core.service import worker
+    from cubefilt_core.service import spare, worker
 
     worker.stop_spare()
     assert worker.warm_up()  # once, as the add-on does: every job's end starts the next spare from here on
-    spare = worker._spare
-    assert spare.poll() is None
+    first = spare._spare
+    assert first.poll() is None
     img = sky()
     job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
-    assert job._proc is spare and worker._spare is None
+    assert job._proc is first and spare._spare is None
     results = run_to_end(job)
-    assert job.error is None and spare.returncode == 0
+    assert job.error is None and first.returncode == 0
     np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
-    following = worker._spare  # started as the job ended
-    assert following is not None and following is not spare and following.poll() is None
-    assert worker.warm_up() and worker._spare is following  # one waits at a time
+    following = spare._spare  # started as the job ended
+    assert following is not None and following is not first and following.poll() is None
+    assert worker.warm_up() and spare._spare is following  # one waits at a time
     following.stdin.close()  # as at the application's end: the spare reads the end of its stdin and exits
     assert following.wait(60) == 0
     worker.stop_spare()  # no more spares: a job's end starts none
     job = ProcessBlurJob(img, [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
     run_to_end(job)
-    assert job.error is None and worker._spare is None
+    assert job.error is None and spare._spare is None
+
+
+def blender_buffer(img: np.ndarray) -> np.ndarray:
+    """`Image.pixels` of a top-down RGB image: RGBA, the bottom row first, flat."""
+    rgba = np.concatenate([img, np.ones(img.shape[:2] + (1,), np.float32)], axis=2)
+    return np.ascontiguousarray(rgba[::-1]).ravel()
+
+
+def test_a_raw_input_is_handed_to_the_spare_before_it_is_filled_and_run_only_at_start():
+    # the spare makes the copy's memory ready while the parent fills the input; it runs nothing before start()
+    from cubefilt_core.service import spare, worker
+    from cubefilt_core.service.source import RawLayout
+
+    worker.stop_spare()
+    assert worker.warm_up()
+    first, img = spare._spare, sky()
+    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0, "exact"))],
+                         layout=RawLayout("sky.exr", 128, 64, 4))
+    buffer = None
+    while buffer is None:
+        buffer = job.allocate_input()
+    assert job._early is first and spare._spare is None
+    time.sleep(0.5)
+    assert first.poll() is None and not (job._folder / "status.json").exists()  # waiting for its start
+    buffer[:] = blender_buffer(img)
+    job.start()
+    assert job._proc is first and job._early is None
+    results = run_to_end(job)
+    assert job.error is None and first.returncode == 0
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
+    worker.stop_spare()
+
+
+def test_a_job_cancelled_or_closed_after_handing_its_folder_ends_that_spare():
+    from cubefilt_core.service import spare, worker
+    from cubefilt_core.service.source import RawLayout
+
+    for end in ("cancel", "close"):
+        worker.stop_spare()
+        assert worker.warm_up()
+        first = spare._spare
+        job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=RawLayout("sky.exr", 128, 64, 4))
+        job.allocate_input(0.0)  # one step: the folder handed over, the input not yet made
+        assert job._early is first
+        getattr(job, end)()
+        assert first.wait(30) is not None and job._early is None and gone(job._folder)
+        assert not job.finished and job.take_results() == []
+    worker.stop_spare()
+
+
+def _filled_raw_job(img: np.ndarray) -> ProcessBlurJob:
+    """A job whose raw input (Blender's layout) is filled, not started."""
+    from cubefilt_core.service.source import RawLayout
+
+    job = ProcessBlurJob(None, [Stage("final", img.shape[1], BlurOptions(20.0, "exact"))],
+                         layout=RawLayout("sky.exr", img.shape[1], img.shape[0], 4))
+    buffer = None
+    while buffer is None:
+        buffer = job.allocate_input()
+    buffer[:] = blender_buffer(img)
+    return job
+
+
+def test_the_child_copies_into_the_buffer_made_ready_and_drops_it(monkeypatch):
+    from cubefilt_core.service import worker
+
+    worker.stop_spare()  # the folder is not handed to a spare: this test runs the child's main itself
+    img = sky()
+    job = _filled_raw_job(img)
+    job._input = None
+    ready = [worker._copy_buffer(job._folder)]
+    assert ready[0].shape == img.shape and ready[0].dtype == np.float32
+    given = []
+    real = worker.prepare_pixels
+    monkeypatch.setattr(worker, "prepare_pixels", lambda raw, layout, copy=None: given.append(copy) or real(
+        raw, layout, copy))
+    expected = ready[0]
+    assert worker.main([str(job._folder)], ready) == 0
+    assert given == [expected] and ready == []  # taken: the stages do not keep it alive
+    from cubefilt_core.service.request import pixels_digest
+
+    assert json.loads((job._folder / "source.json").read_text())["digest"] == pixels_digest(img)
+    job.cancel()
+
+
+def test_a_failure_to_tell_the_source_is_the_job_s_error_not_a_silent_end(monkeypatch):
+    # the digest is made beside the blur, on a thread; the parent hands out nothing before it has it
+    from cubefilt_core.service import worker
+
+    worker.stop_spare()
+    job = _filled_raw_job(sky())
+    job._input = None
+
+    def full_disk(pixels):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(worker, "pixels_digest", full_disk)
+    assert worker.main([str(job._folder)]) == 1
+    failure = json.loads((job._folder / "error.json").read_text())
+    assert failure["type"] == "OSError" and "No space left" in failure["message"]
+    assert not (job._folder / "source.json").exists()
+    job.cancel()
+
+
+def test_a_spare_that_died_after_it_was_handed_the_folder_is_replaced_at_start():
+    from cubefilt_core.service import spare, worker
+    from cubefilt_core.service.source import RawLayout
+
+    worker.stop_spare()
+    assert worker.warm_up()
+    first, img = spare._spare, sky()
+    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0, "exact"))],
+                         layout=RawLayout("sky.exr", 128, 64, 4))
+    job.allocate_input(0.0)
+    assert job._early is first
+    first.kill()
+    first.wait()
+    buffer = None
+    while buffer is None:
+        buffer = job.allocate_input()
+    buffer[:] = blender_buffer(img)
+    job.start()
+    assert job._proc is not first
+    results = run_to_end(job)
+    assert job.error is None
+    np.testing.assert_array_equal(results["final"][0], cf.blur_equirect(img, 20.0, "exact"))
+    worker.stop_spare()
+
+
+def test_a_closed_job_reads_nothing_more():
+    job = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    assert job.wait(60)  # its result on the disk, not taken
+    job.close()  # the folder is removed by a child process: its files are there for a moment yet
+    assert job.take_results() == [] and gone(job._folder)
 
 
 def test_a_spare_started_for_another_core_is_not_used(monkeypatch, tmp_path):
     # started with another core on its path (an add-on updated since): a job starts a child of its own
-    from cubefilt_core.service import worker
+    from cubefilt_core.service import child_process, spare, worker
 
-    monkeypatch.setattr(worker, "_package_root", lambda: str(tmp_path))
+    monkeypatch.setattr(child_process, "package_root", lambda: str(tmp_path))
     assert worker.warm_up()
-    other = worker._spare
+    other = spare._spare
     monkeypatch.undo()
     assert other.poll() is None  # waiting, usable but for its environment
     img = sky()
@@ -286,10 +420,10 @@ def test_a_spare_started_for_another_core_is_not_used(monkeypatch, tmp_path):
 
 
 def test_a_spare_that_died_is_not_used():
-    from cubefilt_core.service import worker
+    from cubefilt_core.service import spare, worker
 
     assert worker.warm_up()
-    dead = worker._spare
+    dead = spare._spare
     dead.kill()
     dead.wait()
     img = sky()
@@ -303,8 +437,8 @@ def test_a_spare_that_died_is_not_used():
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads the child's state from /proc (Linux)")
 def test_a_spare_child_never_outlives_its_parent(tmp_path):
     # a parent that ends without any clean-up (a crash: no atexit) closes the spare's stdin; the spare exits
-    script = ("import os, sys; from cubefilt_core.service import worker; assert worker.warm_up(); "
-              "print(worker._spare.pid, flush=True); os._exit(0)")
+    script = ("import os, sys; from cubefilt_core.service import spare; assert spare.warm_up(); "
+              "print(spare._spare.pid, flush=True); os._exit(0)")
     out = subprocess.run([python_interpreter(), "-c", script], capture_output=True, text=True, timeout=60,
                          env=dict(os.environ, PYTHONPATH=str(Path(cf.__file__).resolve().parents[1])))
     pid = int(out.stdout.split()[0])
@@ -340,7 +474,7 @@ def test_a_job_cancelled_before_it_starts_leaves_nothing():
 @pytest.mark.skipif(not hasattr(os, "getpriority"), reason="POSIX priorities (Windows: a priority class)")
 def test_the_child_yields_the_cpu_to_the_application():
     # Blender's own thread first (its redraws under software GL stalled for 1.5 s beside an equal child)
-    from cubefilt_core.service.worker import NICENESS
+    from cubefilt_core.service.child_process import NICENESS
 
     img = np.tile(sky(), (8, 8, 1))
     job = ProcessBlurJob(img, [Stage("final", 1024, BlurOptions(30.0, "angular"))]).start()
@@ -359,6 +493,18 @@ def test_cancel_kills_the_child_and_leaves_nothing():
     folder = job._folder
     job.cancel()
     assert job.finished and job.take_results() == [] and gone(folder)
+
+
+def test_close_after_the_last_result_removes_the_folder_of_a_child_not_yet_exited():
+    job = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0, "exact"))]).start()
+    folder, results, start = job._folder, [], time.monotonic()
+    while not results and time.monotonic() - start < 60:
+        results = job.take_results()  # as the add-on: it stops polling at the result
+        time.sleep(0.005)
+    assert [name for name, _ in results] == ["final"]
+    job.close()
+    assert job.finished and gone(folder)
+    job.close()  # twice: nothing more to do
 
 
 def test_an_error_in_the_child_is_reported():

@@ -150,6 +150,11 @@ class BlurJob:
         """Ask the worker to stop at its next progress report."""
         self._cancel.set()
 
+    def close(self) -> None:
+        """The caller is done with the job: the worker asked to stop if it still runs (nothing to remove)."""
+        if not self.finished:
+            self._cancel.set()
+
     @property
     def cancelled(self) -> bool:
         return self._cancel.is_set()

@@ -11,16 +11,18 @@ about 2 s of it (the copy 1 s, the hash 0.7 s), which the artist would feel as a
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
+from .. import _validate
 from ..errors import InvalidCubeError
 from ..imageio import srgb_to_linear
 from .request import pixels_digest, reduce_to_width
 from .setup import invalid_pixels
 
-__all__ = ["RawLayout", "SourceInfo", "SourcePixels", "prepare_source"]
+__all__ = ["RawLayout", "SourceInfo", "SourcePixels", "copy_shape", "prepare_pixels", "prepare_source"]
 
 
 class _Json:
@@ -112,14 +114,56 @@ class SourcePixels:
         return SourceInfo(self.digest, self.note)
 
 
-def prepare_source(raw: np.ndarray, layout: RawLayout) -> SourcePixels:
-    """The blur's input from an image buffer laid out as `layout` says; `raw` is not modified.
+#: Values from which the input is copied in row bands on every core (a small image: one band).
+THREADED_COPY_VALUES = 1 << 22
+
+
+def _contiguous_rows(view: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """A C-contiguous float32 copy of the (H, W, C) `view` (into `out` where it is such a buffer of that shape), in
+    row bands on every core where it is large (NumPy copies without the GIL): the 8192 × 4096 flip and alpha drop
+    took 0.3–1.2 s on one core, 0.16–0.21 s on two."""
+    if out is None or out.shape != view.shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+        out = np.empty(view.shape, dtype=np.float32)
+    workers = _validate.thread_count(None, view.size // THREADED_COPY_VALUES)
+    if workers == 1:
+        out[...] = view
+        return out
+    cuts = np.linspace(0, view.shape[0], workers + 1).astype(int)
+
+    def band(r0: int, r1: int) -> None:
+        out[r0:r1] = view[r0:r1]
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(band, cuts[:-1], cuts[1:]))
+    return out
+
+
+def copy_shape(layout: RawLayout) -> tuple[int, int, int] | None:
+    """The shape of the float32 copy `prepare_pixels` makes of a raw buffer of `layout` (its `copy` argument), or
+    None where it makes none (top-down RGB: the buffer itself) or makes it otherwise (grey, sRGB)."""
+    if layout.channels < 3 or layout.srgb or (layout.channels == 3 and not layout.bottom_up):
+        return None
+    return layout.height, layout.width, 3
+
+
+def prepare_pixels(raw: np.ndarray, layout: RawLayout,
+                   copy: np.ndarray | None = None) -> tuple[np.ndarray, str | None]:
+    """The blur's input from an image buffer laid out as `layout` says, not hashed; `raw` is not modified.
 
     Parameters
     ----------
     raw : ndarray of float32, `layout.values` values in any shape (a flat buffer, a memory map)
         Row after row of `layout.width` pixels of `layout.channels` values each.
     layout : RawLayout
+    copy : ndarray of float32, shape `copy_shape(layout)`, optional
+        Where the copy goes (a buffer whose pages are touched already); another one is made where it does not fit.
+
+    Returns
+    -------
+    pixels : (H, W, 3) ndarray of float32
+        `SourcePixels.pixels`.
+    note : str or None
+        `SourcePixels.note`.
 
     Raises
     ------
@@ -136,7 +180,13 @@ def prepare_source(raw: np.ndarray, layout: RawLayout) -> SourcePixels:
     rgb = pixels[..., :3] if layout.channels >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     if layout.srgb:
         rgb = srgb_to_linear(rgb).astype(np.float32)
-    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
+    rgb = rgb if rgb.flags.c_contiguous and rgb.dtype == np.float32 else _contiguous_rows(rgb, copy)
     rgb, note = invalid_pixels(rgb, layout.name, layout.invalid_as_black)
-    rgb = reduce_to_width(rgb, layout.output_width or layout.width)
-    return SourcePixels(rgb, pixels_digest(rgb), note)
+    return reduce_to_width(rgb, layout.output_width or layout.width), note
+
+
+def prepare_source(raw: np.ndarray, layout: RawLayout) -> SourcePixels:
+    """`prepare_pixels`, and the result's digest (`request.pixels_digest`: 0.5 s for 8192 × 4096, which a worker
+    may rather compute beside the blur)."""
+    pixels, note = prepare_pixels(raw, layout)
+    return SourcePixels(pixels, pixels_digest(pixels), note)

@@ -6,31 +6,31 @@ operator paths (a script's ``bpy.ops.screen.screenshot`` with
 the interpreter lock that the worker thread holds (seen in Blender 3.4.1: 5 of
 5 runs segfaulted; tests/test_worker_crash.py). `ProcessBlurJob` runs the
 stages in a child interpreter instead (``python -m cubefilt_core.service.worker DIR``),
-which also uses every core without the lock. It has `BlurJob`'s interface, and
-it uses no thread and no pipe: the input and the results are .npy files in a
+which also uses every core without the lock. It has `BlurJob`'s interface,
+and the parent uses no thread: the input and the results are .npy files in a
 temporary folder, the child writes its progress to a small JSON file there
 (atomically), and the parent reads both when it polls (from a modal timer).
 Given a `source.RawLayout`, the input is the application's own image buffer
 (`allocate_input()`, a memory map of the input file the parent fills), and the
-child makes the blur's input of it (`source.prepare_source`) and tells its
-digest (`source`) before the first stage.
+child makes the blur's input of it (`source.prepare_pixels`) and tells its
+digest (`source`) from a thread beside the stages.
 `cancel()` kills the child; nothing it wrote is used. A job starts in a
-spare child where one waits (`warm_up`: an interpreter started beforehand,
-NumPy and the blur imported, blocked on its stdin for a job's folder), so a
-click does not wait for Python to start (0.25–0.5 s). Nothing here imports bpy.
+spare child where one waits (`spare.warm_up`), so a click does not wait for
+Python to start (0.25–0.5 s); a job with a raw input hands the spare its
+folder as it begins to fill the input, and the spare makes its copy's memory
+ready meanwhile. How a child is started: `child_process`. Nothing here imports
+bpy.
 """
 
 from __future__ import annotations
 
-import atexit
 import errno
-import functools
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -38,9 +38,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import CubefiltError
+from . import spare
+from .child_process import child_env, lower_priority, python_interpreter, remove_folder, start_options
 from .job import INPUT_CHUNK_BYTES, Stage, touch_chunks
-from .request import BlurOptions
-from .source import RawLayout, SourceInfo, prepare_source
+from .request import BlurOptions, pixels_digest
+from .source import RawLayout, SourceInfo, copy_shape, prepare_pixels
+from .spare import stop_spare, warm_up
 
 __all__ = ["ProcessBlurJob", "WorkerError", "python_interpreter", "remove_folder", "warm_up", "stop_spare", "main"]
 
@@ -49,183 +52,11 @@ class WorkerError(CubefiltError):
     """A `CubefiltError` the child process raised (bad input, not enough memory), with its message."""
 
 
-def _probe(executable: str) -> bool:
-    """Whether `executable` is a Python of this one's major.minor that imports NumPy."""
-    want = f"{sys.version_info[0]}.{sys.version_info[1]}"
-    try:
-        out = subprocess.run([executable, "-c", "import sys, numpy; print('%d.%d' % sys.version_info[:2])"],
-                             capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return out.returncode == 0 and out.stdout.strip() == want
-
-
-@functools.lru_cache(maxsize=1)
-def python_interpreter() -> str | None:
-    """The Python to run the child with, or None if none works here (then blur in-process).
-
-    Blender's ``sys.executable`` is not always its own interpreter (Debian's
-    Blender reports the first python3.x on PATH), so the interpreter under
-    ``sys.prefix`` is tried first (Blender's bundled Python, Debian's
-    /usr/bin/python3.x, a virtual environment's), then ``sys.executable``;
-    the first of the same version that imports NumPy wins. Probed once.
-    """
-    version = f"{sys.version_info[0]}.{sys.version_info[1]}"
-    prefix = Path(sys.prefix)
-    candidates = [prefix / "bin" / f"python{version}", prefix / "bin" / "python3", prefix / "python.exe",
-                  prefix / "bin" / "python.exe", prefix / "Scripts" / "python.exe", Path(sys.executable)]
-    for path in candidates:
-        if path.is_file() and os.access(path, os.X_OK) and _probe(str(path)):
-            return str(path)
-    return None
-
-
-def _package_root() -> str:
-    """The sys.path entry this cubefilt_core is imported from (a folder, or a wheel: both importable).
-
-    This file is ``<entry>/cubefilt_core/service/worker.py``. The child is started with it on PYTHONPATH, so
-    it finds this core wherever Blender was started and however the core is installed (the extension's
-    wheel, a legacy add-on's bundled wheel, a folder on sys.path)."""
-    return str(Path(__file__).resolve().parents[2])
-
-
-#: The child's niceness (POSIX; below-normal priority on Windows): the application's own thread is served first,
-#: and the child has every core it leaves idle. (At equal priority, Blender under software OpenGL went 1.3–1.6 s
-#: without running a timer whenever it redrew while the child computed an 8K sky on both cores.)
-NICENESS = 10
-
-
-def _lower_priority() -> None:
-    """The child runs at `NICENESS` (POSIX; on Windows its priority class is set when it is started)."""
-    if hasattr(os, "nice"):
-        try:
-            os.nice(NICENESS)
-        except OSError:
-            pass
-
-
-def _start_options(priority: bool = True) -> dict[str, Any]:
-    """Popen's options on Windows: no console window, and (`priority`) below the application's priority (POSIX:
-    `_lower_priority`, in the child)."""
-    flags = getattr(subprocess, "CREATE_NO_WINDOW", 0) | (
-        getattr(subprocess, "BELOW_NORMAL_PRIORITY_CLASS", 0) if priority else 0)
-    return {"creationflags": flags} if flags else {}
-
-
-def remove_folder(path: str | os.PathLike) -> None:
-    """Remove a folder and everything in it, in a child process where one can be started: the caller waits for
-    nothing (removing the files of an 8192 × 4096 blur took Blender's main thread 0.7 s)."""
-    python = python_interpreter()
-    if python is not None:
-        try:
-            subprocess.Popen([python, "-c", "import shutil, sys; shutil.rmtree(sys.argv[1], ignore_errors=True)",
-                              os.fspath(path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL, **_start_options(priority=False))
-            return
-        except OSError:
-            pass
-    shutil.rmtree(path, ignore_errors=True)
-
-
-def _child_env() -> dict[str, str]:
-    """The child's environment: this core first on its path, no PYTHONHOME (Blender's would break another Python)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([_package_root()] + [p for p in [env.get("PYTHONPATH")] if p])
-    env.pop("PYTHONHOME", None)
-    return env
-
-
-#: The spare child `warm_up` started: waiting on its stdin for a job's folder (None: none started, or taken), and
-#: the environment it was started with (a job takes it only with the same: the same core on its path).
-_spare: subprocess.Popen | None = None
-_spare_env: dict[str, str] | None = None
-#: Whether a spare is wanted: set by `warm_up`, cleared by `stop_spare`; a job's end starts the next one only then.
-_wanted = False
-
-
-def warm_up(python: str | None = None) -> bool:
-    """Start a spare child unless one waits already: Python started, NumPy and the blur imported, at `NICENESS`,
-    blocked on its stdin until a job's `start()` hands it its folder. False where no Python can run it.
-
-    The next job starts in it at once, and each job's end starts the next spare, until `stop_spare`. It costs
-    an idle process (about 40 MB); it exits when its stdin closes, so it does not outlive the application (a
-    process forked from the application without exec would keep the pipe open). The first call finds the
-    Python (`python_interpreter`: a probe of 0.1-0.2 s, once).
-    """
-    global _spare, _spare_env, _wanted
-    _wanted = True
-    python = python or python_interpreter()
-    if python is None:
-        return False
-    if _spare_fits(python):
-        return True
-    stop_spare()
-    _wanted, env = True, _child_env()
-    try:
-        _spare = subprocess.Popen([python, "-m", "cubefilt_core.service.worker", "--wait"], env=env,
-                                  stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  cwd=tempfile.gettempdir(),  # long-lived: it holds no folder of the caller's
-                                  **_start_options())
-    except OSError:
-        _spare = None
-        return False
-    _spare_env = env
-    return True
-
-
-def _spare_fits(python: str) -> bool:
-    """Whether the spare child waits, started with `python` and the environment a child would be started with now."""
-    return (_spare is not None and _spare.args[0] == python and _spare_env == _child_env()
-            and _spare.poll() is None)
-
-
-def _take_spare(python: str, folder: Path) -> subprocess.Popen | None:
-    """The spare child of `python`, handed `folder` (then it is the job's), or None where none waits."""
-    global _spare
-    fits = _spare_fits(python)
-    spare, _spare = _spare, None
-    if not fits:
-        if spare is not None:
-            _end(spare)
-        return None
-    try:
-        spare.stdin.write(os.fsencode(folder) + b"\n")
-        spare.stdin.close()
-    except OSError:  # it died in between
-        _end(spare)
-        return None
-    return spare
-
-
-def _end(proc: subprocess.Popen) -> None:
-    """Stop a spare child that has no job: killed (it holds nothing; waiting for it to exit could hold the caller
-    while it still imports)."""
-    try:
-        if proc.stdin is not None and not proc.stdin.closed:
-            proc.stdin.close()
-    except OSError:
-        pass
-    if proc.poll() is None:
-        proc.kill()
-    proc.wait()
-
-
-def stop_spare() -> None:
-    """End the spare child, if any, and start no more at jobs' ends (the add-on's unregister; at exit)."""
-    global _spare, _wanted
-    _wanted = False
-    spare, _spare = _spare, None
-    if spare is not None:
-        _end(spare)
-
-
-atexit.register(stop_spare)
-
-
 def _wait_for_job() -> int:
-    """The spare child: lower its priority, import what a blur needs, then run the job whose folder comes on stdin
-    (nothing comes: the parent ended or stopped it; exit)."""
-    _lower_priority()
+    """The spare child: lower its priority, import what a blur needs, then wait for a job's folder on stdin, make
+    ready the memory of its input's copy (`_copy_buffer`), and run the job when `spare.GO` follows (the end of
+    stdin instead, before either line: the parent ended or stopped it; exit)."""
+    lower_priority()
     try:
         from .. import auto, blur, thin_lens  # noqa: F401 - imported now, not after the click
     except Exception:  # noqa: BLE001 - the job reports it, as a child started for it would
@@ -236,7 +67,26 @@ def _wait_for_job() -> int:
     folder = os.fsdecode(line)
     with open(os.path.join(folder, "stderr.txt"), "wb") as stderr:  # where a started child's stderr goes
         os.dup2(stderr.fileno(), 2)
-    return main([folder])
+    ready = [_copy_buffer(Path(folder))]
+    if sys.stdin.buffer.readline().strip() != spare.GO:  # cancelled (killed, as a rule) or the parent ended
+        return 0
+    return main([folder], ready)
+
+
+def _copy_buffer(folder: Path) -> np.ndarray | None:
+    """While the parent still fills a raw input (a request with a layout): the float32 buffer its copy will go to
+    (`source.prepare_pixels`, `source.copy_shape`), every page touched. An 8192 × 4096 sky's took the child 0.55 s after
+    the parent's copy; now beside it, on the other core. None for a request without a layout."""
+    try:
+        layout = _read_json(folder / "request.json")["layout"]
+        shape = None if layout is None else copy_shape(RawLayout.from_dict(layout))
+        if shape is None:
+            return None
+        buffer = np.empty(shape, dtype=np.float32)
+        buffer.fill(0.0)
+        return buffer
+    except (OSError, KeyError, TypeError, ValueError, MemoryError, CubefiltError):  # the job reports it
+        return None
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -280,7 +130,7 @@ class ProcessBlurJob:
     python : str, optional
         The interpreter (default `python_interpreter()`).
     layout : RawLayout, optional
-        `pixels` is a raw image buffer laid out so: the child prepares it (`source.prepare_source`).
+        `pixels` is a raw image buffer laid out so: the child prepares it (`source.prepare_pixels`).
 
     Attributes
     ----------
@@ -323,7 +173,9 @@ class ProcessBlurJob:
         self._exr_paths = {s.name: s.exr_path for s in stages}
         self._taken: set[str] = set()
         self._proc: subprocess.Popen | None = None
+        self._early: subprocess.Popen | None = None  # the spare handed the folder before `start()` (`allocate_input`)
         self._cancelled = False
+        self._closed = False  # `close()`d: nothing more is read
         self.fraction = 0.0
         self.stage = ""
         self.error: BaseException | None = None
@@ -348,7 +200,9 @@ class ProcessBlurJob:
         Filling the map is the copy of the image itself: nothing is written a second time, and the child reads
         the same pages. Reserving the file's space first (`_reserve`) makes a full disk an OSError here (a map
         of missing space would kill the process as it is filled); touching the map's pages beforehand keeps
-        their faults out of the one call that fills it (8K: 0.6 s of a 0.8 s `foreach_get` otherwise).
+        their faults out of the one call that fills it (8K: 0.6 s of a 0.8 s `foreach_get` otherwise). The
+        first call hands the job's folder to the spare child (`spare.take`), which makes ready the memory of
+        its copy meanwhile (`_copy_buffer`) and runs nothing before `start()`.
         """
         if not self._needs_input or self._proc is not None:
             raise ValueError("this job has its input already (made with pixels, or started).")
@@ -356,6 +210,7 @@ class ProcessBlurJob:
         total = 4 * self._layout.values
         began = time.perf_counter()
         if self._written is None:
+            self._early = spare.take(self._python, self._folder, start=False)
             with open(path, "wb") as handle:
                 np.lib.format.write_array_header_1_0(
                     handle, {"descr": "<f4", "fortran_order": False, "shape": (self._layout.values,)})
@@ -378,18 +233,37 @@ class ProcessBlurJob:
     def start(self) -> "ProcessBlurJob":
         """Run the stages: in the spare child (`warm_up`) where one waits, else in a child started now."""
         self._input = None  # unmapped (not synced to the disk: the child reads the pages the parent wrote)
-        self._proc = _take_spare(self._python, self._folder)
+        early, self._early = self._early, None
+        if early is not None and early.poll() is not None:  # died since: a child of its own, as without a spare
+            spare.end(early)
+            early = None
+        self._proc = spare.go(early) if early is not None else spare.take(self._python, self._folder)
         if self._proc is None:
             with open(self._folder / "stderr.txt", "wb") as stderr:  # the child keeps its own copy of the handle
                 self._proc = subprocess.Popen([self._python, "-m", "cubefilt_core.service.worker", str(self._folder)],
-                                              env=_child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                              stderr=stderr, **_start_options())
+                                              env=child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                              stderr=stderr, **start_options())
         return self
 
     def cancel(self) -> None:
         """Kill the child; its results are never read, and its folder is removed."""
         self._cancelled = True
+        self._stop()
+
+    def close(self) -> None:
+        """The caller is done with the job (its results wired in, or it failed): the child killed if it still
+        runs, its folder removed. The last result can be read before the child has exited, and no later
+        `take_results` call would then remove the folder (the input alone is 537 MB for an 8K sky)."""
+        self._closed = True
+        if not self._removed:
+            self._stop()
+
+    def _stop(self) -> None:
+        """The child (or the spare handed the folder) killed if it still runs; the folder removed."""
         self._input = None  # unmapped first: a mapped file cannot be removed on Windows
+        early, self._early = self._early, None
+        if early is not None:
+            spare.end(early)
         if self._proc is not None and self._proc.poll() is None:
             self._proc.kill()
             self._proc.wait()
@@ -401,8 +275,7 @@ class ProcessBlurJob:
         if not self._removed:
             self._removed = True
             remove_folder(self._folder)
-            if _wanted:
-                warm_up(self._python)
+            spare.restart(self._python)
 
     @property
     def cancelled(self) -> bool:
@@ -429,7 +302,7 @@ class ProcessBlurJob:
         """
         from ..blur import BlurInfo
 
-        if self._cancelled:
+        if self._cancelled or self._closed:
             return []
         status = _read_json(self._folder / "status.json")
         if status:
@@ -464,16 +337,39 @@ class ProcessBlurJob:
         return ready
 
 
-def main(argv: list[str] | None = None) -> int:
+class _Teller(threading.Thread):
+    """Writes DIR/source.json, the prepared input's digest and note (`SourceInfo`), beside the blur; `failure`:
+    what it raised, for the job to report (else the parent, which hands out no result before it knows the
+    source, would wait for one that never comes)."""
+
+    def __init__(self, folder: Path, pixels: np.ndarray, note: str | None) -> None:
+        super().__init__(daemon=True)
+        self._folder, self._pixels, self._note = folder, pixels, note
+        self.failure: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            _write_json(self._folder / "source.json", SourceInfo(pixels_digest(self._pixels), self._note).to_dict())
+        except BaseException as exc:  # noqa: BLE001 - reported by the job (`main`)
+            self.failure = exc
+
+    def join_or_raise(self) -> None:
+        self.join()
+        if self.failure is not None:
+            raise self.failure
+
+
+def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = None) -> int:
     """The child: run the stages of DIR/request.json on DIR/input.npy (prepared first where the request has a
-    layout: DIR/source.json); results, progress and errors into DIR. With ``--wait`` instead of DIR: a spare
-    child (`warm_up`), DIR read from stdin."""
+    layout, into the buffer `ready` holds where given, which is taken from it: DIR/source.json); results,
+    progress and errors into DIR. With ``--wait`` instead of DIR: a spare child (`warm_up`), DIR read from
+    stdin."""
     args = argv if argv is not None else sys.argv[1:]
     if args == ["--wait"]:
         return _wait_for_job()
     folder = Path(args[0])
     if argv is None:  # the child process (not a test calling this in its own)
-        _lower_priority()
+        lower_priority()
     request = _read_json(folder / "request.json")
     stages = [Stage(name, width, BlurOptions.from_json(options), exr_path)
               for name, width, options, exr_path in request["stages"]]
@@ -488,12 +384,16 @@ def main(argv: list[str] | None = None) -> int:
                                                      "fraction": (index + fraction) / len(stages)})
         return progress
 
+    told = None
     try:
         pixels = np.load(folder / "input.npy", mmap_mode="r")
         if request.get("layout") is not None:
-            prepared = prepare_source(pixels, RawLayout.from_dict(request["layout"]))
-            pixels = prepared.pixels
-            _write_json(folder / "source.json", prepared.info.to_dict())
+            # taken out of `ready`: a full-size buffer the image is then reduced from is not kept for the stages
+            copy = ready.pop() if ready else None
+            pixels, note = prepare_pixels(pixels, RawLayout.from_dict(request["layout"]), copy)
+            del copy
+            told = _Teller(folder, pixels, note)
+            told.start()  # beside the blur (blake2b releases the GIL): 0.5 s of an 8K sky's wait otherwise
         for index, stage in enumerate(stages):
             out, info = stage.run(pixels, progress_of(index))
             stage.finish(out)
@@ -501,6 +401,8 @@ def main(argv: list[str] | None = None) -> int:
                 np.save(folder / f"{stage.name}.npy.tmp.npy", out)
                 os.replace(folder / f"{stage.name}.npy.tmp.npy", folder / f"{stage.name}.npy")
             _write_json(folder / f"{stage.name}.json", info.to_dict())
+        if told is not None:
+            told.join_or_raise()  # the parent hands out no result before it knows the source
     except Exception as exc:  # handed to the parent, which reports it
         _write_json(folder / "error.json", {"type": type(exc).__name__, "message": str(exc),
                                             "expected": isinstance(exc, CubefiltError)})
