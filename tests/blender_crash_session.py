@@ -14,7 +14,6 @@ what it saw as JSON to OUT.json and quits.
 import json
 import os
 import sys
-import tempfile
 
 import bpy
 
@@ -25,7 +24,7 @@ import addon  # noqa: E402
 ARGS = sys.argv[sys.argv.index("--") + 1:]
 OUT = ARGS[0]
 HDRI = os.path.join(REPO, "cubefilt_core", "data", "forest.exr")
-SHOT = os.path.join(tempfile.mkdtemp(), "shot.png")
+SHOT = os.path.join(os.path.dirname(os.path.abspath(OUT)), "shot.png")  # in the test's folder: nothing left behind
 log = {"shots_while_blurring": 0, "blurs": [], "job": None}
 
 

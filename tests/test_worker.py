@@ -210,8 +210,10 @@ def test_the_input_file_is_written_in_steps_before_it_is_mapped(monkeypatch):
     del buffer
     np.testing.assert_array_equal(np.load(job._folder / "input.npy"), np.arange(layout.values, dtype=np.float32))
     job.cancel()
+    made = ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0))], layout=layout)
     with pytest.raises(ValueError, match="has its input already"):
-        ProcessBlurJob(sky(), [Stage("final", 128, BlurOptions(20.0))], layout=layout).allocate_input()
+        made.allocate_input()
+    made.cancel()
 
 
 @pytest.mark.parametrize("refusal", [None, "EOPNOTSUPP", "ENOSPC"])
