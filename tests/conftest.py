@@ -26,6 +26,15 @@ INSTALL = ("apt-get install --no-install-recommends blender python3-numpy xvfb x
 _SKIPPED: dict[str, list[str]] = {}
 
 
+def blender_buffer(img, alpha: float = 0.5):
+    """What `Image.pixels.foreach_get` gives for a top-down (H, W, 3) float32 image: RGBA (alpha `alpha`), the
+    bottom row first, flat: the raw buffer the add-on hands the blur (`cubefilt_core.service.source.RawLayout`)."""
+    import numpy as np
+
+    rgba = np.concatenate([img, np.full(img.shape[:2] + (1,), alpha, np.float32)], axis=2)
+    return np.ascontiguousarray(rgba[::-1]).ravel()
+
+
 def blender_path() -> str:
     """The blender binary the tests run: $CUBEFILT_BLENDER, else /usr/bin/blender."""
     return os.environ.get("CUBEFILT_BLENDER", "/usr/bin/blender")

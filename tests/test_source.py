@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import blender_buffer
 
 from cubefilt_core.errors import InvalidCubeError
 from cubefilt_core.service.request import pixels_digest, reduce_to_width
@@ -12,12 +13,6 @@ from cubefilt_core.service.source import RawLayout, SourceInfo, copy_shape, prep
 
 def sky(height: int = 32) -> np.ndarray:
     return (np.random.default_rng(3).random((height, 2 * height, 3)) ** 3 * 50).astype(np.float32)
-
-
-def blender_buffer(img: np.ndarray, alpha: float = 0.5) -> np.ndarray:
-    """What `Image.pixels.foreach_get` gives for a top-down RGB image: RGBA, the bottom row first, flat."""
-    rgba = np.concatenate([img, np.full(img.shape[:2] + (1,), alpha, np.float32)], axis=2)
-    return np.ascontiguousarray(rgba[::-1]).ravel()
 
 
 def layout_of(img: np.ndarray, channels: int = 4, **kwargs) -> RawLayout:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import blender_path
+from conftest import blender_buffer, blender_path
 
 import cubefilt_core as cf
 from cubefilt_core.blur import BlurInfo
@@ -129,23 +129,32 @@ def test_a_stage_with_a_file_is_written_by_the_job_exactly(tmp_path, runner):
     assert sorted(os.listdir(tmp_path)) == ["final.exr"]
 
 
-def _raw_job(runner: str, img: np.ndarray, stages: list[Stage], **layout):
-    """A job whose input is an application's raw buffer (RGBA, the bottom row first), filled as the add-on does."""
+def _unfilled_job(img: np.ndarray, stages: list[Stage] | None = None, runner: str = "process", **layout):
+    """A job for an application's raw buffer (Blender's layout) the size of `img`; its input not yet made."""
     from cubefilt_core.service.job import BlurJob
     from cubefilt_core.service.source import RawLayout
 
-    rgba = np.concatenate([img, np.ones(img.shape[:2] + (1,), np.float32)], axis=2)[::-1]
-    job = (ProcessBlurJob if runner == "process" else BlurJob)(
+    stages = stages or [Stage("final", img.shape[1], BlurOptions(20.0, "exact"))]
+    return (ProcessBlurJob if runner == "process" else BlurJob)(
         None, stages, layout=RawLayout("sky.exr", img.shape[1], img.shape[0], 4, **layout))
-    steps, buffer = 1, job.allocate_input(0.0)  # a chunk a step
+
+
+def _fill(job, img: np.ndarray):
+    """`job`'s input made a chunk a step and filled with `img` as the add-on does (`blender_buffer`); not started."""
+    buffer = job.allocate_input(0.0)
     while buffer is None:
         assert 0.0 <= job.input_fraction < 1.0
-        steps, buffer = steps + 1, job.allocate_input(0.0)
-    assert buffer.shape == (rgba.size,) and buffer.dtype == np.float32 and job.input_fraction == 1.0
+        buffer = job.allocate_input(0.0)
+    raw = blender_buffer(img)
+    assert buffer.shape == raw.shape and buffer.dtype == np.float32 and job.input_fraction == 1.0
     assert not buffer.any()  # every page written once, with zeros
-    buffer[:] = rgba.ravel()
-    del buffer
-    return job.start()
+    buffer[:] = raw
+    return job
+
+
+def _raw_job(runner: str, img: np.ndarray, stages: list[Stage], **layout):
+    """A job whose input is an application's raw buffer (RGBA, the bottom row first), filled and started."""
+    return _fill(_unfilled_job(img, stages, runner, **layout), img).start()
 
 
 @pytest.mark.parametrize("runner", ["process", "thread"])
@@ -270,30 +279,19 @@ def test_a_job_starts_in_the_spare_child_and_its_end_starts_the_next():
     assert job.error is None and spare._spare is None
 
 
-def blender_buffer(img: np.ndarray) -> np.ndarray:
-    """`Image.pixels` of a top-down RGB image: RGBA, the bottom row first, flat."""
-    rgba = np.concatenate([img, np.ones(img.shape[:2] + (1,), np.float32)], axis=2)
-    return np.ascontiguousarray(rgba[::-1]).ravel()
-
-
 def test_a_raw_input_is_handed_to_the_spare_before_it_is_filled_and_run_only_at_start():
     # the spare makes the copy's memory ready while the parent fills the input; it runs nothing before start()
     from cubefilt_core.service import spare, worker
-    from cubefilt_core.service.source import RawLayout
 
     worker.stop_spare()
     assert worker.warm_up()
     first, img = spare._spare, sky()
-    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0, "exact"))],
-                         layout=RawLayout("sky.exr", 128, 64, 4))
-    buffer = None
-    while buffer is None:
-        buffer = job.allocate_input()
+    job = _unfilled_job(img)
+    job.allocate_input(0.0)  # one step: the folder is handed over at the first
     assert job._early is first and spare._spare is None
     time.sleep(0.5)
     assert first.poll() is None and not (job._folder / "status.json").exists()  # waiting for its start
-    buffer[:] = blender_buffer(img)
-    job.start()
+    _fill(job, img).start()
     assert job._proc is first and job._early is None
     results = run_to_end(job)
     assert job.error is None and first.returncode == 0
@@ -303,13 +301,12 @@ def test_a_raw_input_is_handed_to_the_spare_before_it_is_filled_and_run_only_at_
 
 def test_a_job_cancelled_or_closed_after_handing_its_folder_ends_that_spare():
     from cubefilt_core.service import spare, worker
-    from cubefilt_core.service.source import RawLayout
 
     for end in ("cancel", "close"):
         worker.stop_spare()
         assert worker.warm_up()
         first = spare._spare
-        job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0))], layout=RawLayout("sky.exr", 128, 64, 4))
+        job = _unfilled_job(sky())
         job.allocate_input(0.0)  # one step: the folder handed over, the input not yet made
         assert job._early is first
         getattr(job, end)()
@@ -318,25 +315,12 @@ def test_a_job_cancelled_or_closed_after_handing_its_folder_ends_that_spare():
     worker.stop_spare()
 
 
-def _filled_raw_job(img: np.ndarray) -> ProcessBlurJob:
-    """A job whose raw input (Blender's layout) is filled, not started."""
-    from cubefilt_core.service.source import RawLayout
-
-    job = ProcessBlurJob(None, [Stage("final", img.shape[1], BlurOptions(20.0, "exact"))],
-                         layout=RawLayout("sky.exr", img.shape[1], img.shape[0], 4))
-    buffer = None
-    while buffer is None:
-        buffer = job.allocate_input()
-    buffer[:] = blender_buffer(img)
-    return job
-
-
 def test_the_child_copies_into_the_buffer_made_ready_and_drops_it(monkeypatch):
     from cubefilt_core.service import worker
 
     worker.stop_spare()  # the folder is not handed to a spare: this test runs the child's main itself
     img = sky()
-    job = _filled_raw_job(img)
+    job = _fill(_unfilled_job(img), img)
     job._input = None
     ready = [worker._copy_buffer(job._folder)]
     assert ready[0].shape == img.shape and ready[0].dtype == np.float32
@@ -358,7 +342,8 @@ def test_a_failure_to_tell_the_source_is_the_job_s_error_not_a_silent_end(monkey
     from cubefilt_core.service import worker
 
     worker.stop_spare()
-    job = _filled_raw_job(sky())
+    img = sky()
+    job = _fill(_unfilled_job(img), img)
     job._input = None
 
     def full_disk(pixels):
@@ -374,22 +359,16 @@ def test_a_failure_to_tell_the_source_is_the_job_s_error_not_a_silent_end(monkey
 
 def test_a_spare_that_died_after_it_was_handed_the_folder_is_replaced_at_start():
     from cubefilt_core.service import spare, worker
-    from cubefilt_core.service.source import RawLayout
 
     worker.stop_spare()
     assert worker.warm_up()
     first, img = spare._spare, sky()
-    job = ProcessBlurJob(None, [Stage("final", 128, BlurOptions(20.0, "exact"))],
-                         layout=RawLayout("sky.exr", 128, 64, 4))
+    job = _unfilled_job(img)
     job.allocate_input(0.0)
     assert job._early is first
     first.kill()
     first.wait()
-    buffer = None
-    while buffer is None:
-        buffer = job.allocate_input()
-    buffer[:] = blender_buffer(img)
-    job.start()
+    _fill(job, img).start()
     assert job._proc is not first
     results = run_to_end(job)
     assert job.error is None

@@ -30,8 +30,8 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -337,26 +337,9 @@ class ProcessBlurJob:
         return ready
 
 
-class _Teller(threading.Thread):
-    """Writes DIR/source.json, the prepared input's digest and note (`SourceInfo`), beside the blur; `failure`:
-    what it raised, for the job to report (else the parent, which hands out no result before it knows the
-    source, would wait for one that never comes)."""
-
-    def __init__(self, folder: Path, pixels: np.ndarray, note: str | None) -> None:
-        super().__init__(daemon=True)
-        self._folder, self._pixels, self._note = folder, pixels, note
-        self.failure: BaseException | None = None
-
-    def run(self) -> None:
-        try:
-            _write_json(self._folder / "source.json", SourceInfo(pixels_digest(self._pixels), self._note).to_dict())
-        except BaseException as exc:  # noqa: BLE001 - reported by the job (`main`)
-            self.failure = exc
-
-    def join_or_raise(self) -> None:
-        self.join()
-        if self.failure is not None:
-            raise self.failure
+def _tell_source(folder: Path, pixels: np.ndarray, note: str | None) -> None:
+    """DIR/source.json: the prepared input's digest and note (`SourceInfo`)."""
+    _write_json(folder / "source.json", SourceInfo(pixels_digest(pixels), note).to_dict())
 
 
 def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = None) -> int:
@@ -384,7 +367,8 @@ def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = 
                                                      "fraction": (index + fraction) / len(stages)})
         return progress
 
-    told = None
+    told = None  # the digest's future: what it raises is the job's error
+    teller = ThreadPoolExecutor(max_workers=1)
     try:
         pixels = np.load(folder / "input.npy", mmap_mode="r")
         if request.get("layout") is not None:
@@ -392,8 +376,8 @@ def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = 
             copy = ready.pop() if ready else None
             pixels, note = prepare_pixels(pixels, RawLayout.from_dict(request["layout"]), copy)
             del copy
-            told = _Teller(folder, pixels, note)
-            told.start()  # beside the blur (blake2b releases the GIL): 0.5 s of an 8K sky's wait otherwise
+            # beside the blur (blake2b releases the GIL): 0.5 s of an 8K sky's wait otherwise
+            told = teller.submit(_tell_source, folder, pixels, note)
         for index, stage in enumerate(stages):
             out, info = stage.run(pixels, progress_of(index))
             stage.finish(out)
@@ -402,11 +386,13 @@ def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = 
                 os.replace(folder / f"{stage.name}.npy.tmp.npy", folder / f"{stage.name}.npy")
             _write_json(folder / f"{stage.name}.json", info.to_dict())
         if told is not None:
-            told.join_or_raise()  # the parent hands out no result before it knows the source
+            told.result()  # the parent hands out no result before it knows the source
     except Exception as exc:  # handed to the parent, which reports it
         _write_json(folder / "error.json", {"type": type(exc).__name__, "message": str(exc),
                                             "expected": isinstance(exc, CubefiltError)})
         return 1
+    finally:
+        teller.shutdown(wait=False)
     _write_json(folder / "status.json", {"stage": "done", "fraction": 1.0})
     return 0
 
