@@ -15,10 +15,16 @@ The grid (steps 1 to 5) is `cubefilt_core.window_grid`'s:
 
 1. the window (`Camera.window`, widened by `MARGIN_PIXELS` render pixels and
    two source texels for the pixel filter and the readback) gets a grid of
-   spacing h = r / `RADIUS_NODES` (r the kernel's smaller half-axis on the
-   plane), kept between `FINEST_SPACING` (an eighth) and a half of a source
-   texel (2 pi / W, W the source's width: coarser aliases the texels), and
-   widened by the kernel's half-extent;
+   spacing h, the finer of r / `RADIUS_NODES` (r the kernel's smaller
+   half-axis on the plane) and a render pixel / `PIXEL_NODES`, never finer
+   than `FINEST_SPACING` (a sixteenth) of a source texel (2 pi / W, W the
+   source's width); a grid that would pass `WIDE_NODES` nodes is made
+   coarser to keep to them, up to an eighth of a texel, and one that would
+   pass `MAX_NODES` as far as it takes; widened by the kernel's half-extent
+   (`window_grid.grid_layout`). Where h is coarser than a texel (a frame
+   whose pixels cannot show the texels), each node holds the mean of the
+   source over its cell, from reads at most a texel apart, so the texels do
+   not alias;
 2. the source is read at the grid's nodes as the renderer reads it
    (``interpolation``: "Linear" bilinear at pixel centres, as
    `cubefilt_core.resample.sample_equirect`; "Cubic" Cycles' cubic B-spline
@@ -166,8 +172,9 @@ def blur_for_camera(
         plausible), at full resolution ('exact'), or the source's.
     radius_nodes : float
         Grid nodes across the kernel's smaller half-axis on the window plane,
-        > 0 (default `RADIUS_NODES`; the spacing stays within an eighth and
-        a half of a source texel).
+        > 0 (default `RADIUS_NODES`; a render pixel / `PIXEL_NODES` is the
+        spacing where that is finer, and a sixteenth of a source texel the
+        finest: `window_grid.grid_layout`).
     interpolation : {'Linear', 'Closest', 'Cubic'}
         How the renderer reads the source (the Environment Texture node's;
         'Cubic' is Cycles' cubic B-spline).
@@ -221,6 +228,7 @@ def blur_for_camera(
         info = CameraBlurInfo("cap", alpha, 0.0, (0, 0), 0.0, time.perf_counter() - start, notes)
         return (out, info) if return_info else out
     bounds = widened_window(camera, img.shape[1])
+    layout = window_grid.grid_layout(camera, img.shape[1], radius_nodes, bounds)
     grid = window_values(img, camera, profile=prof, radius_nodes=radius_nodes, interpolation=interpolation,
                          bounds=bounds, threads=threads, keep=plate)
     report(progress, 0.5)
@@ -235,12 +243,13 @@ def blur_for_camera(
     count = read_back(grid, camera, out, bounds)
     window = window_plate(grid, camera, img.dtype) if plate else None
     report(progress, 1.0)
-    texels = grid.spacing / (2.0 * math.pi / img.shape[1])
-    if texels > 0.5:  # `window_grid.MAX_NODES` spread over a very wide frame
-        notes = (f"The frame is so wide that its grid of {window_grid.MAX_NODES:,} nodes is {texels:.2g} source "
-                 f"pixels apart, "
-                 f"coarser than the half pixel that keeps the sky's detail: a narrower lens, or a smaller source, "
-                 f"is more accurate.",)
+    pixels = layout.spacing / camera.pixel_size()
+    texels = layout.spacing / layout.subsamples / (2.0 * math.pi / img.shape[1])
+    capped = layout.spacing > layout.asked * (1 + 1e-9)  # `window_grid.MAX_NODES`, and `MAX_READS`, at work
+    if capped and (pixels > 1.0 or texels > 2.0 * window_grid.READ_SPACING):
+        notes = (f"The frame's grid is capped at {window_grid.MAX_NODES:,} nodes: they are {pixels:.2g} render pixels "
+                 f"apart, and its reads {texels:.2g} source pixels, so the smallest bokeh soften a little (a smaller "
+                 f"render, a smaller source or a lens nearer its focus keeps them).",)
     info = CameraBlurInfo("window", alpha, grid.spacing, grid.values.shape[:2], count / (out.shape[0] * out.shape[1]),
                           time.perf_counter() - start, notes, plate=window, outside_work_size=work)
     return (out, info) if return_info else out

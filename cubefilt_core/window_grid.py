@@ -27,20 +27,36 @@ from .camera import Camera
 from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
 from .profiles import Profile, ProfileLike, check_profile
 
-__all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "RADIUS_NODES", "WindowGrid", "WindowPlate",
-           "grid_layout", "pixel_span", "read_back", "widened_window", "window_plate", "window_values"]
+__all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "MAX_READS", "PIXEL_NODES", "RADIUS_NODES", "READ_SPACING",
+           "WIDE_NODES",
+           "WIDE_SPACING", "GridLayout", "WindowGrid", "WindowPlate", "grid_layout", "pixel_span", "read_back",
+           "widened_window", "window_plate", "window_values"]
 
 #: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
-RADIUS_NODES = 40.0
+RADIUS_NODES = 10.0
+
+#: Grid nodes across a render pixel, at least (docs/camera.md: a coarser plate softens small bokeh in the render).
+PIXEL_NODES = 3.0
+
+#: The farthest apart the source is read, in texels: a node coarser than that holds the mean of reads over its cell.
+READ_SPACING = 1.0
 
 #: The finest grid spacing, in source texels (docs/camera.md: finer gains nothing the renderer shows).
-FINEST_SPACING = 0.125
+FINEST_SPACING = 0.0625
+
+#: A grid that would take more than `WIDE_NODES` nodes at `FINEST_SPACING` is only as fine as it takes to keep
+#: to them, and `WIDE_SPACING` of a texel at most (docs/camera.md: the finest pays on a long lens's small frame).
+WIDE_NODES, WIDE_SPACING = 1_000_000, 0.125
 
 #: Render pixels the window is widened by on each side (the pixel filter: Blackman-Harris 1.5 px reaches 0.75).
 MARGIN_PIXELS = 2.0
 
 #: Most grid cells (nodes) the window's grid may have; past it the spacing grows (64 MB a channel in float64).
 MAX_NODES = 8_000_000
+
+#: Most reads of the source a grid may take (its nodes times their subsamples squared): past it a node takes
+#: fewer, farther apart than `READ_SPACING` (a very wide lens on a very large source).
+MAX_READS = 4 * MAX_NODES
 
 
 def _fast_length(n: int) -> int:
@@ -60,15 +76,19 @@ def _fast_length(n: int) -> int:
 
 
 def _convolve(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """The 'valid' 2-D convolution of (Y, X, C) `values` with (ky, kx) `kernel`, per channel, float64 FFT."""
+    """The 'valid' 2-D convolution of (Y, X, C) `values` with (ky, kx) `kernel`, per channel, float64 FFT.
+
+    The result has `values`' dtype and is clamped at 0 (the FFT's rounding around a dark sky). Each
+    channel is transformed as float64 (NumPy 2 would transform float32 in single precision).
+    """
     ny, nx = values.shape[0] - kernel.shape[0] + 1, values.shape[1] - kernel.shape[1] + 1
     shape = (_fast_length(values.shape[0]), _fast_length(values.shape[1]))
     spectrum = np.fft.rfft2(kernel, shape)
-    out = np.empty((ny, nx, values.shape[2]))
+    out = np.empty((ny, nx, values.shape[2]), dtype=values.dtype)
     ky, kx = kernel.shape[0] - 1, kernel.shape[1] - 1
     for c in range(values.shape[2]):
-        full = np.fft.irfft2(np.fft.rfft2(values[:, :, c], shape) * spectrum, shape)
-        out[:, :, c] = full[ky:ky + ny, kx:kx + nx]
+        full = np.fft.irfft2(np.fft.rfft2(values[:, :, c].astype(np.float64), shape) * spectrum, shape)
+        np.maximum(full[ky:ky + ny, kx:kx + nx], 0.0, out=out[:, :, c], casting="same_kind")
     return out
 
 
@@ -111,8 +131,11 @@ def _cubic(padded: np.ndarray, stride: int, width: int, x0: np.ndarray, y0: np.n
 
 
 def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, interpolation: str,
-            threads: int | None = None, rows_per_chunk: int = 64) -> np.ndarray:
-    """The source at the window-plane nodes (xs, ys) as the renderer reads it: (len(ys), len(xs), C) float64.
+            threads: int | None = None, rows_per_chunk: int = 64, subsamples: int = 1,
+            spacing: float = 0.0) -> np.ndarray:
+    """The source at the window-plane nodes (xs, ys) as the renderer reads it: (len(ys), len(xs), C).
+
+    float64 for a float64 source, float32 otherwise.
 
     "Linear": bilinear between pixel centres, wrapping in longitude and across
     the poles as `cubefilt_core.resample.sample_equirect` (whose result it
@@ -120,42 +143,53 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
     the 4 x 4 pixel centres around it (Cycles' Cubic, which smooths: it does
     not pass through the pixels' values), wrapping the same way; "Closest":
     the pixel holding the direction.
+    With `subsamples` s > 1 a node holds the mean of s x s reads spread evenly
+    over its cell, `spacing` wide (the midpoints of s x s equal parts).
     Blocks of rows go to `threads` worker threads (None: every core; NumPy
     releases the GIL in the trigonometry and the gathers).
     """
     right, up, forward = camera.axes
     height, width = img.shape[:2]
     channels = img.shape[2]
-    out = np.empty((len(ys), len(xs), channels))
+    out = np.empty((len(ys), len(xs), channels), dtype=np.float64 if img.dtype == np.float64 else np.float32)
     pad = {"Linear": 1, "Cubic": 2}.get(interpolation, 0)
     padded = _pole_padded(img, pad).reshape(-1, channels) if pad else None
     stride = width + 1
+    offsets = ((np.arange(subsamples) + 0.5) / subsamples - 0.5) * spacing
 
-    def block(start: int) -> None:
-        y = ys[start:start + rows_per_chunk]
-        dx = xs[None, :] * right[0] + y[:, None] * up[0] + forward[0]
-        dy = xs[None, :] * right[1] + y[:, None] * up[1] + forward[1]
-        dz = xs[None, :] * right[2] + y[:, None] * up[2] + forward[2]
+    def read(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        dx = x[None, :] * right[0] + y[:, None] * up[0] + forward[0]
+        dy = x[None, :] * right[1] + y[:, None] * up[1] + forward[1]
+        dz = x[None, :] * right[2] + y[:, None] * up[2] + forward[2]
         u = 0.5 - np.arctan2(dy, dx) / (2.0 * np.pi)                  # Blender's equirect (SPEC.md)
         v = 0.5 + np.arctan2(dz, np.hypot(dx, dy)) / np.pi
         if padded is None:
             cols = np.minimum((u * width).astype(np.int64), width - 1)
             rows = np.minimum(((1.0 - v) * height).astype(np.int64), height - 1)
-            out[start:start + len(y)] = img[rows, cols]
-            return
+            return img[rows, cols]
         fx = u * width - 0.5
         fy = (1.0 - v) * height - 0.5
         x0 = np.floor(fx)
         y0 = np.floor(fy)
         if pad == 2:
-            out[start:start + len(y)] = _cubic(padded, stride, width, x0, y0, fx - x0, fy - y0)
-            return
+            return _cubic(padded, stride, width, x0, y0, fx - x0, fy - y0)
         wx = (fx - x0).astype(np.float32)[..., None]
         wy = (fy - y0).astype(np.float32)[..., None]
         index = (y0.astype(np.int64) + 1) * stride + x0.astype(np.int64) % width
         top = padded[index] * (1 - wx) + padded[index + 1] * wx
         bottom = padded[index + stride] * (1 - wx) + padded[index + stride + 1] * wx
-        out[start:start + len(y)] = top * (1 - wy) + bottom * wy
+        return top * (1 - wy) + bottom * wy
+
+    def block(start: int) -> None:
+        y = ys[start:start + rows_per_chunk]
+        if subsamples == 1:
+            out[start:start + len(y)] = read(xs, y)
+            return
+        total = np.zeros((len(y), len(xs), channels))
+        for oy in offsets:
+            for ox in offsets:
+                total += read(xs + ox, y + oy)
+        out[start:start + len(y)] = total / (subsamples * subsamples)
 
     starts = range(0, len(ys), rows_per_chunk)
     workers = _validate.thread_count(threads, len(starts))
@@ -170,12 +204,13 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
 
 @dataclasses.dataclass(frozen=True)
 class WindowGrid:
-    """B's nodes on the window plane: x = x0 + i h, y = y0 + j h, values (ny, nx, C) float64."""
+    """B's nodes on the window plane: x = x0 + i h, y = y0 + j h, values (ny, nx, C) float32 (float64 for a
+    float64 source)."""
 
     x0: float
     y0: float
     spacing: float
-    values: np.ndarray   # (ny, nx, C) float64
+    values: np.ndarray   # (ny, nx, C)
 
     def at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """B at window-plane points (K,) each, bilinear between nodes (clamped to the grid): (K, C) float64."""
@@ -264,7 +299,7 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
     Returns
     -------
     WindowGrid
-        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) float64 values
+        Nodes x0 + i h, y0 + j h with B's (ny, nx, C) values (float32; float64 for a float64 source)
         (read-only). With `keep`, it is kept for the next call: the same
         request then (the add-on's plate and then its equirect, two stages)
         gets it back without computing, recognised by every value it depends
@@ -274,19 +309,23 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
     width = img.shape[1]
     if bounds is None:
         bounds = widened_window(camera, width)
+    layout = grid_layout(camera, width, radius_nodes, bounds)
     key = None
     with _LAST_GRID_LOCK:
         if _LAST_GRID:  # a grid kept for one reuse: taken if it is this one, dropped either way
             kept_key, kept = _LAST_GRID
             _LAST_GRID.clear()
-            key = _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
+            key = _grid_key(img, camera, prof, layout, interpolation, bounds)
             if kept_key == key:
                 return kept
-    grid = _compute_grid(img, camera, prof, radius_nodes, interpolation, bounds, threads)
-    if keep:
-        key = key or _grid_key(img, camera, prof, radius_nodes, interpolation, bounds)
-        with _LAST_GRID_LOCK:
-            _LAST_GRID[:] = [key, grid]
+    if not keep:
+        return _compute_grid(img, layout, camera, prof, interpolation, bounds, threads)
+    with ThreadPoolExecutor(1) as pool:  # the digest beside the grid (BLAKE2b releases the GIL): 0.5 s for 8K
+        digest = pool.submit(lambda: key or _grid_key(img, camera, prof, layout, interpolation, bounds))
+        grid = _compute_grid(img, layout, camera, prof, interpolation, bounds, threads)
+        key = digest.result()
+    with _LAST_GRID_LOCK:
+        _LAST_GRID[:] = [key, grid]
     return grid
 
 
@@ -295,55 +334,93 @@ _LAST_GRID: list = []
 _LAST_GRID_LOCK = threading.Lock()
 
 
-def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, radius_nodes: float, interpolation: str,
+def _grid_key(img: np.ndarray, camera: Camera, profile: Profile, layout: GridLayout, interpolation: str,
               bounds: tuple[float, float, float, float]) -> str:
     """Everything `_compute_grid`'s result depends on, hashed (the pixels byte for byte: BLAKE2b)."""
     h = hashlib.blake2b(digest_size=16)
     data = np.ascontiguousarray(img)
-    h.update(f"{data.shape}|{data.dtype.str}|{camera.to_dict()}|{profile.weights}|{radius_nodes!r}|{interpolation}|"
+    h.update(f"{data.shape}|{data.dtype.str}|{camera.to_dict()}|{profile.weights}|{layout}|{interpolation}|"
              f"{tuple(map(float, bounds))}|".encode())
     h.update(memoryview(data).cast("B"))
     return h.hexdigest()
 
 
-def grid_layout(camera: Camera, width: int, radius_nodes: float = RADIUS_NODES,
-                bounds: tuple[float, float, float, float] | None = None) -> tuple[float, int, int, int, int]:
-    """The grid `window_values` computes for a `width`-pixel-wide source, from the camera alone (no pixels).
+@dataclasses.dataclass(frozen=True)
+class GridLayout:
+    """The grid `window_values` computes, from the camera and the source's width alone (no pixels).
 
-    Returns (h, nx, ny, kx, ky): the spacing on the plane z = 1, the result's nodes across and down, and
-    the kernel's half-extent in nodes (the source is read at (nx + 2 kx) x (ny + 2 ky) nodes).
+    Attributes
+    ----------
+    spacing : float
+        Between nodes, on the plane z = 1 of camera space.
+    nx, ny : int
+        The result's nodes across and down.
+    kx, ky : int
+        The kernel's half-extent in nodes: the source is read at (nx + 2 kx) x (ny + 2 ky) nodes.
+    subsamples : int
+        Reads across each node's cell, whose mean the node holds (s x s of them, `READ_SPACING` of a
+        texel apart at most, within `MAX_READS`): 1, a read at the node, unless the spacing is coarser
+        than that, where one read a node would alias the texels.
+    asked : float
+        The spacing the frame asks for; `spacing` is coarser where `MAX_NODES` would be exceeded.
+    """
+
+    spacing: float
+    nx: int
+    ny: int
+    kx: int
+    ky: int
+    subsamples: int
+    asked: float
+
+    @property
+    def nodes(self) -> int:
+        """The nodes the source is read at."""
+        return (self.nx + 2 * self.kx) * (self.ny + 2 * self.ky)
+
+
+def grid_layout(camera: Camera, width: int, radius_nodes: float = RADIUS_NODES,
+                bounds: tuple[float, float, float, float] | None = None) -> GridLayout:
+    """The grid `window_values` computes for a `width`-pixel-wide source (W = 2 H).
+
+    The spacing is the finer of the kernel's smaller half-axis / `radius_nodes` and a render pixel /
+    `PIXEL_NODES`, never finer than `FINEST_SPACING` of a source texel (2 pi / W), nor than `WIDE_NODES`
+    allow where that is finer than `WIDE_SPACING`, nor than `MAX_NODES` allow; where it is coarser
+    than `READ_SPACING` of a texel (a frame that cannot show the texels), a node holds the mean over its
+    cell of enough reads that they are not (as many as `MAX_READS` allow).
     """
     radius = camera.kernel_radius
     hx, hy = camera.aperture.half_extent
     texel = 2.0 * math.pi / width
-    h = min(max(radius * min(hx, hy) / radius_nodes, texel * FINEST_SPACING), texel / 2.0)
+    h = max(min(radius * min(hx, hy) / radius_nodes, camera.pixel_size() / PIXEL_NODES), texel * FINEST_SPACING)
     x_lo, x_hi, y_lo, y_hi = widened_window(camera, width) if bounds is None else bounds
     # the source's nodes: the window and the kernel's half-extent beyond it on each side
     span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
+    h = max(h, min(math.sqrt(span_x * span_y / WIDE_NODES), texel * WIDE_SPACING))
+    asked = h
     if span_x * span_y / (h * h) > MAX_NODES:
         h = math.sqrt(span_x * span_y / MAX_NODES)
     nx = int(math.ceil((x_hi - x_lo) / h)) + 1
     ny = int(math.ceil((y_hi - y_lo) / h)) + 1
     kx = int(math.ceil(radius * hx / h + 0.5))
     ky = int(math.ceil(radius * hy / h + 0.5))
-    return h, nx, ny, kx, ky
+    nodes = (nx + 2 * kx) * (ny + 2 * ky)
+    subsamples = max(1, min(math.ceil(h / (texel * READ_SPACING) - 1e-9), math.isqrt(MAX_READS // nodes)))
+    return GridLayout(h, nx, ny, kx, ky, subsamples, asked)
 
 
-def _compute_grid(img: np.ndarray, camera: Camera, prof: Profile, radius_nodes: float, interpolation: str,
+def _compute_grid(img: np.ndarray, layout: GridLayout, camera: Camera, prof: Profile, interpolation: str,
                   bounds: tuple[float, float, float, float], threads: int | None) -> WindowGrid:
     """`window_values` without its cache."""
-    aperture = camera.aperture
-    radius = camera.kernel_radius
-    x_lo, y_lo = bounds[0], bounds[2]
-    h, nx, ny, kx, ky = grid_layout(camera, img.shape[1], radius_nodes, bounds)
-    kernel = cell_weights(aperture, radius, (np.arange(-kx, kx + 2) - 0.5) * h,
+    h, nx, ny, kx, ky = layout.spacing, layout.nx, layout.ny, layout.kx, layout.ky
+    kernel = cell_weights(camera.aperture, camera.kernel_radius, (np.arange(-kx, kx + 2) - 0.5) * h,
                           (np.arange(-ky, ky + 2) - 0.5) * h, prof)
-    xs = x_lo + (np.arange(-kx, nx + kx)) * h
-    ys = y_lo + (np.arange(-ky, ny + ky)) * h
-    source = _sample(img, camera, xs, ys, interpolation, threads)
-    values = np.maximum(_convolve(source, kernel), 0.0)
+    xs = bounds[0] + (np.arange(-kx, nx + kx)) * h
+    ys = bounds[2] + (np.arange(-ky, ny + ky)) * h
+    source = _sample(img, camera, xs, ys, interpolation, threads, subsamples=layout.subsamples, spacing=h)
+    values = _convolve(source, kernel)
     values.setflags(write=False)
-    return WindowGrid(x_lo, y_lo, h, values)
+    return WindowGrid(bounds[0], bounds[2], h, values)
 
 
 def widened_window(camera: Camera, width: int) -> tuple[float, float, float, float]:

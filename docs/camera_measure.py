@@ -3,6 +3,8 @@
     .venv/bin/python docs/camera_measure.py --out out/camera [--samples 1024] [--case NAME ...]
     .venv/bin/python docs/camera_measure.py --grid     # the grid's spacing against a quadrature (no Blender)
     .venv/bin/python docs/camera_measure.py --interpolation  # Linear and Cubic reading (no Blender)
+    .venv/bin/python docs/camera_measure.py --crop 120 80 --case NAME ...  # a 960 x 540 frame, around the light
+    .venv/bin/python docs/camera_measure.py --enlarge 4 --case NAME ...    # the source enlarged 4 x first
 
 For each case: one of Blender's studio HDRIs as the world, a camera (`cubefilt_core.camera.Camera`)
 aimed near its brightest pixel; Cycles renders the sharp world with the camera's depth of field
@@ -20,6 +22,10 @@ perfect prefilter scores about the noise. Prints a Markdown table.
 pixels of the bundled forest, for several `radius_nodes`, with the time of each run.
 ``--interpolation``: at the same pixels, the source read as Linear and as Cubic (Cycles' B-spline)
 by the engine and by the quadrature, each pair.
+``--crop W H``: the frame at the bundled scene's 960 x 540, of which Cycles renders only a W x H crop
+centred on the light (where a bokeh's edges are); the plate against the plate no finer than an eighth
+of a texel. ``--enlarge N``: the source enlarged N times (bilinear) first, so that the frame cannot show
+its texels; the plate (each node the mean of reads over its cell) against the plate read once a node.
 """
 
 from __future__ import annotations
@@ -41,6 +47,8 @@ from cubefilt_core.tools.thin_lens_reference import thin_lens_background
 from cubefilt_core.window_grid import RADIUS_NODES
 
 FRAME = dict(resolution_x=150, resolution_y=100)
+#: ``--crop``'s frame (the bundled scene's render size), of which only a crop around the light is rendered.
+CROP_FRAME = dict(resolution_x=960, resolution_y=540)
 
 #: name: (studio HDRI, yaw and pitch of the camera from the HDRI's brightest pixel in degrees, Camera values)
 CASES = {
@@ -240,17 +248,58 @@ def _with_plate(img: np.ndarray, camera: Camera, radius_nodes: float = RADIUS_NO
     return out, info.plate
 
 
-def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear") -> dict:
+def _crop_around_light(stage: Stage, img: np.ndarray, camera: Camera, size: tuple[int, int]) -> tuple[int, int]:
+    """Render only a `size` (w, h) crop of the frame centred on the source's brightest pixel; its top-left pixel."""
+    right, up, forward = camera.axes
+    row, col = np.unravel_index(int(np.argmax(img @ np.array([0.2126, 0.7152, 0.0722]))), img.shape[:2])
+    d = equirect_uv_to_directions(np.array([(col + 0.5) / img.shape[1]]), np.array([1.0 - (row + 0.5) / img.shape[0]]))
+    x, y = float(d[0] @ right / (d[0] @ forward)), float(d[0] @ up / (d[0] @ forward))
+    x0, x1, y0, y1 = camera.window()
+    width, height = camera.resolution_x, camera.resolution_y
+    left = min(max(int((x - x0) / (x1 - x0) * width) - size[0] // 2, 0), width - size[0])
+    top = min(max(int((y1 - y) / (y1 - y0) * height) - size[1] // 2, 0), height - size[1])
+    render = stage.scene.render
+    render.use_border = render.use_crop_to_border = True
+    render.border_min_x, render.border_max_x = left / width, (left + size[0]) / width
+    render.border_min_y, render.border_max_y = 1 - (top + size[1]) / height, 1 - top / height
+    return left, top
+
+
+def _with_module_value(name: str, value: float, make):
+    """`make()` with `window_grid.<name>` set to `value` for the call."""
+    import cubefilt_core.window_grid as window_grid
+
+    saved = getattr(window_grid, name)
+    setattr(window_grid, name, value)
+    try:
+        return make()
+    finally:
+        setattr(window_grid, name, saved)
+
+
+def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear", crop: tuple[int, int] | None = None,
+            enlarge: int = 1) -> dict:
     """One case's row; with `interpolation` "Cubic" the world's node reads Cubic in every render, and
-    the worlds are the plate computed reading Cubic against the one reading Linear."""
+    the worlds are the plate computed reading Cubic against the one reading Linear. With `crop` the frame is
+    `CROP_FRAME` and only a crop of it around the light is rendered: the plate against the plate whose finest
+    spacing is `WIDE_SPACING`. With `enlarge` the source is enlarged that many times (bilinear) first: the
+    plate against the plate read once a node."""
     import bpy
+
+    from cubefilt_core._resampling import upsample_equirect
+    from cubefilt_core.window_grid import WIDE_SPACING
 
     hdri, (yaw, pitch), values = CASES[name]
     img = read_image(studio_hdri(hdri))[0][..., :3].astype(np.float32)
-    camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values})
+    camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values, **(CROP_FRAME if crop else {})})
+    if enlarge > 1:
+        img = upsample_equirect(img, enlarge * img.shape[1], enlarge * img.shape[0])
     stage = Stage(bpy, camera, folder)
     stage.env.interpolation = interpolation
     weights, outer = _weights(camera)
+    if crop:
+        left, top = _crop_around_light(stage, img, camera, crop)
+        weights, outer = weights[top:top + crop[1], left:left + crop[0]], np.ones(crop[::-1], bool)
     whole = np.ones_like(outer)
     stage.set_world(img)
     start = time.perf_counter()
@@ -259,16 +308,31 @@ def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear"
     row = {"case": name, "alpha": camera.alpha_deg, "render_s": render_seconds}
     for part, mask in (("whole", whole), ("outer", outer)):
         row[f"noise_{part}"] = _l1(seeds[0], seeds[1], weights, mask) / math.sqrt(2.0)
-    worlds = {
-        "plate read as Cubic": lambda: _with_plate(img, camera, interpolation="Cubic"),
-        "plate read as Linear": lambda: _with_plate(img, camera),
-    } if interpolation == "Cubic" else {
-        "cap": lambda: (cf.blur_equirect(img, camera.alpha_deg), None),
-        "camera": lambda: (blur_for_camera(img, camera), None),
-        "camera 2x": lambda: (blur_for_camera(img, camera, width=2 * img.shape[1]), None),
-        "plate 10": lambda: _with_plate(img, camera, radius_nodes=10.0),
-        "plate": lambda: _with_plate(img, camera),
-    }
+    if interpolation == "Cubic":
+        worlds = {
+            "plate read as Cubic": lambda: _with_plate(img, camera, interpolation="Cubic"),
+            "plate read as Linear": lambda: _with_plate(img, camera),
+        }
+    elif crop:
+        worlds = {
+            "plate": lambda: _with_plate(img, camera),
+            "plate, finest 1/8": lambda: _with_module_value("FINEST_SPACING", WIDE_SPACING,
+                                                            lambda: _with_plate(img, camera)),
+        }
+    elif enlarge > 1:
+        worlds = {
+            "plate": lambda: _with_plate(img, camera),
+            "plate, one read a node": lambda: _with_module_value("READ_SPACING", math.inf,
+                                                                 lambda: _with_plate(img, camera)),
+        }
+    else:
+        worlds = {
+            "cap": lambda: (cf.blur_equirect(img, camera.alpha_deg), None),
+            "camera": lambda: (blur_for_camera(img, camera), None),
+            "camera 2x": lambda: (blur_for_camera(img, camera, width=2 * img.shape[1]), None),
+            "plate 40": lambda: _with_plate(img, camera, radius_nodes=40.0),
+            "plate": lambda: _with_plate(img, camera),
+        }
     for label, make in worlds.items():
         start = time.perf_counter()
         world, plate = make()
@@ -359,22 +423,29 @@ def main() -> None:
                         help="Linear and Cubic reading against a quadrature reading either way instead")
     parser.add_argument("--cubic", action="store_true",
                         help="the world's node reads Cubic: the plates read as Cubic and as Linear against Cycles")
+    parser.add_argument("--crop", type=int, nargs=2, metavar=("W", "H"),
+                        help="a 960 x 540 frame, rendered only in a W x H crop around the light")
+    parser.add_argument("--enlarge", type=int, default=1, help="the source enlarged this many times first")
     args = parser.parse_args()
     if args.grid or args.interpolation:
         (grid_table if args.grid else interpolation_table)()
         return
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
-    if args.cubic:
-        print("| case | noise whole / outer | plate read as Cubic | plate read as Linear |\n|---|---|---|---|")
+    if args.cubic or args.crop or args.enlarge > 1:
+        labels = (("plate read as Cubic", "plate read as Linear") if args.cubic else
+                  ("plate", "plate, finest 1/8") if args.crop else ("plate", "plate, one read a node"))
+        print(f"| case | noise whole / outer | {' | '.join(labels)} |\n|---|---|" + "---|" * len(labels))
         for name in args.case or list(CASES)[:6]:
-            r = measure(name, args.samples, folder, "Cubic")
-            cells = [f"{100 * r[f'{k}_whole']:.2f} % / {100 * r[f'{k}_outer']:.2f} %"
-                     for k in ("noise", "plate read as Cubic", "plate read as Linear")]
+            r = measure(name, args.samples, folder, "Cubic" if args.cubic else "Linear",
+                        tuple(args.crop) if args.crop else None, args.enlarge)
+            cells = [f"{100 * r[f'{k}_whole']:.2f} % / {100 * r[f'{k}_outer']:.2f} %" for k in ("noise",) + labels]
             print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+            times = ", ".join(f"{k} {r[f'{k}_s']:.2f} s, {r[f'{k}_pixels']} px" for k in labels)
+            print(f"<!-- {name}: {times} -->", flush=True)
         return
-    labels = ("cap", "camera", "camera 2x", "plate 10", "plate")
-    print("| case | alpha ° | noise whole / outer | cap | camera path | stored 2× | plate, radius_nodes 10 | plate |")
+    labels = ("cap", "camera", "camera 2x", "plate 40", "plate")
+    print("| case | alpha ° | noise whole / outer | cap | camera path | stored 2× | plate, radius_nodes 40 | plate |")
     print("|---|---|---|---|---|---|---|---|")
     for name in args.case or list(CASES):
         r = measure(name, args.samples, folder)
@@ -382,7 +453,7 @@ def main() -> None:
         print(f"| {name} | {r['alpha']:.3g} | {100 * r['noise_whole']:.2f} % / {100 * r['noise_outer']:.2f} % | "
               + " | ".join(cells) + " |", flush=True)
         times = ", ".join(f"{k} {r[f'{k}_s']:.2f} s" for k in labels)
-        print(f"<!-- {name}: DOF renders {r['render_s']:.0f} s; {times}; plates {r['plate 10_pixels']} and "
+        print(f"<!-- {name}: DOF renders {r['render_s']:.0f} s; {times}; plates {r['plate 40_pixels']} and "
               f"{r['plate_pixels']} px -->", flush=True)
 
 

@@ -10,7 +10,9 @@ the quick bench's (`cubefilt bench --quick`): every cube method on cubes of
 trip on 1024 x 512 at alpha 2, 4, 15 and 40 and on 2048 x 1024 at alpha 15;
 besides them float64 inputs (whose results are not rounded to float32, so
 they show any change in the last bits of float64 arithmetic), a lens profile,
-a region, and the bench's two references (the brute-force cap mean of
+a region, the camera's own lens (`blur_for_camera`'s equirect and plate: a
+float64 FFT of float32 reads, which NumPy 2 would transform in float32), and
+the bench's two references (the brute-force cap mean of
 `cubefilt_core.tools.brute_force` and `equirect_exact_values`). The source is the
 bundled forest HDRI, so nothing but NumPy differs between the two runs.
 """
@@ -24,11 +26,13 @@ from typing import Callable
 import numpy as np
 
 import cubefilt_core as cf
+from cubefilt_core.camera import Camera, euler_xyz_matrix
 from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.filters import equirect_exact_values
 from cubefilt_core.geometry import face_directions
 from cubefilt_core.imageio import read_image
 from cubefilt_core.resample import downsample_equirect
+from cubefilt_core.thin_lens import blur_for_camera
 from cubefilt_core.tools.brute_force import continuous_cap_mean
 
 #: Largest relative difference (max |a - b| / max |a|) accepted where the bits of a float64 result differ.
@@ -93,6 +97,12 @@ def cases() -> dict[str, Callable[[], np.ndarray]]:
                                                                                    profile="bright_rim")
     out["blur_equirect 1024 alpha=4 auto where=cone"] = (
         lambda: cf.blur_equirect(img, 4.0, "auto", where=((1.0, 0.0, 0.2), 30.0), outside="coarse"))
+    # the camera's own lens: its grid is read in float32 and convolved by a float64 FFT under every NumPy
+    camera = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=24, fstop=1.4, focus_distance=0.3, blades=6,
+                    blade_rotation_deg=20, ratio=1.6, resolution_x=150, resolution_y=100)
+    out["blur_for_camera 1024 24mm 6 blades ratio 1.6 plate"] = (
+        lambda: blur_for_camera(img, camera, plate=True, return_info=True)[1].plate.pixels)
+    out["blur_for_camera 1024 24mm 6 blades ratio 1.6"] = lambda: blur_for_camera(img, camera)
     return out
 
 

@@ -105,8 +105,8 @@ def test_the_camera_s_own_lens_costs_the_grid_its_engine_computes():
     # the layout is the grid the engine computes, read from the camera alone
     sky = np.random.default_rng(0).random((128, 256, 3)).astype(np.float32)
     _, info = blur_for_camera(sky, wide, outside="source", return_info=True)
-    h, nx, ny, _, _ = grid_layout(wide, 256)
-    assert info.grid_shape == (ny, nx) and info.spacing == pytest.approx(h)
+    layout = grid_layout(wide, 256)
+    assert info.grid_shape == (layout.ny, layout.nx) and info.spacing == pytest.approx(layout.spacing)
     # a wider frame and a finer source are more nodes: more time and memory
     costs = [estimate_camera_blur(cam, w, w * w // 2) for cam, w in ((long, 1024), (wide, 1024), (wide, 4096))]
     assert costs[0].seconds < costs[1].seconds < costs[2].seconds

@@ -21,7 +21,17 @@ from cubefilt_core.data import EXAMPLE_HDRI
 from cubefilt_core.imageio import read_image
 from cubefilt_core.thin_lens import blur_for_camera
 from cubefilt_core.tools.thin_lens_reference import cubic_read, thin_lens_background
-from cubefilt_core.window_grid import _sample
+from cubefilt_core.window_grid import (
+    FINEST_SPACING,
+    MAX_NODES,
+    MAX_READS,
+    PIXEL_NODES,
+    READ_SPACING,
+    WIDE_NODES,
+    WIDE_SPACING,
+    _sample,
+    grid_layout,
+)
 
 FRAME = dict(resolution_x=150, resolution_y=100)
 CAMERAS = {
@@ -89,7 +99,7 @@ def test_cubic_matches_a_quadrature_through_the_b_spline(forest):
     assert error < 0.006, f"relative L1 {error:.4g} against the quadrature"
     # Cycles' Cubic smooths the source: read as Linear, the same points are measurably farther off
     linear = blur_for_camera(forest, cam, outside="source")
-    assert np.abs(linear[rows, cols] - reference).sum() / np.abs(reference).sum() > 10 * error
+    assert np.abs(linear[rows, cols] - reference).sum() / np.abs(reference).sum() > 5 * error
 
 
 def _window_points(cam: Camera, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -154,8 +164,53 @@ def test_a_finer_grid_comes_closer(forest):
     rows, cols, points = frame_pixels(forest, cam, 60, seed=3)
     reference = quadrature(forest, cam, points)
     errors = [np.abs(blur_for_camera(forest, cam, radius_nodes=n, outside="source")[rows, cols] - reference).sum()
-              / np.abs(reference).sum() for n in (5.5, 11.0)]
+              / np.abs(reference).sum() for n in (8.0, 16.0)]
     assert errors[0] > 2.5 * errors[1], errors  # the spacing halved: the error about a quarter
+
+
+@pytest.mark.parametrize("name", CAMERAS)
+def test_the_grid_is_as_fine_as_the_frame_shows(name):
+    """A render pixel spans PIXEL_NODES nodes or more, down to an eighth of a texel; reads stay a texel apart."""
+    small = CAMERAS[name]
+    large = dataclasses.replace(small, resolution_x=10 * small.resolution_x, resolution_y=10 * small.resolution_y)
+    layouts = {}
+    for cam in (small, large):
+        for width in (1024, 8192):
+            layout = layouts[cam.resolution_x, width] = grid_layout(cam, width)
+            texel = 2 * np.pi / width
+            wanted = max(cam.pixel_size() / PIXEL_NODES, texel * FINEST_SPACING)
+            assert texel * FINEST_SPACING * (1 - 1e-12) <= layout.asked
+            assert layout.asked <= max(wanted, texel * WIDE_SPACING) * (1 + 1e-12)
+            # coarser than a render pixel / PIXEL_NODES and the finest only for a grid of WIDE_NODES or more
+            assert layout.asked <= wanted * (1 + 1e-12) or layout.nodes >= WIDE_NODES
+            # coarser than asked only at the cap on nodes
+            assert layout.spacing == layout.asked or layout.nodes == pytest.approx(MAX_NODES, rel=0.02)
+            assert layout.spacing / layout.subsamples <= texel * READ_SPACING * (1 + 1e-12)
+    width = small.resolution_x
+    # a small render cannot show what a ten times larger one does: a coarser grid, fewer nodes
+    assert layouts[width, 1024].nodes < layouts[10 * width, 1024].nodes
+    # an 8K source seen through a small frame: the frame's grid, each node the mean of several reads
+    assert layouts[width, 8192].spacing == pytest.approx(layouts[width, 1024].spacing, rel=0.26)
+    assert layouts[width, 8192].subsamples >= 2
+
+
+@pytest.mark.slow
+def test_a_source_finer_than_the_frame_is_read_as_cell_means(forest, monkeypatch):
+    """4096 wide, each of the forest's pixels 4 x 4 times (sharp texel edges): the frame's grid is ~2 of these
+    texels apart, and each node the mean over its cell. One read a node would alias the texels."""
+    import cubefilt_core.window_grid as window_grid
+
+    big = np.repeat(np.repeat(forest, 4, axis=0), 4, axis=1)
+    cam = CAMERAS["24mm round"]
+    assert grid_layout(cam, big.shape[1]).subsamples >= 2
+    rows, cols, points = frame_pixels(big, cam, 60, seed=7)
+    reference = quadrature(big, cam, points)
+    errors = []
+    for spacing in (READ_SPACING, 1e9):  # reads a texel apart at most, then one read a node
+        monkeypatch.setattr(window_grid, "READ_SPACING", spacing)
+        out = blur_for_camera(big, cam, outside="source")
+        errors.append(np.abs(out[rows, cols] - reference).sum() / np.abs(reference).sum())
+    assert errors[0] < 0.006 and errors[1] > 1.4 * errors[0], errors
 
 
 @pytest.mark.parametrize("interpolation", ["Linear", "Cubic", "Closest"])
@@ -273,12 +328,30 @@ def test_the_plate_holds_the_background_at_its_pixel_centres(forest):
 def test_a_frame_too_wide_for_the_grid_says_so(monkeypatch):
     import cubefilt_core.window_grid as window_grid
 
-    monkeypatch.setattr(window_grid, "MAX_NODES", 20_000)
     sky = np.random.default_rng(3).random((128, 256, 3)).astype(np.float32)
-    out, info = blur_for_camera(sky, Camera(euler_xyz_matrix((90, 0, 0)), lens_mm=8, **FRAME), return_info=True)
-    assert np.isfinite(out).all() and "so wide" in info.notes[0]
     _, info = blur_for_camera(sky, CAMERAS["100mm 3 blades"], return_info=True)
     assert not info.notes
+    # capped, but still finer than a render pixel and read closer than a texel: nothing to say
+    monkeypatch.setattr(window_grid, "MAX_NODES", 80_000)
+    fifty = Camera(euler_xyz_matrix((90, 0, 0)), lens_mm=50, focus_distance=0.3, fstop=1.4, **FRAME)
+    layout = grid_layout(fifty, 256)
+    assert layout.spacing > 1.4 * layout.asked and layout.spacing < fifty.pixel_size()
+    _, info = blur_for_camera(sky, fifty, return_info=True)
+    assert not info.notes
+    # an 8 mm frame's grid, capped to render pixels apart: said
+    monkeypatch.setattr(window_grid, "MAX_NODES", 2_000)
+    out, info = blur_for_camera(sky, Camera(euler_xyz_matrix((90, 0, 0)), lens_mm=8, **FRAME), return_info=True)
+    assert np.isfinite(out).all() and "capped at 2,000 nodes" in info.notes[0]
+
+
+def test_a_very_wide_lens_on_a_large_source_keeps_to_the_reads_allowed():
+    """Each node holds the mean of s x s reads; past `MAX_READS` in all, a node takes fewer."""
+    for lens, width in ((2, 8192), (1, 16384), (24, 16384)):
+        cam = Camera(euler_xyz_matrix((90, 0, 30)), lens_mm=lens, focus_distance=0.5, fstop=1.4,
+                     resolution_x=1920, resolution_y=1080)
+        layout = grid_layout(cam, width)
+        assert layout.nodes <= 1.01 * MAX_NODES and layout.subsamples >= 1
+        assert layout.nodes * layout.subsamples ** 2 <= MAX_READS
 
 
 def test_the_same_request_twice_reuses_its_grid(forest, monkeypatch):

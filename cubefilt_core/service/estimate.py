@@ -50,9 +50,9 @@ _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
 _CHECK_SECONDS, _CHECK_PER_PIXEL = 0.44, 1.4e-7
 #: The add-on's own steps per source pixel (read, hash, hand over, write the EXR, load and pack it).
 _PIPELINE_PER_PIXEL = 1.3e-7
-#: The camera's own lens per node its grid reads: seconds, and bytes at its peak (docs/blender.md,
-#: "Before the click"; docs/camera.md, "Speed and memory").
-_CAMERA_PER_NODE, _CAMERA_BYTES_PER_NODE = 4.5e-7, 100
+#: The camera's own lens per node of its grid: seconds (its convolution, and each of a node's reads of the
+#: source), and bytes at its peak (docs/blender.md, "Before the click"; docs/camera.md, "Speed and memory").
+_CAMERA_PER_NODE, _CAMERA_PER_READ, _CAMERA_BYTES_PER_NODE = 2.2e-7, 2.3e-7, 100
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,9 +101,10 @@ class BakeEstimate:
 
 def estimate_camera_blur(camera: Camera, width: int, source_pixels: int) -> BlurEstimate:
     """The cost of the camera's own lens (`thin_lens.blur_for_camera`) at output `width`: its grid's nodes."""
-    _, nx, ny, kx, ky = grid_layout(camera, width)
-    nodes = (nx + 2 * kx) * (ny + 2 * ky)
-    return BlurEstimate(_CAMERA_PER_NODE * nodes + _PIPELINE_PER_PIXEL * source_pixels,
+    layout = grid_layout(camera, width)
+    nodes = layout.nodes
+    per_node = _CAMERA_PER_NODE + _CAMERA_PER_READ * layout.subsamples ** 2
+    return BlurEstimate(per_node * nodes + _PIPELINE_PER_PIXEL * source_pixels,
                         int(_CAMERA_BYTES_PER_NODE * nodes + 2 * 12 * source_pixels))
 
 
