@@ -228,7 +228,6 @@ def blur_for_camera(
         info = CameraBlurInfo("cap", alpha, 0.0, (0, 0), 0.0, time.perf_counter() - start, notes)
         return (out, info) if return_info else out
     bounds = widened_window(camera, img.shape[1])
-    layout = window_grid.grid_layout(camera, img.shape[1], radius_nodes, bounds)
     grid = window_values(img, camera, profile=prof, radius_nodes=radius_nodes, interpolation=interpolation,
                          bounds=bounds, threads=threads, keep=plate)
     report(progress, 0.5)
@@ -243,6 +242,7 @@ def blur_for_camera(
     count = read_back(grid, camera, out, bounds)
     window = window_plate(grid, camera, img.dtype) if plate else None
     report(progress, 1.0)
+    layout = grid.layout
     pixels = layout.spacing / camera.pixel_size()
     texels = layout.spacing / layout.subsamples / (2.0 * math.pi / img.shape[1])
     capped = layout.spacing > layout.asked * (1 + 1e-9)  # `window_grid.MAX_NODES`, and `MAX_READS`, at work

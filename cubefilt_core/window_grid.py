@@ -28,9 +28,8 @@ from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
 from .profiles import Profile, ProfileLike, check_profile
 
 __all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "MAX_READS", "PIXEL_NODES", "RADIUS_NODES", "READ_SPACING",
-           "WIDE_NODES",
-           "WIDE_SPACING", "GridLayout", "WindowGrid", "WindowPlate", "grid_layout", "pixel_span", "read_back",
-           "widened_window", "window_plate", "window_values"]
+           "WIDE_NODES", "WIDE_SPACING", "GridLayout", "WindowGrid", "WindowPlate", "grid_layout", "pixel_span",
+           "read_back", "widened_window", "window_plate", "window_values"]
 
 #: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
 RADIUS_NODES = 10.0
@@ -44,8 +43,8 @@ READ_SPACING = 1.0
 #: The finest grid spacing, in source texels (docs/camera.md: finer gains nothing the renderer shows).
 FINEST_SPACING = 0.0625
 
-#: A grid that would take more than `WIDE_NODES` nodes at `FINEST_SPACING` is only as fine as it takes to keep
-#: to them, and `WIDE_SPACING` of a texel at most (docs/camera.md: the finest pays on a long lens's small frame).
+#: A grid that would take more than `WIDE_NODES` nodes is made coarser to keep to them, to `WIDE_SPACING` of a
+#: texel at most (docs/camera.md: the finest spacing pays on a long lens's small frame, not on a wide one's).
 WIDE_NODES, WIDE_SPACING = 1_000_000, 0.125
 
 #: Render pixels the window is widened by on each side (the pixel filter: Blackman-Harris 1.5 px reaches 0.75).
@@ -205,12 +204,13 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
 @dataclasses.dataclass(frozen=True)
 class WindowGrid:
     """B's nodes on the window plane: x = x0 + i h, y = y0 + j h, values (ny, nx, C) float32 (float64 for a
-    float64 source)."""
+    float64 source); `layout` is the grid `grid_layout` gave (its subsamples, the spacing asked for)."""
 
     x0: float
     y0: float
     spacing: float
     values: np.ndarray   # (ny, nx, C)
+    layout: GridLayout
 
     def at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """B at window-plane points (K,) each, bilinear between nodes (clamped to the grid): (K, C) float64."""
@@ -420,7 +420,7 @@ def _compute_grid(img: np.ndarray, layout: GridLayout, camera: Camera, prof: Pro
     source = _sample(img, camera, xs, ys, interpolation, threads, subsamples=layout.subsamples, spacing=h)
     values = _convolve(source, kernel)
     values.setflags(write=False)
-    return WindowGrid(bounds[0], bounds[2], h, values)
+    return WindowGrid(bounds[0], bounds[2], h, values, layout)
 
 
 def widened_window(camera: Camera, width: int) -> tuple[float, float, float, float]:

@@ -5,6 +5,7 @@
     .venv/bin/python docs/camera_measure.py --interpolation  # Linear and Cubic reading (no Blender)
     .venv/bin/python docs/camera_measure.py --crop 120 80 --case NAME ...  # a 960 x 540 frame, around the light
     .venv/bin/python docs/camera_measure.py --enlarge 4 --case NAME ...    # the source enlarged 4 x first
+    .venv/bin/python docs/camera_measure.py --speed    # the camera path's wall time, 1 K and 8K (no Blender)
 
 For each case: one of Blender's studio HDRIs as the world, a camera (`cubefilt_core.camera.Camera`)
 aimed near its brightest pixel; Cycles renders the sharp world with the camera's depth of field
@@ -26,6 +27,9 @@ by the engine and by the quadrature, each pair.
 centred on the light (where a bokeh's edges are); the plate against the plate no finer than an eighth
 of a texel. ``--enlarge N``: the source enlarged N times (bilinear) first, so that the frame cannot show
 its texels; the plate (each node the mean of reads over its cell) against the plate read once a node.
+``--speed``: the camera path end to end (a fresh request each call), 24 mm f/1.4 round on the 150 x 100
+frame, on the bundled forest and on it enlarged 8 x (each pixel 8 x 8 times), with and without its
+plate, beside the cap of the same alpha by Auto.
 """
 
 from __future__ import annotations
@@ -413,6 +417,27 @@ def interpolation_table() -> None:
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
+def speed_table(runs: int = 3) -> None:
+    """Wall times of `blur_for_camera` (no grid kept between calls) and of the cap by Auto."""
+    import cubefilt_core.window_grid as window_grid
+
+    small = _forest()
+    camera = Camera(_aim(small, 12, -6), **FRAME, lens_mm=24, fstop=1.4, focus_distance=0.3)
+    print("| source | camera path | with its plate | cap by Auto |\n|---|---|---|---|")
+    for img in (small, np.repeat(np.repeat(small, 8, axis=0), 8, axis=1)):
+        cells = []
+        for make in (lambda: blur_for_camera(img, camera), lambda: blur_for_camera(img, camera, plate=True),
+                     lambda: cf.blur_equirect(img, camera.alpha_deg)):
+            seconds = []
+            for _ in range(runs):
+                window_grid._LAST_GRID.clear()
+                start = time.perf_counter()
+                make()
+                seconds.append(time.perf_counter() - start)
+            cells.append(f"{min(seconds):.2f}–{max(seconds):.2f} s")
+        print(f"| {img.shape[1]} × {img.shape[0]} | " + " | ".join(cells) + " |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/camera")
@@ -426,9 +451,10 @@ def main() -> None:
     parser.add_argument("--crop", type=int, nargs=2, metavar=("W", "H"),
                         help="a 960 x 540 frame, rendered only in a W x H crop around the light")
     parser.add_argument("--enlarge", type=int, default=1, help="the source enlarged this many times first")
+    parser.add_argument("--speed", action="store_true", help="the camera path's wall time instead (no Blender)")
     args = parser.parse_args()
-    if args.grid or args.interpolation:
-        (grid_table if args.grid else interpolation_table)()
+    if args.grid or args.interpolation or args.speed:
+        (grid_table if args.grid else interpolation_table if args.interpolation else speed_table)()
         return
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
