@@ -42,8 +42,11 @@ from cubefilt_core.service.record import BlurRecord
 from . import blurring, camera_view, image_pixels, world_nodes
 from .interactive import InteractiveJob
 from .scene_request import SceneRequest
-from .storage import IMAGE_KEY, storage_error
+from .storage import IMAGE_KEY, PLATE_SUFFIX, storage_error
 from .world_record import RECORD_KEY, apply
+
+#: A bake's camera plates are the files <stem>_plate_0001.exr ... beside its frames' (`plate_paths`).
+PLATE_STEM = "_plate"
 
 
 class BakeError(CubefiltError):
@@ -156,20 +159,45 @@ def group_pixels_are_source(bake: Bake, index: int) -> bool:
     return bake.groups[index].alpha_deg == 0.0
 
 
+def _which_frames(frames: tuple[int, ...]) -> str:
+    """A group's frames in the status bar's words: "frame 3", "frames 2-5", "4 frames, 2 to 9"."""
+    return f"frame {frames[0]}" if len(frames) == 1 else (
+        f"frames {frames[0]}-{frames[-1]}" if len(frames) == frames[-1] - frames[0] + 1
+        else f"{len(frames)} frames, {frames[0]} to {frames[-1]}")
+
+
 def group_stage(bake: Bake, index: int) -> Stage:
     """The blur of group `index` as a job stage (its own frames' request; nothing outside its region)."""
     request = bake.requests[index]
-    frames = bake.groups[index].frames
-    which = f"frame {frames[0]}" if len(frames) == 1 else (
-        f"frames {frames[0]}-{frames[-1]}" if len(frames) == frames[-1] - frames[0] + 1
-        else f"{len(frames)} frames, {frames[0]} to {frames[-1]}")
-    return Stage(f"blur {index + 1} of {len(bake.groups)} ({which})", request.width,
-                 request.options()._replace(outside="source"), group_paths(bake, index)[0])
+    return Stage(f"blur {index + 1} of {len(bake.groups)} ({_which_frames(bake.groups[index].frames)})",
+                 request.width, request.options()._replace(outside="source"), group_paths(bake, index)[0])
+
+
+def plate_stage(bake: Bake, index: int) -> Stage | None:
+    """Group `index`'s camera plate as a job stage (`window_grid.WindowPlate`: what its frames' camera rays
+    read), or None where the frames read none: blurred within a pixel, or by the round cap (a lens too far out
+    of focus). Run before `group_stage`, which then reuses its grid."""
+    options = bake.requests[index].plate_options() if bake.own_lens else None
+    if options is None:
+        return None
+    return Stage(f"plate {index + 1} of {len(bake.groups)} ({_which_frames(bake.groups[index].frames)})",
+                 bake.requests[index].width, options, plate_paths(bake, index)[0], exr_half=True)
 
 
 def group_paths(bake: Bake, index: int) -> list[str]:
     """The files of group `index`'s frames in the part folder; the first is the EXR, the others link to it."""
     return [cf_animation.sequence_path(bake.folder + ".part", bake.stem, f) for f in bake.groups[index].frames]
+
+
+def plate_paths(bake: Bake, index: int) -> list[str]:
+    """The camera plates of group `index`'s frames in the part folder, as `group_paths`."""
+    return [cf_animation.sequence_path(bake.folder + ".part", bake.stem + PLATE_STEM, f)
+            for f in bake.groups[index].frames]
+
+
+def plated_groups(bake: Bake) -> list[int]:
+    """The groups whose frames read a camera plate (`plate_stage`)."""
+    return [i for i in range(len(bake.groups)) if plate_stage(bake, i) is not None]
 
 
 def compute_group(bake: Bake, index: int, progress=None) -> np.ndarray:
@@ -189,11 +217,28 @@ def write_group(bake: Bake, index: int, pixels: np.ndarray | None) -> int:
     return os.path.getsize(paths[0]) + cf_animation.place_frames(paths[0], paths[1:])
 
 
-def begin(bake: Bake) -> None:
-    """An empty part folder for the bake (an earlier interrupted one is removed)."""
+def write_plate(bake: Bake, index: int, pixels: np.ndarray | None) -> int:
+    """Group `index`'s frames' camera plates in the part folder, as `write_group` (`pixels` the plate's, or None
+    where the worker wrote its file). Returns the bytes written."""
+    paths = plate_paths(bake, index)
+    if not os.path.isfile(paths[0]):
+        plate_stage(bake, index).finish(pixels)
+    return os.path.getsize(paths[0]) + cf_animation.place_frames(paths[0], paths[1:])
+
+
+def begin(bake: Bake) -> int:
+    """An empty part folder for the bake (an earlier interrupted one is removed), with a blank 1 x 1 plate for
+    each frame that reads none while other frames do (an image sequence needs a file on every frame; the
+    nodes do not read it: `world_nodes.PLATE_WINDOWS`). Returns the bytes written."""
     part = bake.folder + ".part"
     shutil.rmtree(part, ignore_errors=True)
     os.makedirs(part)
+    plated = plated_groups(bake)
+    paths = [p for i in range(len(bake.groups)) if i not in plated for p in plate_paths(bake, i)]
+    if not plated or not paths:
+        return 0
+    write_exr(paths[0], np.zeros((1, 1, 3), np.float32), level=FAST_LEVEL, half=True)
+    return os.path.getsize(paths[0]) + cf_animation.place_frames(paths[0], paths[1:])
 
 
 def abandon(bake: Bake) -> None:
@@ -201,37 +246,78 @@ def abandon(bake: Bake) -> None:
     shutil.rmtree(bake.folder + ".part", ignore_errors=True)
 
 
+def _load_sequence(bake: Bake, stem: str, name: str, key: str) -> bpy.types.Image:
+    """The bake's frames of `stem` in its folder as an image sequence, tagged with `key`."""
+    first = cf_animation.sequence_path(bake.folder, stem, bake.frames[0])
+    image = bpy.data.images.load(first, check_existing=False)
+    image.source = "SEQUENCE"
+    image.name = name[:63]
+    image.colorspace_settings.name = image_pixels.linear_colorspace()
+    image.filepath = bpy.path.relpath(first)
+    image[IMAGE_KEY] = key
+    return image
+
+
+def _plate_sequence(bake: Bake, windows: dict[int, tuple[float, ...]]) -> bpy.types.Image:
+    """The bake's camera plates as an image sequence, with each frame's geometry (`world_nodes.PLATE_WINDOWS`;
+    `windows`: each plated group's `WindowPlate.window`)."""
+    image = _load_sequence(bake, bake.stem + PLATE_STEM, f"Blurred {bake.req.source.name.rsplit('.', 1)[0]}, "
+                           "animated plate", bake.key + PLATE_SUFFIX)
+    shown = {f: list(windows[i]) for i, group in enumerate(bake.groups) if i in windows for f in group.frames}
+    image[world_nodes.PLATE_WINDOW] = shown[min(shown)]
+    image[world_nodes.PLATE_WINDOWS] = {str(f): shown.get(f, [0.0]) for f in bake.frames}
+    return image
+
+
+def _baked_images(bake: Bake, key: str, stem: str) -> list[bpy.types.Image]:
+    """The image sequences in the file tagged `key` that play this bake's folder (`stem`'s frames)."""
+    first = cf_animation.sequence_path(bake.folder, stem, bake.frames[0])
+    return [image for image in bpy.data.images if image.get(IMAGE_KEY) == key and image.source == "SEQUENCE"
+            and image.filepath and os.path.abspath(bpy.path.abspath(image.filepath)) == first]
+
+
 def _sequence_image(bake: Bake) -> bpy.types.Image | None:
     """The bake's image sequence already in the file with its files on disk (an unchanged request), or None."""
+    found = _baked_images(bake, bake.key, bake.stem)
     first = cf_animation.sequence_path(bake.folder, bake.stem, bake.frames[0])
-    for image in bpy.data.images:
-        if image.get(IMAGE_KEY) == bake.key and image.source == "SEQUENCE" and os.path.isfile(first):
-            return image
-    return None
+    return found[0] if found and os.path.isfile(first) else None
+
+
+def _plate_image(bake: Bake) -> bpy.types.Image | None:
+    """The bake's plate sequence already in the file with its files on disk, or None (`_sequence_image`)."""
+    found = [i for i in _baked_images(bake, bake.key + PLATE_SUFFIX, bake.stem + PLATE_STEM)
+             if world_nodes.PLATE_WINDOWS in i]
+    first = cf_animation.sequence_path(bake.folder, bake.stem + PLATE_STEM, bake.frames[0])
+    return found[0] if found and os.path.isfile(first) else None
 
 
 def already_baked(bake: Bake) -> bool:
-    """Whether this bake's image sequence is in the file with its frames on disk: nothing to compute again."""
-    return _sequence_image(bake) is not None
+    """Whether this bake's image sequence is in the file with its frames on disk, and its plate sequence where
+    its frames read plates: nothing to compute again."""
+    return _sequence_image(bake) is not None and (not plated_groups(bake) or _plate_image(bake) is not None)
 
 
-def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
-    """Move the written frames into place and wire the sequence into the world; returns the world's record."""
-    image = _sequence_image(bake)
-    if image is None:
+def finish(bake: Bake, seconds: float, disk_bytes: int,
+           windows: dict[int, tuple[float, ...]] | None = None) -> BlurRecord:
+    """Move the written frames into place and wire the sequence into the world; returns the world's record.
+
+    `windows`: each plated group's plate geometry (`plate_stage`'s `BlurInfo.plate_window`), by group index."""
+    earlier: list[bpy.types.Image] = []
+    if not already_baked(bake):
+        # images of this folder from before (the same request baked without plates, an orphan of an older
+        # bake of it): replaced by the new ones, and removed once nothing uses them
+        earlier = _baked_images(bake, bake.key, bake.stem) + _baked_images(bake, bake.key + PLATE_SUFFIX,
+                                                                            bake.stem + PLATE_STEM)
         if os.path.isdir(bake.folder):
             shutil.rmtree(bake.folder)
         os.replace(bake.folder + ".part", bake.folder)
-        first = cf_animation.sequence_path(bake.folder, bake.stem, bake.frames[0])
-        image = bpy.data.images.load(first, check_existing=False)
-        image.source = "SEQUENCE"
-        image.name = f"Blurred {bake.req.source.name.rsplit('.', 1)[0]}, animated"[:63]
-        image.colorspace_settings.name = image_pixels.linear_colorspace()
-        image.filepath = bpy.path.relpath(first)
-        image[IMAGE_KEY] = bake.key
+        image = _load_sequence(bake, bake.stem, f"Blurred {bake.req.source.name.rsplit('.', 1)[0]}, animated",
+                               bake.key)
+        plate = _plate_sequence(bake, windows) if windows else None
     else:
         abandon(bake)
-    record = apply(bake.req, image)
+        image, plate = _sequence_image(bake), _plate_image(bake)
+    record = apply(bake.req, image, plate=plate)
     tree = bake.req.tree
     node = world_nodes.result_node(tree, record)
     before = world_nodes.image_user_settings(node) if record.scope == "ALL" else None
@@ -245,6 +331,9 @@ def finish(bake: Bake, seconds: float, disk_bytes: int) -> BlurRecord:
                                  method="camera" if bake.own_lens else "exact",
                                  grid="equirect", notes=record.notes + (written,), alpha_range=bake.alpha_range)
     bake.req.world[RECORD_KEY] = record.to_json()
+    for old in earlier:
+        if old.users == 0 and not old.use_fake_user:
+            bpy.data.images.remove(old)
     _drop_older_bakes(bake)
     return record
 
@@ -265,21 +354,31 @@ def bake_blocking(bake: Bake, progress=None) -> BlurRecord:
     start = time.perf_counter()
     if already_baked(bake):
         return finish(bake, 0.0, 0)
-    begin(bake)
-    written = 0
+    windows, written = {}, 0
     try:
+        try:
+            written = begin(bake)
+        except (OSError, RuntimeError) as exc:
+            raise storage_error(exc) from exc
         for index in range(len(bake.groups)):
             if progress is not None:
                 progress(index / len(bake.groups))
+            stage = plate_stage(bake, index)
+            plate = None
+            if stage is not None:  # first: the group's blur reuses its grid
+                plate, info = stage.run(bake.req.pixels)
+                windows[index] = info.plate_window
             pixels = compute_group(bake, index)
             try:
                 written += write_group(bake, index, pixels)
+                if plate is not None:
+                    written += write_plate(bake, index, plate)
             except (OSError, RuntimeError) as exc:
                 raise storage_error(exc) from exc
     except BaseException:
         abandon(bake)
         raise
-    return finish(bake, time.perf_counter() - start, written)
+    return finish(bake, time.perf_counter() - start, written, windows)
 
 
 class InteractiveBake(InteractiveJob):
@@ -297,27 +396,43 @@ class InteractiveBake(InteractiveJob):
         self._start = 0.0
         todo = [i for i in range(len(bake.groups)) if not group_pixels_are_source(bake, i)]
         self._sharp = [i for i in range(len(bake.groups)) if i not in todo]
-        stages = [group_stage(bake, i) for i in todo]
-        self._stage_group = {stage.name: i for stage, i in zip(stages, todo)}
+        self._windows: dict[int, tuple[float, ...]] = {}
+        self._plate_group = {}  # a plate stage's name: its group
+        stages = []
+        for i in todo:
+            plate = plate_stage(bake, i)
+            if plate is not None:  # first: the group's blur reuses its grid
+                stages.append(plate)
+                self._plate_group[plate.name] = i
+            stages.append(group_stage(bake, i))
+        self._stage_group = {group_stage(bake, i).name: i for i in todo}
         self.job = (cf_worker.ProcessBlurJob if cf_worker.python_interpreter() is not None else BlurJob)(
             bake.req.pixels, stages) if stages else None
 
     def _starting(self) -> None:
         self._start = time.perf_counter()
-        begin(self.bake)
-        for index in self._sharp:
-            self._written += write_group(self.bake, index, self.bake.req.pixels)
+        try:
+            self._written = begin(self.bake)
+            for index in self._sharp:
+                self._written += write_group(self.bake, index, self.bake.req.pixels)
+        except (OSError, RuntimeError) as exc:
+            abandon(self.bake)
+            raise storage_error(exc) from exc
 
     def _poll(self) -> str:
         finished = self.job.finished
         try:
-            for stage, (pixels, _) in self.job.take_results():
-                if stage in self._stage_group:
+            for stage, (pixels, info) in self.job.take_results():
+                if stage in self._plate_group:
+                    index = self._plate_group[stage]
+                    self._written += write_plate(self.bake, index, pixels)
+                    self._windows[index] = info.plate_window
+                elif stage in self._stage_group:
                     index = self._stage_group[stage]
                     self._written += write_group(self.bake, index, pixels)
                     self._done.add(index)
-            if len(self._done) == len(self._stage_group):
-                self.record = finish(self.bake, time.perf_counter() - self._start, self._written)
+            if len(self._done) == len(self._stage_group) and len(self._windows) == len(self._plate_group):
+                self.record = finish(self.bake, time.perf_counter() - self._start, self._written, self._windows)
                 return "done"
         except (OSError, RuntimeError, MemoryError) as exc:
             self.job.error = storage_error(exc) if not isinstance(exc, MemoryError) else exc

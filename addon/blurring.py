@@ -248,13 +248,16 @@ def bake_estimate(context: bpy.types.Context) -> cf_estimate.BakeEstimate | None
     env_node = _environment_node(scene.world)
     rotation = None if env_node is None else world_nodes.texture_rotation(env_node)
     camera = None if rotation is None else camera_view.scene_camera(scene, np.array(rotation))
+    plate = 0
     if request.scope == "BACKGROUND" and camera is not None and camera.type == "PERSP":
         per_image = cf_estimate.estimate_camera_blur(camera, request.width, size[0] * size[1])
+        plate = cf_estimate.camera_plate_pixels(camera, request.width)
     else:
         per_image = cf_estimate.estimate_blur(request, size)
     if per_image is None:
         return None
-    estimate = cf_estimate.estimate_bake(images, per_image, request.width, upper_bound=images > 1)
+    estimate = cf_estimate.estimate_bake(images, per_image, request.width, upper_bound=images > 1,
+                                         plate_pixels=plate)
     return dataclasses.replace(estimate, seconds=SPEED.scale(estimate.seconds))
 
 

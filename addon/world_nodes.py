@@ -12,6 +12,8 @@ import bpy
 from cubefilt_core.errors import CubefiltError
 from cubefilt_core.service.record import BlurRecord, LinkTarget, NodeWiring
 
+from .camera_view import action_fcurves
+
 #: Names of the nodes the BACKGROUND scope adds (Blender may append .001).
 BLURRED_NODE = "cubefilt blurred background"
 LIGHT_PATH_NODE = "cubefilt light path"
@@ -22,6 +24,11 @@ NODE_LABELS = {BLURRED_NODE: "Blurred Background", LIGHT_PATH_NODE: "Light Path"
                PLATE_NODE: "Camera's Own Lens"}
 #: ID property on a camera plate image: its geometry (`cubefilt_core.window_grid.WindowPlate.window`, 13 floats).
 PLATE_WINDOW = "cubefilt_plate_window"
+#: ID property on an animated bake's plate sequence: each frame's geometry, {"<frame>": 13 floats}, or [0.0] for a
+#: frame that reads no plate (blurred within a pixel, or by the round cap).
+PLATE_WINDOWS = "cubefilt_plate_windows"
+#: The facing threshold of a frame that reads no plate: no direction's d.forward passes it.
+_NO_PLATE = 1e30
 #: Custom property on the nodes cubefilt changed ("source") or added ("added"), so renaming them loses nothing.
 ROLE = "cubefilt_role"
 
@@ -294,7 +301,6 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
     where its alpha is 1 and d.forward > 0, the blurred equirect elsewhere.
     """
     window = [float(v) for v in plate_image[PLATE_WINDOW]]
-    x0, x1, y0, y1 = window[:4]
     nodes, links = tree.nodes, tree.links
     added = []
     base_x, base_y = blurred.location.x - 900, blurred.location.y - 360
@@ -308,11 +314,10 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
         coord = place(nodes.new("ShaderNodeTexCoord"), 0, 0)
         vector = (coord, coord.outputs["Generated"])
 
-    def dot(axis, row: int):
+    def dot(row: int):
         node = place(nodes.new("ShaderNodeVectorMath"), 1, row)
         node.operation = "DOT_PRODUCT"
         links.new(vector[1], node.inputs[0])
-        node.inputs[1].default_value = axis
         return node.outputs["Value"]
 
     def math(operation: str, column: int, row: int, *inputs):
@@ -325,9 +330,10 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
                 links.new(value, socket)
         return node.outputs[0]
 
-    x, y, z = dot(window[4:7], 0), dot(window[7:10], 1), dot(window[10:13], 2)
-    u = math("MULTIPLY_ADD", 3, 0, math("DIVIDE", 2, 0, x, z), 1.0 / (x1 - x0), -x0 / (x1 - x0))
-    v = math("MULTIPLY_ADD", 3, 1, math("DIVIDE", 2, 1, y, z), 1.0 / (y1 - y0), -y0 / (y1 - y0))
+    x, y, z = dot(0), dot(1), dot(2)
+    u = math("MULTIPLY_ADD", 3, 0, math("DIVIDE", 2, 0, x, z), 1.0, 0.0)
+    v = math("MULTIPLY_ADD", 3, 1, math("DIVIDE", 2, 1, y, z), 1.0, 0.0)
+    facing = math("GREATER_THAN", 3, 2, z, 0.0)
     combine = place(nodes.new("ShaderNodeCombineXYZ"), 4, 0)
     links.new(u, combine.inputs[0])
     links.new(v, combine.inputs[1])
@@ -335,7 +341,17 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
     texture.name, texture.label = PLATE_NODE, NODE_LABELS[PLATE_NODE]
     texture.image, texture.interpolation, texture.extension = plate_image, "Linear", "CLIP"
     links.new(combine.outputs[0], texture.inputs["Vector"])
-    inside = math("MULTIPLY", 4, 2, texture.outputs["Alpha"], math("GREATER_THAN", 3, 2, z, 0.0))
+    inside = math("MULTIPLY", 4, 2, texture.outputs["Alpha"], facing)
+    geometry = [x.node.inputs[1], y.node.inputs[1], z.node.inputs[1], u.node.inputs[1], u.node.inputs[2],
+                v.node.inputs[1], v.node.inputs[2], facing.node.inputs[1]]
+    for socket, value in zip(geometry, _geometry_values(window)):
+        socket.default_value = value
+    windows = plate_image.get(PLATE_WINDOWS)
+    if windows is not None:
+        _animate_geometry(tree, geometry, {int(f): [float(v) for v in w] for f, w in windows.items()})
+        first, last = min(int(f) for f in windows.keys()), max(int(f) for f in windows.keys())
+        # image number = clamp(frame - first + 1, 0, count) + first - 1: frame f plays the plate of frame f
+        set_image_user(texture, first, last - first + 1, first - 1, True)
     mix = place(nodes.new("ShaderNodeMix"), 6, 0)
     mix.data_type, mix.blend_type, mix.clamp_factor = "RGBA", "MIX", True
     by_id = {s.identifier: s for s in mix.inputs}
@@ -343,6 +359,73 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
     links.new(blurred.outputs["Color"], by_id["A_Color"])
     links.new(texture.outputs["Color"], by_id["B_Color"])
     return next(s for s in mix.outputs if s.identifier == "Result_Color"), added
+
+
+def _geometry_values(window: list[float], shown: bool = True) -> list:
+    """The plate lookup's socket values for a plate's geometry (`_plate_lookup`'s `geometry` sockets, in order):
+    the axes, u and v's scale and offset, and the facing threshold (`_NO_PLATE` where the plate is not read)."""
+    x0, x1, y0, y1 = window[:4]
+    return [window[4:7], window[7:10], window[10:13], 1.0 / (x1 - x0), -x0 / (x1 - x0), 1.0 / (y1 - y0),
+            -y0 / (y1 - y0), 0.0 if shown else _NO_PLATE]
+
+
+def _animate_geometry(tree, geometry: list, windows: dict[int, list[float]]) -> None:
+    """Keyframe the plate lookup's sockets with each frame's geometry (constant interpolation): an animated
+    bake's plate sequence plays one plate per frame, each read with its own camera's axes and bounds.
+
+    A frame without a plate (`[0.0]`) keeps the geometry before it and turns the lookup off. Keys only where
+    a value changes; before the first and after the last frame, the first and last frame's values hold."""
+    frames = sorted(windows)
+    shown = [windows[f] for f in frames if len(windows[f]) == 13]
+    if not shown:
+        return
+    had_action = tree.animation_data is not None and tree.animation_data.action is not None
+    current, keyed = shown[0], [None] * len(geometry)
+    for frame in frames:
+        if len(windows[frame]) == 13:
+            current = windows[frame]
+        for index, (socket, value) in enumerate(zip(geometry, _geometry_values(current, len(windows[frame]) == 13))):
+            if keyed[index] != value:
+                socket.default_value = keyed[index] = value
+                socket.keyframe_insert("default_value", frame=frame)
+    for fcurve in _node_fcurves(tree, {socket.node.name for socket in geometry}):
+        for point in fcurve.keyframe_points:
+            point.interpolation = "CONSTANT"
+    if not had_action:  # made for the plate: `_remove_node_animation` removes it with the plate's nodes
+        tree.animation_data.action[ROLE] = "added"
+
+
+def _node_fcurves(tree, names: set[str]) -> list:
+    """The F-curves of `tree`'s action that animate the nodes named `names`."""
+    action = tree.animation_data.action if tree.animation_data else None
+    prefixes = tuple(f'nodes["{bpy.utils.escape_identifier(name)}"]' for name in names)
+    return [fcurve for fcurve in action_fcurves(action) if fcurve.data_path.startswith(prefixes)]
+
+
+def _remove_node_animation(tree, names: set[str]) -> None:
+    """Remove the F-curves animating the nodes named `names` (Blender 5 drops a removed node's own; earlier
+    versions leave them); an action cubefilt made and left empty goes too, and the tree's animation data
+    with it unless it holds the artist's drivers or NLA tracks."""
+    data = tree.animation_data
+    action = data.action if data else None
+    if action is None:
+        return
+    doomed = _node_fcurves(tree, names)
+    if hasattr(action, "layers"):
+        for layer in action.layers:
+            for strip in layer.strips:
+                for bag in getattr(strip, "channelbags", ()):
+                    for fcurve in [f for f in bag.fcurves if f in doomed]:
+                        bag.fcurves.remove(fcurve)
+    else:
+        for fcurve in doomed:
+            action.fcurves.remove(fcurve)
+    if action.get(ROLE) == "added" and not action_fcurves(action):
+        data.action = None
+        if action.users == 0:
+            bpy.data.actions.remove(action)
+        if not data.drivers and not data.nla_tracks:
+            tree.animation_data_clear()
 
 
 def image_user_settings(node) -> tuple[int, int, int, bool]:
@@ -398,7 +481,9 @@ def revert(tree, record: BlurRecord, *, restore_image: bool = True) -> None:
         if record.image_user_before is not None:  # an animated bake played its sequence through this node
             set_image_user(env_node, *record.image_user_before)
         return
-    for node in _added_nodes(tree, record):
+    added = _added_nodes(tree, record)
+    _remove_node_animation(tree, {node.name for node in added})
+    for node in added:
         tree.nodes.remove(node)
     color = env_node.outputs["Color"]
     for target in record.targets:

@@ -77,6 +77,10 @@ def rewire(req: SceneRequest, record: BlurRecord) -> bool:
     if image is None:
         return False
     wiring = world_nodes.wire(record.scope, req.tree, req.env_node, req.source, image, find_plate(record.key))
+    if record.sequence is not None:  # an animated bake: frame f plays file f again (`animated.finish`)
+        first, last, _ = record.sequence
+        world_nodes.set_image_user(world_nodes.result_node(req.tree, record.with_wiring(wiring)), first,
+                                   last - first + 1, first - 1, True)
     req.source.use_fake_user = True
     req.world[RECORD_KEY] = record.with_wiring(wiring).to_json()
     return True
@@ -107,9 +111,10 @@ def revert(world: bpy.types.World) -> None:
     unapply(world)
     if record is None:
         return
-    image = bpy.data.images.get(record.result)
-    if image is not None and IMAGE_KEY in image and image.users == 0 and not image.use_fake_user:
-        bpy.data.images.remove(image)  # an image sequence (not among `drop_unused_results`' stills)
+    for image in (bpy.data.images.get(record.result), find_plate(record.key)):
+        if image is not None and image.source == "SEQUENCE" and IMAGE_KEY in image and image.users == 0 and \
+                not image.use_fake_user:
+            bpy.data.images.remove(image)  # a bake's image sequences (not among `drop_unused_results`' stills)
     drop_unused_results(files=False)
 
 

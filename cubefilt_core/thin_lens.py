@@ -68,7 +68,8 @@ from .profiles import Profile, ProfileLike, check_profile
 from .progress import ProgressCallback, report
 from .window_grid import RADIUS_NODES, WindowPlate, read_back, widened_window, window_plate, window_values
 
-__all__ = ["INTERPOLATIONS", "MAX_KERNEL_RADIUS", "OUTSIDE_CAMERA", "CameraBlurInfo", "blur_for_camera"]
+__all__ = ["INTERPOLATIONS", "MAX_KERNEL_RADIUS", "OUTSIDE_CAMERA", "CameraBlurInfo", "blur_for_camera",
+           "on_window_plane"]
 
 #: Beyond this kernel radius on the window plane (tan 45°: a blur of 90° across on the axis) the
 #: round cap of alpha is used (`blur_for_camera`'s note says so).
@@ -130,6 +131,12 @@ class CameraBlurInfo:
                         if self.path == "window" else 1.0, profile=profile, grid="equirect",
                         outside_work_size=self.outside_work_size,
                         plate_window=None if self.plate is None else self.plate.window)
+
+
+def on_window_plane(camera: Camera) -> bool:
+    """Whether `blur_for_camera` blurs this camera's frame on its window plane (and can give a plate): a perspective
+    camera whose kernel fits `MAX_KERNEL_RADIUS`; else the cap of its alpha everywhere."""
+    return camera.type == "PERSP" and camera.kernel_radius * max(camera.aperture.half_extent) <= MAX_KERNEL_RADIUS
 
 
 def _resized(img: np.ndarray, width: int) -> np.ndarray:
@@ -214,7 +221,7 @@ def blur_for_camera(
                                f"width x width / 2); got {width}.")
     alpha = camera.alpha_deg
     notes: tuple[str, ...] = ()
-    if camera.type == "PERSP" and camera.kernel_radius * max(camera.aperture.half_extent) > MAX_KERNEL_RADIUS:
+    if camera.type == "PERSP" and not on_window_plane(camera):
         notes = (f"A lens this far out of focus (the background's blur {alpha:.3g}° across on the axis) is blurred by "
                  f"the round blur of that angle everywhere: its own shape would take a window plane far wider than "
                  f"the frame.",)

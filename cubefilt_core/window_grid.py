@@ -5,7 +5,7 @@ this module is its grid (steps 1 to 5 of that module's reading guide):
 `window_values` samples the source at the nodes of a grid over the widened
 window (`widened_window`) as the renderer reads it (`_sample`), convolves it
 with the aperture's exact cell weights (`cubefilt_core.aperture.cell_weights`,
-one float64 FFT: `_convolve`) and keeps it for one reuse when asked;
+float64 FFTs: `cubefilt_core._convolution`) and keeps it for one reuse when asked;
 `read_back` sets the equirect pixels whose centres fall on the grid
 (`pixel_span` bounds them); `window_plate` hands the grid itself over as a
 `WindowPlate` for camera rays.
@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from . import _validate
+from ._convolution import valid_convolution
 from .aperture import cell_weights
 from .camera import Camera
 from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
@@ -56,39 +57,6 @@ MAX_NODES = 8_000_000
 #: Most reads of the source a grid may take (its nodes times their subsamples squared): past it a node takes
 #: fewer, farther apart than `READ_SPACING` (a very wide lens on a very large source).
 MAX_READS = 4 * MAX_NODES
-
-
-def _fast_length(n: int) -> int:
-    """The smallest 2^a 3^b 5^c >= n (a length pocketfft transforms fast)."""
-    best = 1 << max(n - 1, 1).bit_length()
-    p5 = 1
-    while p5 < 2 * n:
-        p35 = p5
-        while p35 < 2 * n:
-            length = p35
-            while length < n:
-                length *= 2
-            best = min(best, length)
-            p35 *= 3
-        p5 *= 5
-    return best
-
-
-def _convolve(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """The 'valid' 2-D convolution of (Y, X, C) `values` with (ky, kx) `kernel`, per channel, float64 FFT.
-
-    The result has `values`' dtype and is clamped at 0 (the FFT's rounding around a dark sky). Each
-    channel is transformed as float64 (NumPy 2 would transform float32 in single precision).
-    """
-    ny, nx = values.shape[0] - kernel.shape[0] + 1, values.shape[1] - kernel.shape[1] + 1
-    shape = (_fast_length(values.shape[0]), _fast_length(values.shape[1]))
-    spectrum = np.fft.rfft2(kernel, shape)
-    out = np.empty((ny, nx, values.shape[2]), dtype=values.dtype)
-    ky, kx = kernel.shape[0] - 1, kernel.shape[1] - 1
-    for c in range(values.shape[2]):
-        full = np.fft.irfft2(np.fft.rfft2(values[:, :, c].astype(np.float64), shape) * spectrum, shape)
-        np.maximum(full[ky:ky + ny, kx:kx + nx], 0.0, out=out[:, :, c], casting="same_kind")
-    return out
 
 
 def _pole_padded(img: np.ndarray, rows: int = 1) -> np.ndarray:
@@ -418,7 +386,7 @@ def _compute_grid(img: np.ndarray, layout: GridLayout, camera: Camera, prof: Pro
     xs = bounds[0] + (np.arange(-kx, nx + kx)) * h
     ys = bounds[2] + (np.arange(-ky, ny + ky)) * h
     source = _sample(img, camera, xs, ys, interpolation, threads, subsamples=layout.subsamples, spacing=h)
-    values = _convolve(source, kernel)
+    values = valid_convolution(source, kernel)
     values.setflags(write=False)
     return WindowGrid(bounds[0], bounds[2], h, values, layout)
 

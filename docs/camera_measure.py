@@ -5,6 +5,7 @@
     .venv/bin/python docs/camera_measure.py --interpolation  # Linear and Cubic reading (no Blender)
     .venv/bin/python docs/camera_measure.py --crop 120 80 --case NAME ...  # a 960 x 540 frame, around the light
     .venv/bin/python docs/camera_measure.py --enlarge 4 --case NAME ...    # the source enlarged 4 x first
+    .venv/bin/python docs/camera_measure.py --half     # the plate in 16-bit floats, as a bake stores it
     .venv/bin/python docs/camera_measure.py --speed    # the camera path's wall time, 1 K and 8K (no Blender)
 
 For each case: one of Blender's studio HDRIs as the world, a camera (`cubefilt_core.camera.Camera`)
@@ -27,6 +28,7 @@ by the engine and by the quadrature, each pair.
 centred on the light (where a bokeh's edges are); the plate against the plate no finer than an eighth
 of a texel. ``--enlarge N``: the source enlarged N times (bilinear) first, so that the frame cannot show
 its texels; the plate (each node the mean of reads over its cell) against the plate read once a node.
+``--half``: every case, the plate against the plate rounded to 16-bit floats (an animated bake's files).
 ``--speed``: the camera path end to end (a fresh request each call), 24 mm f/1.4 round on the 150 x 100
 frame, on the bundled forest and on it enlarged 8 x (each pixel 8 x 8 times), with and without its
 plate, beside the cap of the same alpha by Auto.
@@ -35,6 +37,7 @@ plate, beside the cap of the same alpha by Auto.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -281,13 +284,22 @@ def _with_module_value(name: str, value: float, make):
         setattr(window_grid, name, saved)
 
 
+def _in_half_floats(made):
+    """A (world, plate) with the plate's values rounded to 16-bit floats, as an animated bake stores them (a
+    panoramic camera: no plate)."""
+    world, plate = made
+    if plate is None:
+        return world, None
+    return world, dataclasses.replace(plate, pixels=plate.pixels.astype(np.float16).astype(np.float32))
+
+
 def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear", crop: tuple[int, int] | None = None,
-            enlarge: int = 1) -> dict:
+            enlarge: int = 1, half: bool = False) -> dict:
     """One case's row; with `interpolation` "Cubic" the world's node reads Cubic in every render, and
     the worlds are the plate computed reading Cubic against the one reading Linear. With `crop` the frame is
     `CROP_FRAME` and only a crop of it around the light is rendered: the plate against the plate whose finest
     spacing is `WIDE_SPACING`. With `enlarge` the source is enlarged that many times (bilinear) first: the
-    plate against the plate read once a node."""
+    plate against the plate read once a node. With `half`: the plate against the plate in 16-bit floats."""
     import bpy
 
     from cubefilt_core._resampling import upsample_equirect
@@ -322,6 +334,11 @@ def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear"
             "plate": lambda: _with_plate(img, camera),
             "plate, finest 1/8": lambda: _with_module_value("FINEST_SPACING", WIDE_SPACING,
                                                             lambda: _with_plate(img, camera)),
+        }
+    elif half:
+        worlds = {
+            "plate": lambda: _with_plate(img, camera),
+            "plate in half floats": lambda: _in_half_floats(_with_plate(img, camera)),
         }
     elif enlarge > 1:
         worlds = {
@@ -451,6 +468,8 @@ def main() -> None:
     parser.add_argument("--crop", type=int, nargs=2, metavar=("W", "H"),
                         help="a 960 x 540 frame, rendered only in a W x H crop around the light")
     parser.add_argument("--enlarge", type=int, default=1, help="the source enlarged this many times first")
+    parser.add_argument("--half", action="store_true",
+                        help="the plate against the plate in 16-bit floats (an animated bake's), every case")
     parser.add_argument("--speed", action="store_true", help="the camera path's wall time instead (no Blender)")
     args = parser.parse_args()
     if args.grid or args.interpolation or args.speed:
@@ -458,13 +477,14 @@ def main() -> None:
         return
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
-    if args.cubic or args.crop or args.enlarge > 1:
+    if args.cubic or args.crop or args.enlarge > 1 or args.half:
         labels = (("plate read as Cubic", "plate read as Linear") if args.cubic else
-                  ("plate", "plate, finest 1/8") if args.crop else ("plate", "plate, one read a node"))
+                  ("plate", "plate, finest 1/8") if args.crop else ("plate", "plate in half floats") if args.half
+                  else ("plate", "plate, one read a node"))
         print(f"| case | noise whole / outer | {' | '.join(labels)} |\n|---|---|" + "---|" * len(labels))
-        for name in args.case or list(CASES)[:6]:
+        for name in args.case or list(CASES)[:None if args.half else 6]:
             r = measure(name, args.samples, folder, "Cubic" if args.cubic else "Linear",
-                        tuple(args.crop) if args.crop else None, args.enlarge)
+                        tuple(args.crop) if args.crop else None, args.enlarge, args.half)
             cells = [f"{100 * r[f'{k}_whole']:.2f} % / {100 * r[f'{k}_outer']:.2f} %" for k in ("noise",) + labels]
             print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
             times = ", ".join(f"{k} {r[f'{k}_s']:.2f} s, {r[f'{k}_pixels']} px" for k in labels)

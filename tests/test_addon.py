@@ -949,11 +949,14 @@ def test_a_bake_says_its_images_time_and_size_before_the_click(small_hdri, monke
     data.lens, data.dof.focus_distance, data.dof.aperture_fstop = 24.0, 0.3, 1.4
     scene.frame_start, scene.frame_end = 1, 48
     world.cubefilt.lens = "ANIMATED"
-    # nothing animates the camera: one image; its cost is the camera's own lens at 8K, 8192 x 4096 float RGB
-    one = blurring.bake_estimate(context)
-    assert one.images == 1 and not one.upper_bound and one.disk_bytes == 8192 * 4096 * 12
+    # nothing animates the camera: one image; its cost is the camera's own lens at 8K, 8192 x 4096 float RGB,
+    # and its plate: the grid's nodes, half-float RGB
     from addon import camera_view
 
+    one = blurring.bake_estimate(context)
+    layout = estimate.grid_layout(camera_view.scene_camera(scene, np.eye(3)), 8192)
+    assert one.images == 1 and not one.upper_bound
+    assert one.disk_bytes == 8192 * 4096 * 12 + layout.nx * layout.ny * 6
     lens = estimate.estimate_camera_blur(camera_view.scene_camera(scene, np.eye(3)), 8192, 8192 * 4096)
     assert abs(one.seconds - blurring.SPEED.scale(lens.seconds)) < 1e-9 * lens.seconds
     assert "This bake: 1 image, about " in drawn()

@@ -189,6 +189,114 @@ def test_a_pan_is_an_image_per_frame(small_hdri, tmp_path):
     assert not bake.own_lens and [g.frames for g in bake.groups] == [(1, 2, 3)]
 
 
+def _pan_scene(hdri: str, folder, pull: dict[int, float], yaws: dict[int, float], lenses: dict[int, float]):
+    """`focus_pull_scene` with the camera also turning, yaw `yaws[f]` degrees on frame f, and zooming, its focal
+    length `lenses[f]` mm (constant keys)."""
+    scene, world, env = focus_pull_scene(hdri, folder, pull=pull)
+    camera = scene.camera
+    camera.rotation_mode = "XYZ"
+    for frame, yaw in yaws.items():
+        camera.rotation_euler = (math.radians(90), 0.0, math.radians(yaw))
+        camera.keyframe_insert("rotation_euler", frame=frame)
+    for frame, lens in lenses.items():
+        camera.data.lens = lens
+        camera.data.keyframe_insert("lens", frame=frame)
+    for fcurve in _fcurves(camera) + _fcurves(camera.data):
+        for point in fcurve.keyframe_points:
+            point.interpolation = "CONSTANT"
+    scene.frame_set(scene.frame_start)
+    bpy.ops.wm.save_mainfile()
+    return scene, world, env
+
+
+#: A pan with a zoom and a focus change, its first and last frames in focus (blurs within a pixel: the source, no
+#: plate).
+PAN_PULL = {1: 1000.0, 2: 0.3, 3: 0.3, 4: 0.6, 5: 1000.0}
+PAN_YAW = {1: 0.0, 2: 0.0, 3: 15.0, 4: 30.0, 5: 30.0}
+PAN_LENS = {1: 50.0, 2: 50.0, 3: 50.0, 4: 35.0, 5: 35.0}
+IN_FOCUS = (1, 5)
+
+
+def _plate_node(tree):
+    return next(n for n in tree.nodes if n.name.startswith(world_nodes.PLATE_NODE))
+
+
+def test_a_pan_s_camera_rays_read_each_frame_s_own_plate_and_revert_removes_its_keys(small_hdri, tmp_path):
+    from types import SimpleNamespace
+
+    import OpenImageIO as oiio
+
+    from addon import blurring
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    scene, world, env = _pan_scene(small_hdri, tmp_path, PAN_PULL, PAN_YAW, PAN_LENS)
+    tree = world.node_tree
+    before = len(tree.nodes)
+    # the artist's driver on the world's strength: the tree has animation data, no action; Revert keeps it
+    driver = tree.nodes["Background"].inputs["Strength"].driver_add("default_value").driver
+    driver.type, driver.expression = "AVERAGE", ""
+    variable = driver.variables.new()
+    variable.targets[0].id, variable.targets[0].data_path = scene.camera, "location.z"
+    actions = sorted(a.name for a in bpy.data.actions)  # the camera's
+    world.cubefilt.lens = "ANIMATED"
+    scene.frame_set(2)  # the panel's estimate reads the current frame's lens (frame 1 is in focus)
+    estimate = blurring.bake_estimate(SimpleNamespace(world=world, scene=scene, preferences=bpy.context.preferences))
+    assert bpy.ops.world.cubefilt_blur(lens="ANIMATED") == {"FINISHED"}  # Scope Background
+    record = record_of(world)
+    assert record.method == "camera" and record.sequence == (1, 5, 4)  # frames 1 and 5: the sharp source
+    folder = os.path.join(os.path.dirname(bpy.data.filepath), "cubefilt", "World", record.key[:8])
+    written = sum(os.path.getsize(os.path.join(folder, name)) for name in os.listdir(folder))
+    assert estimate.images == 5 and 0.25 * estimate.disk_bytes < written <= estimate.disk_bytes  # raw: an upper bound
+    texture = _plate_node(tree)
+    plate_image = texture.image
+    assert plate_image.source == "SEQUENCE" and texture.interpolation == "Linear" and texture.extension == "CLIP"
+    user = texture.image_user
+    assert (user.frame_start, user.frame_duration, user.frame_offset, user.use_auto_refresh) == (1, 5, 0, True)
+    assert os.path.dirname(bpy.path.abspath(plate_image.filepath)) == folder
+    src = read_image(small_hdri)[0][..., :3]
+    dots = sorted((n for n in tree.nodes if n.type == "VECT_MATH" and n.get(world_nodes.ROLE) == "added"),
+                  key=lambda n: -n.location.y)  # x, y, z: top to bottom
+    scales = sorted((n for n in tree.nodes if n.type == "MATH" and n.operation == "MULTIPLY_ADD"
+                     and n.get(world_nodes.ROLE) == "added"), key=lambda n: -n.location.y)
+    facing = next(n for n in tree.nodes if n.type == "MATH" and n.operation == "GREATER_THAN"
+                  and n.get(world_nodes.ROLE) == "added")
+    sizes = set()
+    for frame in PAN_PULL:
+        camera = _frame_camera(scene, frame)  # also sets the frame: the keys evaluate
+        path = os.path.join(folder, f"forest_small_blur_plate_{frame:04d}.exr")
+        plate = read_image(path)[0][..., :3]
+        if frame in IN_FOCUS:  # a blank plate the lookup never reads, before the first plate and after the last
+            assert plate.shape[:2] == (1, 1) and facing.inputs[1].default_value > 1e3
+            continue
+        spec = oiio.ImageInput.open(path)
+        assert spec.spec().format == oiio.HALF
+        spec.close()
+        info = blur_for_camera(src, camera, outside="source", plate=True, return_info=True)[1]
+        expected = info.plate
+        # stored in 16-bit floats (the sky is within their range): rounded to nearest, a half-float step at most
+        np.testing.assert_allclose(plate, expected.pixels.astype(np.float16), rtol=2.0**-10, atol=1e-7)
+        sizes.add(plate.shape[:2])
+        # the lookup at this frame is this frame's camera: its axes, and u, v = 0..1 over its plate's bounds
+        for node, axis in zip(dots, (expected.right, expected.up, expected.forward)):
+            np.testing.assert_allclose(node.inputs[1].default_value, axis, atol=1e-6)
+        (x0, x1, y0, y1) = expected.bounds
+        for node, (lo, hi) in zip(scales, ((x0, x1), (y0, y1))):
+            scale, offset = node.inputs[1].default_value, node.inputs[2].default_value
+            assert abs(scale * lo + offset) < 1e-5 and abs(scale * hi + offset - 1) < 1e-5, frame
+        assert facing.inputs[1].default_value == 0.0
+    assert len(sizes) == 2  # frame 4's wider lens: a larger plate, in the same sequence
+    # a bake of the same request without its plates (made before bakes had them) is baked again, not reused
+    bpy.data.images.remove(plate_image)
+    assert bpy.ops.world.cubefilt_blur(lens="ANIMATED") == {"FINISHED"}
+    assert _plate_node(tree).image.source == "SEQUENCE"
+    assert sum(i.source == "SEQUENCE" for i in bpy.data.images) == 2  # the frames and the plates, once each
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    assert len(tree.nodes) == before and tree.animation_data.action is None
+    assert [d.data_path for d in tree.animation_data.drivers] == ['nodes["Background"].inputs[1].default_value']
+    assert not any(i.source == "SEQUENCE" for i in bpy.data.images)
+    assert sorted(a.name for a in bpy.data.actions) == actions
+
+
 def test_bake_refuses_an_unsaved_file_and_a_panoramic_frame(small_hdri, tmp_path):
     focus_pull_scene(small_hdri, tmp_path)
     bpy.ops.wm.read_homefile(use_empty=True)  # unsaved now
@@ -230,6 +338,81 @@ def test_interactive_bake_finishes_like_the_blocking_one(small_hdri, tmp_path):
         time.sleep(0.05)
     assert state == "done", job.job.error
     assert record_of(world).sequence == (1, 4, 3) and env.image.source == "SEQUENCE"
+
+
+def test_interactive_bake_of_a_pan_wires_each_frame_s_plate(small_hdri, tmp_path):
+    import time
+
+    from addon.camera_view import action_fcurves
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    scene, world, env = _pan_scene(small_hdri, tmp_path, PAN_PULL, PAN_YAW, PAN_LENS)
+    tree = world.node_tree
+    tree.nodes["Background"].inputs["Strength"].keyframe_insert("default_value", frame=1)  # the artist's action
+    own = tree.animation_data.action
+    bake = animated.prepare_bake(bpy.context, None, profile="UNIFORM", method="AUTO", tolerance=0.005,
+                                 scope="BACKGROUND", resolution=0)
+    job = animated.InteractiveBake(bake).start()  # the worker process, where a Python with NumPy is found
+    deadline = time.monotonic() + 120
+    while (state := job.poll()) == "running" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert state == "done", job.job.error
+    image = _plate_node(world.node_tree).image
+    assert image.source == "SEQUENCE" and list(image[world_nodes.PLATE_WINDOWS]["1"]) == list(
+        image[world_nodes.PLATE_WINDOWS]["5"]) == [0.0]
+    src = read_image(small_hdri)[0][..., :3]
+    for frame in (2, 4):
+        camera = _frame_camera(scene, frame)
+        window = blur_for_camera(src, camera, outside="source", plate=True, return_info=True)[1].plate.window
+        np.testing.assert_allclose(image[world_nodes.PLATE_WINDOWS][str(frame)], window, rtol=1e-12, atol=1e-12)
+    assert tree.animation_data.action == own and len(action_fcurves(own)) > 1  # the plate's keys beside the artist's
+    assert bpy.ops.world.cubefilt_revert() == {"FINISHED"}
+    assert tree.animation_data.action == own
+    assert [f.data_path for f in action_fcurves(own)] == ['nodes["Background"].inputs[1].default_value']
+
+
+def _playback(scene, world) -> list:
+    """What each frame of a baked Background scope plays: both sequences' image users and the plate lookup's
+    keyed values (the camera's forward axis, u's scale, the facing threshold) frame by frame."""
+    tree, record = world.node_tree, record_of(world)
+    plate = _plate_node(tree)
+    shown = [world_nodes.image_user_settings(world_nodes.result_node(tree, record)),
+             world_nodes.image_user_settings(plate), plate.image.name]
+    dot_z = min((n for n in tree.nodes if n.type == "VECT_MATH" and n.get(world_nodes.ROLE) == "added"),
+                key=lambda n: n.location.y)
+    scale_u = max((n for n in tree.nodes if n.type == "MATH" and n.operation == "MULTIPLY_ADD"
+                   and n.get(world_nodes.ROLE) == "added"), key=lambda n: n.location.y)
+    facing = next(n for n in tree.nodes if n.type == "MATH" and n.operation == "GREATER_THAN"
+                  and n.get(world_nodes.ROLE) == "added")
+    for frame in PAN_PULL:
+        scene.frame_set(frame)
+        shown.append((tuple(round(v, 6) for v in dot_z.inputs[1].default_value),
+                      round(scale_u.inputs[1].default_value, 6), facing.inputs[1].default_value))
+    return shown
+
+
+def test_a_blur_cancelled_after_a_bake_leaves_the_bake_playing_as_before(tmp_path):
+    import time
+
+    from addon import blurring, interactive
+
+    scene, world, env = _pan_scene(str(EXAMPLE_HDRI), tmp_path, PAN_PULL, PAN_YAW, PAN_LENS)
+    scene.render.resolution_x, scene.render.resolution_y = 96, 64
+    bpy.ops.wm.save_mainfile()
+    assert bpy.ops.world.cubefilt_blur(lens="ANIMATED") == {"FINISHED"}
+    before = _playback(scene, world)
+    assert len(set(before[3:])) == 5  # every frame its own geometry, or the lookup off
+    req = blurring.gather(bpy.context, alpha_deg=5.0, method="AUTO", tolerance=0.005, scope="ALL", resolution=0,
+                          read=False)
+    blur = interactive.InteractiveBlur(req).start()  # a 1 K sky: a preview first, wired in over the bake
+    deadline = time.monotonic() + 60
+    while blur.preview is None and time.monotonic() < deadline:
+        assert blur.poll() == "running"
+        time.sleep(0.01)
+    assert env.image.name == "cubefilt preview"
+    blur.cancel()  # the bake wired in again
+    assert blur.job.wait(30)
+    assert _playback(scene, world) == before
 
 
 # -- against Cycles: each frame's prefiltered render is nearest its own frame's thin-lens render --------------
@@ -280,3 +463,52 @@ def test_each_frame_renders_closest_to_its_own_lens(tmp_path):
     for f in pull:
         assert min(pull, key=lambda g: distance[f, g]) == f, distance
         assert distance[f, f] < 0.5 * min(distance[f, g] for g in pull if g != f), distance
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_each_baked_frame_renders_as_from_camera_does_on_that_frame(small_hdri, tmp_path):
+    """Cycles reads each frame's plate with that frame's geometry: a pan's baked frames render as a From Camera
+    blur of a still camera set as on that frame does (the same plate and equirect), the frame in focus as the
+    sharp world."""
+
+    def shot(name: str):
+        (tmp_path / name).mkdir()
+        scene, world, env = _pan_scene(small_hdri, tmp_path / name, PAN_PULL, PAN_YAW, PAN_LENS)
+        scene.render.engine = "CYCLES"
+        cycles = scene.cycles
+        cycles.device, cycles.use_denoising, cycles.use_adaptive_sampling, cycles.samples = "CPU", False, False, 4
+        cycles.pixel_filter_type, cycles.filter_width, cycles.max_bounces = "BOX", 0.01, 0
+        world.cycles.sampling_method = "NONE"
+        scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 48, 32, 100
+        scene.view_settings.view_transform = "Standard"
+        scene.render.image_settings.file_format = "OPEN_EXR"
+        scene.render.image_settings.color_depth = "32"
+        scene.camera.data.dof.use_dof = False  # the blur is the world's
+        return scene, world
+
+    def render(scene, name: str, frame: int) -> np.ndarray:
+        scene.frame_set(frame)
+        scene.render.filepath = str(tmp_path / f"{name}.exr")
+        bpy.ops.render.render(write_still=True)
+        return read_image(tmp_path / f"{name}.exr")[0][..., :3].astype(np.float64)
+
+    still = {}
+    for frame in (3, 4):  # the camera held as on that frame: From Camera gives its own lens and a plate
+        scene, world = shot(f"still{frame}")
+        scene.frame_set(frame)
+        scene.camera.animation_data_clear()
+        scene.camera.data.animation_data_clear()
+        assert bpy.ops.world.cubefilt_blur(alpha_from_camera=True, scope="BACKGROUND") == {"FINISHED"}
+        assert any(n.name.startswith(world_nodes.PLATE_NODE) for n in world.node_tree.nodes)
+        still[frame] = render(scene, f"still{frame}", frame)
+    scene, world = shot("bake")
+    sharp = {frame: render(scene, f"sharp{frame}", frame) for frame in IN_FOCUS}
+    assert bpy.ops.world.cubefilt_blur(lens="ANIMATED") == {"FINISHED"}
+    baked = {frame: render(scene, f"baked{frame}", frame) for frame in PAN_PULL if frame != 2}
+    weights = np.ones(sharp[1].shape[:2])
+    assert relative_l1(still[3], still[4], weights) > 0.05  # the pan moves the sky: a wrong frame would show
+    for frame in (3, 4):  # the same plate, the bake's in 16-bit floats: a rounding of at most 2^-11
+        assert relative_l1(baked[frame], still[frame], weights) < 2.0**-11, frame
+    for frame in IN_FOCUS:  # the lookup off, before the first plate and after the last
+        assert relative_l1(baked[frame], sharp[frame], weights) < 1e-4, frame

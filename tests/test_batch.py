@@ -195,7 +195,9 @@ def test_batch_blur_animated_bakes_the_frames(scenes, tmp_path):
     record = inspect("bpy", output, tmp_path)["record"]
     assert record["sequence"] == [20, 23, 4] and record["scope"] == "BACKGROUND"
     (folder,) = (tmp_path / "out" / "cubefilt" / "forest").iterdir()
-    assert sorted(p.name for p in folder.iterdir()) == [f"forest_blur_{f:04d}.exr" for f in range(20, 24)]
+    # each frame's blurred sky, and the camera plate its camera rays read (its own lens over the frame)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        [f"forest_blur_{f:04d}.exr" for f in range(20, 24)] + [f"forest_blur_plate_{f:04d}.exr" for f in range(20, 24)])
 
 
 FAILURES = {

@@ -118,3 +118,21 @@ def test_a_bake_costs_its_images():
 
     bake = estimate_bake(48, BlurEstimate(1.25, 10**8), 2048, upper_bound=True)
     assert (bake.images, bake.seconds, bake.disk_bytes, bake.upper_bound) == (48, 60.0, 48 * 2048 * 1024 * 12, True)
+    # with a camera plate per image: its pixels in 16-bit floats, 6 bytes each
+    assert estimate_bake(48, BlurEstimate(1.25, 10**8), 2048, plate_pixels=10**6).disk_bytes == bake.disk_bytes + \
+        48 * 6 * 10**6
+
+
+def test_a_bake_s_plate_is_its_grid_where_the_camera_gets_one():
+    import numpy as np
+
+    from cubefilt_core.camera import Camera
+    from cubefilt_core.service.estimate import camera_plate_pixels
+    from cubefilt_core.thin_lens import blur_for_camera
+
+    near = Camera(np.eye(3), lens_mm=50.0, focus_distance=0.5, fstop=2.0, resolution_x=150, resolution_y=100)
+    far_out = Camera(np.eye(3), lens_mm=50.0, focus_distance=0.02, fstop=0.5, resolution_x=150, resolution_y=100)
+    sky = np.ones((512, 1024, 3), np.float32)
+    plate = blur_for_camera(sky, near, plate=True, return_info=True)[1].plate
+    assert camera_plate_pixels(near, 1024) == plate.pixels.shape[0] * plate.pixels.shape[1] > 0
+    assert camera_plate_pixels(far_out, 1024) == 0  # the round cap everywhere: no plate

@@ -96,6 +96,28 @@ def test_other_dtypes_are_written_as_float32(tmp_path):
     np.testing.assert_array_equal(read_back(tmp_path / "f16.exr")[0], half.astype(np.float32))
 
 
+@pytest.mark.parametrize("shape", [(1, 1, 3), (17, 33, 3), (128, 256, 3)], ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("compress", [True, False], ids=["zip", "raw"])
+def test_half_floats_read_back_as_numpy_rounds_them(tmp_path, shape, compress):
+    img = hdr_sky(shape)
+    img[-1, -1, 2] = 6e-8  # half's smallest subnormal, in place of the value past its range
+    path = tmp_path / "sky.exr"
+    write_exr(path, img, compress=compress, half=True)
+    back, spec = read_back(path)
+    assert spec.format == oiio.HALF and (spec.width, spec.height, spec.nchannels) == (shape[1], shape[0], 3)
+    np.testing.assert_array_equal(back, img.astype(np.float16).astype(np.float32))
+    assert os.path.getsize(path) < img.nbytes / 2 + 16 * len(img) + 512
+
+
+def test_half_refuses_values_it_cannot_hold(tmp_path):
+    for bad, shown in ((1e5, r"values up to 1e\+05"), (np.inf, "values up to inf"), (np.nan, "NaN")):
+        img = np.ones((4, 8, 3), np.float32)
+        img[2, 3, 1] = bad
+        with pytest.raises(CubefiltError, match=rf"finite and within \+-65504.*got {shown}: write them as 32"):
+            write_exr(tmp_path / "x.exr", img, half=True)
+    assert os.listdir(tmp_path) == []
+
+
 def test_an_existing_file_is_replaced_and_a_failure_leaves_nothing(tmp_path):
     path = tmp_path / "sky.exr"
     path.write_bytes(b"old")

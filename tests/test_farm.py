@@ -6,8 +6,8 @@ shot (`blend_examples/build_scenes.py`'s focus_pull) is baked headless by
 cubefilt folder and renders one frame with ``blender -b --factory-startup
 shot.blend -f N`` (no add-on installed there), while one local process renders
 the same frames with ``-a``. The same pixels (to Cycles' reproducibility across
-processes, 1e-4 relative), and the frames differ (the sequence plays: each
-frame has its own blur).
+processes, 1e-4 relative), and the frames differ (the sequences play: each
+frame has its own blur and camera plate).
 """
 
 from __future__ import annotations
@@ -45,6 +45,9 @@ def test_farm_frames_equal_a_local_animation_render(tmp_path):
     proc = _blender([str(tmp_path / "scenes" / "focus_pull.blend"), "--python", str(BATCH), "--", "--animated",
                      "--frames", "20-22", "--output", str(shot)], tmp_path)
     assert "blurred per frame, frames 20-22 (3 distinct blurs" in proc.stdout, proc.stdout[-2000:]
+    # each frame's camera plate beside its sky: the farm nodes play both sequences
+    plates = sorted(p.name for p in (shot.parent / "cubefilt").rglob("*_plate_*.exr"))
+    assert plates == [f"forest_blur_plate_{f:04d}.exr" for f in (20, 21, 22)], plates
     _blender([str(shot), "--python-expr", SHRINK], tmp_path)
 
     for frame in FRAMES:  # each farm node: its own copy of the shot, one frame, no add-on

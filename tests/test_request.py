@@ -229,3 +229,20 @@ def test_setup_problems_in_an_artists_words():
     assert setup.profile_method_problem("bright_center", "EXACT") is None
     assert setup.profile_method_problem("BRIGHT_CENTER", "IMITATION") == (
         "the Bright Center bokeh needs the Auto or Exact method, not Imitation.")
+
+
+def test_a_lens_too_far_out_of_focus_for_the_window_plane_asks_for_no_plate():
+    # its kernel would span more than 90 degrees: the round cap everywhere (`blur_for_camera`'s note), which
+    # gives no plate; asking for one anyway used to fail on the missing plate
+    from cubefilt_core.camera import Camera
+    from cubefilt_core.thin_lens import MAX_KERNEL_RADIUS, blur_for_camera, on_window_plane
+
+    img = np.ones((32, 64, 3), np.float32)
+    for focus, planar in ((0.06, True), (0.02, False)):  # kernel radius 0.83 and 2.5 (the limit: 1, tan 45°)
+        camera = Camera(np.eye(3), lens_mm=50, focus_distance=focus, fstop=0.5, resolution_x=64, resolution_y=48)
+        assert on_window_plane(camera) == (camera.kernel_radius <= MAX_KERNEL_RADIUS) == planar
+        request = rq.prepare_request(camera.alpha_deg, from_lens=True, source_name="sky.exr", source_size=(64, 32),
+                                     source_digest="d", camera=camera)
+        assert (request.plate_options() is not None) == planar
+        info = blur_for_camera(img, camera, plate=True, return_info=True)[1]
+        assert (info.plate is not None) == planar and (info.path == "window") == planar

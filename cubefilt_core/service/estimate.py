@@ -38,11 +38,12 @@ from ..planner import (
     plan_equirect_blur,
 )
 from ..region import region_fraction
+from ..thin_lens import on_window_plane
 from ..window_grid import grid_layout
 from .request import BlurRequest
 
-__all__ = ["BakeEstimate", "BlurEstimate", "SpeedCalibration", "estimate_bake", "estimate_blur", "estimate_camera_blur",
-           "half_resolution_error"]
+__all__ = ["BakeEstimate", "BlurEstimate", "SpeedCalibration", "camera_plate_pixels", "estimate_bake",
+           "estimate_blur", "estimate_camera_blur", "half_resolution_error"]
 
 #: The fit (seconds), docs/blender.md: per pixel, per (output row, input row) pair, per pixel and input row.
 _PER_PIXEL, _PER_ROW_PAIR, _PER_PIXEL_ROW = 2.60e-7, 1.67e-5, 2.45e-9
@@ -88,7 +89,8 @@ class BakeEstimate:
     seconds : float
         Its time on the measured machine (`SpeedCalibration.scale` for this one).
     disk_bytes : int
-        The files it writes, as raw float32 RGB (ZIP makes them smaller).
+        The files it writes, raw: each image as float32 RGB, its camera plate as float16 RGB (ZIP makes
+        them smaller).
     upper_bound : bool
         Frames may turn out to share images: `images` is the frame count, the most there can be.
     """
@@ -108,9 +110,21 @@ def estimate_camera_blur(camera: Camera, width: int, source_pixels: int) -> Blur
                         int(_CAMERA_BYTES_PER_NODE * nodes + 2 * 12 * source_pixels))
 
 
-def estimate_bake(images: int, per_image: BlurEstimate, width: int, upper_bound: bool = False) -> BakeEstimate:
-    """An animated bake of `images` distinct images of `per_image`'s cost each, `width` pixels wide."""
-    return BakeEstimate(images, images * per_image.seconds, images * width * (width // 2) * 3 * 4, upper_bound)
+def camera_plate_pixels(camera: Camera, width: int) -> int:
+    """The pixels of the camera's plate at output `width` (its grid's result nodes, nx x ny), 0 where it gets none
+    (the cap path)."""
+    if not on_window_plane(camera):
+        return 0
+    layout = grid_layout(camera, width)
+    return layout.nx * layout.ny
+
+
+def estimate_bake(images: int, per_image: BlurEstimate, width: int, upper_bound: bool = False,
+                  plate_pixels: int = 0) -> BakeEstimate:
+    """An animated bake of `images` distinct images of `per_image`'s cost each, `width` pixels wide, each with
+    a camera plate of `plate_pixels` (`camera_plate_pixels`; 0: none) in 16-bit floats."""
+    return BakeEstimate(images, images * per_image.seconds, images * (width * (width // 2) * 12 + plate_pixels * 6),
+                        upper_bound)
 
 
 def _engine_seconds(width: int, alpha_deg: float) -> float:

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import Cancelled
-from ..exr import FAST_LEVEL, write_exr
+from ..exr import FAST_LEVEL, fits_half, write_exr
 from .request import BlurOptions, reduce_to_width
 from .source import RawLayout, SourceInfo, prepare_source
 
@@ -58,12 +58,16 @@ class Stage(NamedTuple):
     exr_path : str or None
         Where the job also writes the result as a float EXR (`cubefilt_core.exr.write_exr`, fast
         compression), before the result is ready: the caller's thread then only loads the file. None: no file.
+    exr_half : bool
+        Write that EXR in 16-bit floats where every value fits (`cubefilt_core.exr.fits_half`; else 32-bit):
+        half the bytes, a relative rounding of at most 2^-11 (an animated bake's camera plates: docs/camera.md).
     """
 
     name: str
     width: int
     options: BlurOptions
     exr_path: str | None = None
+    exr_half: bool = False
 
     def run(self, pixels: np.ndarray, progress=None) -> tuple[np.ndarray, Any]:
         """The stage's (result, BlurInfo) for the full-resolution input `pixels` (no file: see `finish`)."""
@@ -72,7 +76,7 @@ class Stage(NamedTuple):
     def finish(self, result: np.ndarray) -> None:
         """What the job does with a result before handing it over: write it to `exr_path`, if any."""
         if self.exr_path is not None:
-            write_exr(self.exr_path, result, level=FAST_LEVEL)
+            write_exr(self.exr_path, result, level=FAST_LEVEL, half=self.exr_half and fits_half(result))
 
 
 class BlurJob:

@@ -25,7 +25,7 @@ from ..profiles import PROFILES, check_profile
 from ..progress import ProgressCallback
 from ..region import camera_margin_deg, camera_region, check_region, region_from_list, region_to_list
 from ..resample import downsample_equirect
-from ..thin_lens import INTERPOLATIONS
+from ..thin_lens import INTERPOLATIONS, on_window_plane
 from .naming import result_image_name
 from .setup import profile_method_problem
 
@@ -142,8 +142,9 @@ class BlurRequest:
                            camera, interpolation=self.interpolation)
 
     def plate_options(self) -> BlurOptions | None:
-        """The arguments that compute the camera's `WindowPlate` (a perspective camera's own lens), or None."""
-        if self.camera is None or self.camera.type != "PERSP":
+        """The arguments that compute the camera's `WindowPlate` (a perspective camera's own lens, blurred on its
+        window plane: `thin_lens.on_window_plane`), or None."""
+        if self.camera is None or not on_window_plane(self.camera):
             return None
         return self.options()._replace(plate=True)
 

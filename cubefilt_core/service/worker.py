@@ -166,7 +166,7 @@ class ProcessBlurJob:
         if pixels is not None:
             np.save(self._folder / "input.npy", np.ascontiguousarray(pixels))
         _write_json(self._folder / "request.json",
-                    {"stages": [[s.name, s.width, s.options._asdict(), s.exr_path] for s in stages],
+                    {"stages": [[s.name, s.width, s.options._asdict(), s.exr_path, s.exr_half] for s in stages],
                      "layout": None if layout is None else layout.to_dict()})
         self.source: SourceInfo | None = None
         self._names = [s.name for s in stages]
@@ -354,8 +354,8 @@ def main(argv: list[str] | None = None, ready: list[np.ndarray | None] | None = 
     if argv is None:  # the child process (not a test calling this in its own)
         lower_priority()
     request = _read_json(folder / "request.json")
-    stages = [Stage(name, width, BlurOptions.from_json(options), exr_path)
-              for name, width, options, exr_path in request["stages"]]
+    stages = [Stage(name, width, BlurOptions.from_json(options), exr_path, exr_half)
+              for name, width, options, exr_path, exr_half in request["stages"]]
     last = [0.0]
 
     def progress_of(index: int):
