@@ -18,8 +18,9 @@ The grid (steps 1 to 5) is `cubefilt_core.window_grid`'s:
    spacing h, the finer of r / `RADIUS_NODES` (r the kernel's smaller
    half-axis on the plane) and a render pixel / `PIXEL_NODES`, never finer
    than `FINEST_SPACING` (a sixteenth) of a source texel (2 pi / W, W the
-   source's width); a grid that would pass `WIDE_NODES` nodes is made
-   coarser to keep to them, up to an eighth of a texel, and one that would
+   source's width); a grid that would pass `WIDE_NODES` nodes (or
+   `WIDE_NODES_PER_PIXEL` a render pixel, where more) is made coarser to
+   keep to them, up to an eighth of a texel, and one that would
    pass `MAX_NODES` as far as it takes; widened by the kernel's half-extent
    (`window_grid.grid_layout`). Where h is coarser than a texel (a frame
    whose pixels cannot show the texels), each node holds the mean of the

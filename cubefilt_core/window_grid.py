@@ -29,8 +29,8 @@ from .geometry import directions_to_equirect_uv, equirect_uv_to_directions
 from .profiles import Profile, ProfileLike, check_profile
 
 __all__ = ["FINEST_SPACING", "MARGIN_PIXELS", "MAX_NODES", "MAX_READS", "PIXEL_NODES", "RADIUS_NODES", "READ_SPACING",
-           "WIDE_NODES", "WIDE_SPACING", "GridLayout", "WindowGrid", "WindowPlate", "grid_layout", "pixel_span",
-           "read_back", "widened_window", "window_plate", "window_values"]
+           "WIDE_NODES", "WIDE_NODES_PER_PIXEL", "WIDE_SPACING", "GridLayout", "WindowGrid", "WindowPlate",
+           "grid_layout", "pixel_span", "read_back", "widened_window", "window_plate", "window_values"]
 
 #: Grid nodes across the kernel's smaller half-axis, by default (docs/camera.md: the error against nodes).
 RADIUS_NODES = 10.0
@@ -44,9 +44,11 @@ READ_SPACING = 1.0
 #: The finest grid spacing, in source texels (docs/camera.md: finer gains nothing the renderer shows).
 FINEST_SPACING = 0.0625
 
-#: A grid that would take more than `WIDE_NODES` nodes is made coarser to keep to them, to `WIDE_SPACING` of a
-#: texel at most (docs/camera.md: the finest spacing pays on a long lens's small frame, not on a wide one's).
-WIDE_NODES, WIDE_SPACING = 1_000_000, 0.125
+#: A grid that would take more than `WIDE_NODES` nodes, or `WIDE_NODES_PER_PIXEL` a render pixel where that is
+#: more, is made coarser to keep to them, to `WIDE_SPACING` of a texel at most (docs/camera.md: the finest
+#: spacing pays on a long lens's small frame, not on a wide one's at 960 x 540; at 3840 x 2160 an eighth of a
+#: texel is two render pixels, too coarse for small bokeh).
+WIDE_NODES, WIDE_NODES_PER_PIXEL, WIDE_SPACING = 1_000_000, 2.0, 0.125
 
 #: Render pixels the window is widened by on each side (the pixel filter: Blackman-Harris 1.5 px reaches 0.75).
 MARGIN_PIXELS = 2.0
@@ -353,7 +355,8 @@ def grid_layout(camera: Camera, width: int, radius_nodes: float = RADIUS_NODES,
 
     The spacing is the finer of the kernel's smaller half-axis / `radius_nodes` and a render pixel /
     `PIXEL_NODES`, never finer than `FINEST_SPACING` of a source texel (2 pi / W), nor than `WIDE_NODES`
-    allow where that is finer than `WIDE_SPACING`, nor than `MAX_NODES` allow; where it is coarser
+    (or `WIDE_NODES_PER_PIXEL` render pixels, where more) allow where that is finer than `WIDE_SPACING`, nor
+    than `MAX_NODES` allow; where it is coarser
     than `READ_SPACING` of a texel (a frame that cannot show the texels), a node holds the mean over its
     cell of enough reads that they are not (as many as `MAX_READS` allow).
     """
@@ -364,7 +367,8 @@ def grid_layout(camera: Camera, width: int, radius_nodes: float = RADIUS_NODES,
     x_lo, x_hi, y_lo, y_hi = widened_window(camera, width) if bounds is None else bounds
     # the source's nodes: the window and the kernel's half-extent beyond it on each side
     span_x, span_y = x_hi - x_lo + 2.0 * radius * hx, y_hi - y_lo + 2.0 * radius * hy
-    h = max(h, min(math.sqrt(span_x * span_y / WIDE_NODES), texel * WIDE_SPACING))
+    budget = max(WIDE_NODES, WIDE_NODES_PER_PIXEL * camera.resolution_x * camera.resolution_y)
+    h = max(h, min(math.sqrt(span_x * span_y / budget), texel * WIDE_SPACING))
     asked = h
     if span_x * span_y / (h * h) > MAX_NODES:
         h = math.sqrt(span_x * span_y / MAX_NODES)

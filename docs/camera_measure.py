@@ -3,7 +3,7 @@
     .venv/bin/python docs/camera_measure.py --out out/camera [--samples 1024] [--case NAME ...]
     .venv/bin/python docs/camera_measure.py --grid     # the grid's spacing against a quadrature (no Blender)
     .venv/bin/python docs/camera_measure.py --interpolation  # Linear and Cubic reading (no Blender)
-    .venv/bin/python docs/camera_measure.py --crop 120 80 --case NAME ...  # a 960 x 540 frame, around the light
+    .venv/bin/python docs/camera_measure.py --crop 120 80 [--frame 3840 2160] --case NAME ...  # a crop on the light
     .venv/bin/python docs/camera_measure.py --enlarge 4 --case NAME ...    # the source enlarged 4 x first
     .venv/bin/python docs/camera_measure.py --half     # the plate in 16-bit floats, as a bake stores it
     .venv/bin/python docs/camera_measure.py --speed    # the camera path's wall time, 1 K and 8K (no Blender)
@@ -24,10 +24,11 @@ perfect prefilter scores about the noise. Prints a Markdown table.
 pixels of the bundled forest, for several `radius_nodes`, with the time of each run.
 ``--interpolation``: at the same pixels, the source read as Linear and as Cubic (Cycles' B-spline)
 by the engine and by the quadrature, each pair.
-``--crop W H``: the frame at the bundled scene's 960 x 540, of which Cycles renders only a W x H crop
-centred on the light (where a bokeh's edges are); the plate against the plate no finer than an eighth
-of a texel. ``--enlarge N``: the source enlarged N times (bilinear) first, so that the frame cannot show
-its texels; the plate (each node the mean of reads over its cell) against the plate read once a node.
+``--crop W H``: the frame at the bundled scene's 960 x 540 (``--frame``: another size), of which Cycles
+renders only a W x H crop centred on the light (where a bokeh's edges are); the plate against the plate
+no finer than an eighth of a texel and the plate without the million-node budget. ``--enlarge N``: the
+source enlarged N times (bilinear) first, so that the frame cannot show its texels; the plate (each node
+the mean of reads over its cell) against the plate read once a node.
 ``--half``: every case, the plate against the plate rounded to 16-bit floats (an animated bake's files).
 ``--speed``: the camera path end to end (a fresh request each call), 24 mm f/1.4 round on the 150 x 100
 frame, on the bundled forest and on it enlarged 8 x (each pixel 8 x 8 times), with and without its
@@ -54,8 +55,6 @@ from cubefilt_core.tools.thin_lens_reference import thin_lens_background
 from cubefilt_core.window_grid import RADIUS_NODES
 
 FRAME = dict(resolution_x=150, resolution_y=100)
-#: ``--crop``'s frame (the bundled scene's render size), of which only a crop around the light is rendered.
-CROP_FRAME = dict(resolution_x=960, resolution_y=540)
 
 #: name: (studio HDRI, yaw and pitch of the camera from the HDRI's brightest pixel in degrees, Camera values)
 CASES = {
@@ -294,12 +293,13 @@ def _in_half_floats(made):
 
 
 def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear", crop: tuple[int, int] | None = None,
-            enlarge: int = 1, half: bool = False) -> dict:
+            enlarge: int = 1, half: bool = False, frame: tuple[int, int] = (960, 540)) -> dict:
     """One case's row; with `interpolation` "Cubic" the world's node reads Cubic in every render, and
     the worlds are the plate computed reading Cubic against the one reading Linear. With `crop` the frame is
-    `CROP_FRAME` and only a crop of it around the light is rendered: the plate against the plate whose finest
-    spacing is `WIDE_SPACING`. With `enlarge` the source is enlarged that many times (bilinear) first: the
-    plate against the plate read once a node. With `half`: the plate against the plate in 16-bit floats."""
+    `frame` (w, h) and only a crop of it around the light is rendered: the plate against the plate whose
+    finest spacing is `WIDE_SPACING` and the plate without the million-node budget (`WIDE_NODES`). With
+    `enlarge` the source is enlarged that many times (bilinear) first: the plate against the plate read once
+    a node. With `half`: the plate against the plate in 16-bit floats."""
     import bpy
 
     from cubefilt_core._resampling import upsample_equirect
@@ -307,7 +307,8 @@ def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear"
 
     hdri, (yaw, pitch), values = CASES[name]
     img = read_image(studio_hdri(hdri))[0][..., :3].astype(np.float32)
-    camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values, **(CROP_FRAME if crop else {})})
+    crop_frame = dict(resolution_x=frame[0], resolution_y=frame[1])
+    camera = Camera(_aim(img, yaw, pitch), **{**FRAME, **values, **(crop_frame if crop else {})})
     if enlarge > 1:
         img = upsample_equirect(img, enlarge * img.shape[1], enlarge * img.shape[0])
     stage = Stage(bpy, camera, folder)
@@ -334,6 +335,8 @@ def measure(name: str, samples: int, folder: Path, interpolation: str = "Linear"
             "plate": lambda: _with_plate(img, camera),
             "plate, finest 1/8": lambda: _with_module_value("FINEST_SPACING", WIDE_SPACING,
                                                             lambda: _with_plate(img, camera)),
+            "plate, no node budget": lambda: _with_module_value("WIDE_NODES", math.inf,
+                                                                lambda: _with_plate(img, camera)),
         }
     elif half:
         worlds = {
@@ -467,6 +470,8 @@ def main() -> None:
                         help="the world's node reads Cubic: the plates read as Cubic and as Linear against Cycles")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("W", "H"),
                         help="a 960 x 540 frame, rendered only in a W x H crop around the light")
+    parser.add_argument("--frame", type=int, nargs=2, default=(960, 540), metavar=("W", "H"),
+                        help="with --crop: the whole frame's size (default the bundled scene's 960 x 540)")
     parser.add_argument("--enlarge", type=int, default=1, help="the source enlarged this many times first")
     parser.add_argument("--half", action="store_true",
                         help="the plate against the plate in 16-bit floats (an animated bake's), every case")
@@ -479,12 +484,12 @@ def main() -> None:
     folder.mkdir(parents=True, exist_ok=True)
     if args.cubic or args.crop or args.enlarge > 1 or args.half:
         labels = (("plate read as Cubic", "plate read as Linear") if args.cubic else
-                  ("plate", "plate, finest 1/8") if args.crop else ("plate", "plate in half floats") if args.half
-                  else ("plate", "plate, one read a node"))
+                  ("plate", "plate, finest 1/8", "plate, no node budget") if args.crop else
+                  ("plate", "plate in half floats") if args.half else ("plate", "plate, one read a node"))
         print(f"| case | noise whole / outer | {' | '.join(labels)} |\n|---|---|" + "---|" * len(labels))
         for name in args.case or list(CASES)[:None if args.half else 6]:
             r = measure(name, args.samples, folder, "Cubic" if args.cubic else "Linear",
-                        tuple(args.crop) if args.crop else None, args.enlarge, args.half)
+                        tuple(args.crop) if args.crop else None, args.enlarge, args.half, tuple(args.frame))
             cells = [f"{100 * r[f'{k}_whole']:.2f} % / {100 * r[f'{k}_outer']:.2f} %" for k in ("noise",) + labels]
             print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
             times = ", ".join(f"{k} {r[f'{k}_s']:.2f} s, {r[f'{k}_pixels']} px" for k in labels)

@@ -28,6 +28,7 @@ from cubefilt_core.window_grid import (
     PIXEL_NODES,
     READ_SPACING,
     WIDE_NODES,
+    WIDE_NODES_PER_PIXEL,
     WIDE_SPACING,
     _sample,
     grid_layout,
@@ -181,8 +182,10 @@ def test_the_grid_is_as_fine_as_the_frame_shows(name):
             wanted = max(cam.pixel_size() / PIXEL_NODES, texel * FINEST_SPACING)
             assert texel * FINEST_SPACING * (1 - 1e-12) <= layout.asked
             assert layout.asked <= max(wanted, texel * WIDE_SPACING) * (1 + 1e-12)
-            # coarser than a render pixel / PIXEL_NODES and the finest only for a grid of WIDE_NODES or more
-            assert layout.asked <= wanted * (1 + 1e-12) or layout.nodes >= WIDE_NODES
+            # coarser than a render pixel / PIXEL_NODES and the finest only for a grid of WIDE_NODES or more,
+            # and WIDE_NODES_PER_PIXEL nodes a render pixel
+            budget = max(WIDE_NODES, WIDE_NODES_PER_PIXEL * cam.resolution_x * cam.resolution_y)
+            assert layout.asked <= wanted * (1 + 1e-12) or layout.nodes >= budget * (1 - 1e-3)
             # coarser than asked only at the cap on nodes
             assert layout.spacing == layout.asked or layout.nodes == pytest.approx(MAX_NODES, rel=0.02)
             assert layout.spacing / layout.subsamples <= texel * READ_SPACING * (1 + 1e-12)
@@ -192,6 +195,15 @@ def test_the_grid_is_as_fine_as_the_frame_shows(name):
     # an 8K source seen through a small frame: the frame's grid, each node the mean of several reads
     assert layouts[width, 8192].spacing == pytest.approx(layouts[width, 1024].spacing, rel=0.26)
     assert layouts[width, 8192].subsamples >= 2
+
+
+def test_a_large_render_of_a_wide_lens_keeps_its_grid_near_its_pixels():
+    # 3840 x 2160 at 24 mm over a 1 K sky: an eighth of a texel would be two render pixels, too coarse for
+    # small bokeh (docs/camera.md); the grid takes the nodes its pixels ask for, up to MAX_NODES
+    cam = dataclasses.replace(CAMERAS["24mm round"], resolution_x=3840, resolution_y=2160)
+    layout = grid_layout(cam, 1024)
+    assert layout.nodes == pytest.approx(MAX_NODES, rel=0.02)
+    assert layout.spacing < 0.6 * WIDE_SPACING * 2 * np.pi / 1024 and layout.spacing < 1.2 * cam.pixel_size()
 
 
 @pytest.mark.slow
