@@ -9,10 +9,15 @@ each frame is blurred by its camera's own lens (`frame_cameras`,
 computed once (`compute_group`: blocking from scripts, in the worker process
 from the UI, `InteractiveBake`) and written as the EXR of each of its frames
 (`write_group`: one file, the other frames hard links to it) into a new
-folder ``cubefilt/<world>/<key>.part`` beside the saved .blend. Only when
-every frame is written is the folder renamed into place and wired in
-(`finish`): an image sequence (``source='SEQUENCE'``) on the node that shows
-the result, its image user playing frame f's file on frame f. The .blend
+folder ``cubefilt/<world>/<key>.part`` beside the saved .blend. With its
+own lens each group also gets its camera plate first (`plate_stage`, 16-bit
+floats where they fit; the group's blur reuses its grid), written beside
+its frames the same way (`write_plate`; a blank 1 x 1 file for frames that
+read none, `begin`). Only when every frame is written is the folder renamed
+into place and wired in (`finish`): an image sequence (``source='SEQUENCE'``)
+on the node that shows the result, its image user playing frame f's file on
+frame f, and the plates as a second sequence on the plate lookup, each
+frame's geometry keyframed on its sockets (`world_nodes.PLATE_WINDOWS`). The .blend
 then renders correctly anywhere, a render farm's nodes included, with no
 add-on installed there: the blur is files, not a handler. Esc or an error
 removes the part folder; the world is untouched until `finish`.

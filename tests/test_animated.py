@@ -4,7 +4,10 @@ A focus pull keyframed on the camera's focus distance; Lens = Animated bakes
 one EXR per frame (frames of one blur share a file through hard links) into
 ``cubefilt/<world>/<key>/`` beside the saved .blend and plays them as an image
 sequence. The render test checks each frame against Cycles' own depth of
-field of the sharp world on that frame.
+field of the sharp world on that frame. A pan with a zoom (Scope Background)
+also bakes each frame's camera plate, read with that frame's keyframed
+geometry: checked against the core's plates, and rendered against From
+Camera on a still camera.
 """
 
 from __future__ import annotations
