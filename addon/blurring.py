@@ -405,15 +405,17 @@ def store(req: SceneRequest, pixels: np.ndarray | None, exr_path: str | None = N
 def plate_stage(req: SceneRequest, exr_path: str | None = None) -> Stage | None:
     """The stage that computes the camera's plate (the camera's own lens, a perspective camera), or None.
 
-    `exr_path`: where the job writes it (`Stage.exr_path`)."""
+    `exr_path`: where the job writes it (`Stage.exr_path`), in 16-bit floats where they fit (`Stage.exr_half`:
+    a sixth of the 32-bit plate's bytes once packed, the same render to 2^-11; docs/camera.md)."""
     options = req.blur.plate_options()
-    return None if options is None else Stage("plate", req.blur.width, options, exr_path)
+    return None if options is None else Stage("plate", req.blur.width, options, exr_path, exr_half=True)
 
 
 def store_plate(req: SceneRequest, pixels: np.ndarray | None, info: BlurInfo,
                 exr_path: str | None = None) -> bpy.types.Image:
     """The camera plate as a packed image, tagged as its result's plate, with its geometry (`storage.find_plate`)."""
-    image = image_pixels.store_result(cf_naming.plate_image_name(req.blur.result_name), pixels, exr_path)
+    image = image_pixels.store_result(cf_naming.plate_image_name(req.blur.result_name), pixels, exr_path,
+                                      half=True)
     image[IMAGE_KEY] = req.blur.key + PLATE_SUFFIX
     image[world_nodes.PLATE_WINDOW] = list(info.plate_window)
     return image

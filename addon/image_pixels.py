@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core.atomic_file import write_atomically
-from cubefilt_core.exr import FAST_LEVEL, write_exr
+from cubefilt_core.exr import FAST_LEVEL, fits_half, write_exr
 from cubefilt_core.service import setup as cf_setup
 from cubefilt_core.service.source import RawLayout, SourcePixels, prepare_source
 
@@ -132,11 +132,12 @@ def new_float_image(name: str, pixels: np.ndarray):
     return image
 
 
-def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | None = None):
+def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | None = None, half: bool = False):
     """The blurred image, packed into the .blend: nothing is left on disk (until the .blend is saved).
 
-    The packed data is a 32-bit float EXR, so undo, saving and reloading keep
-    the floats exactly: `exr_path` where the worker wrote it already (a stage's
+    The packed data is a 32-bit float EXR (with `half`, 16-bit where every
+    value fits: a camera plate), so undo, saving and reloading keep the floats
+    exactly: `exr_path` where the worker wrote it already (a stage's
     ``exr_path``: this thread then only loads and packs the file; the caller
     removes it), else the (H, W, 3) `pixels` written to a temporary EXR here
     (`cubefilt_core.exr.write_exr`), removed at once. `write_external` later
@@ -148,7 +149,7 @@ def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | No
         exr_path = os.path.join(folder, "result.exr")
     try:
         if folder is not None:
-            write_exr(exr_path, pixels, level=FAST_LEVEL)
+            write_exr(exr_path, pixels, level=FAST_LEVEL, half=half and fits_half(pixels))
         image = bpy.data.images.load(exr_path, check_existing=False)
         image.name = name
         image.colorspace_settings.name = linear_colorspace()

@@ -1228,7 +1228,9 @@ def test_from_camera_blurs_the_frame_with_the_camera_s_own_lens(small_hdri):
     _, info = blur_for_camera(source, camera, plate=True, return_info=True)
     width, height = plate.size
     plate_rgb = np.array(plate.pixels[:], dtype=np.float32).reshape(height, width, 4)[::-1, :, :3]  # rows bottom first
-    np.testing.assert_allclose(plate_rgb, info.plate.pixels, rtol=2e-5, atol=1e-6)
+    # packed in 16-bit floats (the sky is within their range): rounded to nearest, a half-float step at most
+    np.testing.assert_allclose(plate_rgb, info.plate.pixels.astype(np.float16), rtol=2.0**-10, atol=1e-7)
+    assert plate.packed_file.size < 0.6 * plate_rgb.nbytes  # 6 bytes a pixel at most, where 32-bit is 12
     np.testing.assert_allclose(list(plate[world_nodes.PLATE_WINDOW]), info.plate.window, rtol=1e-6, atol=1e-7)
     lookup = world.node_tree.nodes[world_nodes.PLATE_NODE]
     assert lookup.image == plate and lookup.extension == "CLIP" and lookup.name in record.added
