@@ -299,6 +299,9 @@ def _plate_lookup(tree, vector, blurred, plate_image) -> tuple:
     u = (x - x_min) / (x_max - x_min), v = (y - y_min) / (y_max - y_min); an
     Image Texture (Linear, Clip) reads the plate there, and a Mix takes it
     where its alpha is 1 and d.forward > 0, the blurred equirect elsewhere.
+    An animated bake's plate sequence (`PLATE_WINDOWS` on it) gets that
+    geometry keyframed frame by frame (`_animate_geometry`) and plays frame
+    f's plate on frame f.
     """
     window = [float(v) for v in plate_image[PLATE_WINDOW]]
     nodes, links = tree.nodes, tree.links
