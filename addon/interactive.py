@@ -43,6 +43,12 @@ from .world_record import RECORD_KEY, apply, rewire, stamp, unapply
 #: The interactive preview is computed on an equirect at most this wide.
 PREVIEW_WIDTH = 256
 
+#: A camera plate and its final are packed in one poll where their EXR files have at most this many bytes
+#: together (packing reads the files: the bundled scene's 4.8 MB plate and 6.3 MB final took 15 ms and 9 ms). More
+#: (an 8K sky's 400 MB final alone: 0.3 s) takes two polls, so the UI answers in between; under software OpenGL
+#: that costs a viewport redraw (0.5-0.8 s) between them, the new plate image being in the file (docs/blender.md).
+ONE_POLL_BYTES = 64_000_000
+
 #: The worker behind an interactive blur.
 Job = cf_worker.ProcessBlurJob | BlurJob
 
@@ -276,7 +282,7 @@ class InteractiveBlur(InteractiveJob):
         self.preview: bpy.types.Image | None = None
         self._plate_info = None  # the camera plate's BlurInfo, once its stage is done (its file is in _files)
         self.record: BlurRecord | None = None
-        self._plate: bpy.types.Image | None = None  # the plate packed, one poll before the final is
+        self._plate: bpy.types.Image | None = None  # the plate packed, where that takes a poll before the final's
         self.reused = False  # the worker's digest found a result answering the request: it was wired in
         self._pending: list = []  # results taken from the job, left for the next poll
         self.active = False
@@ -331,14 +337,16 @@ class InteractiveBlur(InteractiveJob):
                 continue
             try:  # first: if keeping it fails, the world is as it was
                 if self._plate_info is not None and self._plate is None:
-                    # packed in this poll, the final in the next (an 8K sky's plate and final: 0.6 s of packing);
-                    # only now, so no save in between finds it unused and removes it
-                    self._plate = blurring.store_plate(self.req, None, self._plate_info,
-                                                       os.path.join(self._files, "plate.exr"))
-                    self._pending = results[index:]
-                    return "running"
+                    # packed only now, so no save before the final finds it unused and removes it; the final in
+                    # this poll too where both are small, else in the next (`ONE_POLL_BYTES`; not the images'
+                    # sizes: reading those decodes the plate, 0.12 s for the bundled scene's)
+                    plate_path, final_path = (os.path.join(self._files, f"{name}.exr") for name in ("plate", "final"))
+                    self._plate = blurring.store_plate(self.req, None, self._plate_info, plate_path)
+                    if os.path.getsize(plate_path) + os.path.getsize(final_path) > ONE_POLL_BYTES:
+                        self._pending = results[index:]
+                        return "running"
                 image = blurring.store(self.req, None, os.path.join(self._files, "final.exr"))
-            except (OSError, RuntimeError, MemoryError) as exc:
+            except (OSError, RuntimeError, MemoryError) as exc:  # the plate packed here is removed (`_restore`)
                 return self._failed(exc)
             self._drop_preview()
             info = blurring.waited(self.req, info)
@@ -393,7 +401,7 @@ class InteractiveBlur(InteractiveJob):
         """Cancelled or failed: the world as it was before (the preview had replaced its earlier blur)."""
         had_preview = self.preview is not None
         self._drop_preview()
-        if self._plate is not None:  # packed one poll before the final: nothing uses it
+        if self._plate is not None:  # packed before the final was: nothing uses it
             if _alive(self._plate):  # else removed already (a save's clean-up)
                 bpy.data.images.remove(self._plate)
             self._plate = None

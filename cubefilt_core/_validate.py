@@ -1,4 +1,4 @@
-"""Argument checks shared by the public functions.
+"""Argument checks shared by the public functions, and the worker threads their `threads` argument starts.
 
 Messages follow "`param` must be EXPECTED; got ACTUAL." TypeError is raised for a
 wrong type, `InvalidCubeError` (a ValueError) for a wrong value.
@@ -9,12 +9,17 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
 
 import numpy as np
 
 from .errors import InvalidCubeError
 
 _FLOAT_TYPES = (np.float16, np.float32, np.float64)
+
+T = TypeVar("T")
 
 
 def check_float_array(name: str, value: object) -> np.ndarray:
@@ -106,6 +111,18 @@ def thread_count(threads: int | None, items: int | None = None) -> int:
     """Threads to start: `threads` (checked by `check_threads`), or every core for None; at most `items`, at least 1."""
     count = (os.cpu_count() or 1) if threads is None else int(threads)
     return max(1, count if items is None else min(count, items))
+
+
+def for_each(function: Callable[[T], object], items: Sequence[T], threads: int | None) -> None:
+    """Call `function` on every item: on `threads` worker threads (`thread_count`), in order on this one where
+    that is one (NumPy releases the GIL in its array work; the items' results go where `function` puts them)."""
+    workers = thread_count(threads, len(items))
+    if workers == 1:
+        for item in items:
+            function(item)
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(function, items))
 
 
 def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:

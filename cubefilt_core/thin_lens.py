@@ -197,8 +197,9 @@ def blur_for_camera(
     nonfinite : {'error', 'zero'}
         As `blur_equirect`.
     threads : int, optional
-        Worker threads for reading the source and for the cap blur beyond
-        the window (None: every core); the result does not depend on it.
+        Worker threads for reading the source, the grid's convolution and
+        the cap blur beyond the window (None: every core); the result does
+        not depend on it.
     progress, return_info
         As `blur_equirect`; the info is a `CameraBlurInfo`.
 
@@ -215,6 +216,7 @@ def blur_for_camera(
     _validate.check_choice("outside", outside, OUTSIDE_CAMERA)
     _validate.check_choice("interpolation", interpolation, INTERPOLATIONS)
     radius_nodes = _validate.check_positive("radius_nodes", radius_nodes, "grid nodes across the kernel's radius")
+    threads = _validate.check_threads(threads)
     img, _ = _validate.check_finite("img", img, nonfinite)
     stored = img.shape[1] if width is None else _validate.check_size("width", width, 2)
     if stored % 2 or stored < img.shape[1]:

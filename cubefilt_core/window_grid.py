@@ -160,14 +160,7 @@ def _sample(img: np.ndarray, camera: Camera, xs: np.ndarray, ys: np.ndarray, int
                 total += read(xs + ox, y + oy)
         out[start:start + len(y)] = total / (subsamples * subsamples)
 
-    starts = range(0, len(ys), rows_per_chunk)
-    workers = _validate.thread_count(threads, len(starts))
-    if workers == 1:
-        for start in starts:
-            block(start)
-    else:
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(block, starts))
+    _validate.for_each(block, range(0, len(ys), rows_per_chunk), threads)
     return out
 
 
@@ -262,7 +255,7 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
         The rectangle of the window plane to cover; default the window
         widened by the margins.
     threads : int, optional
-        Worker threads reading the source (None: every core).
+        Worker threads reading the source and convolving it (None: every core).
     keep : bool
         Keep the grid for one reuse by the next call (see Returns).
 
@@ -276,6 +269,7 @@ def window_values(img: np.ndarray, camera: Camera, *, profile: ProfileLike = "un
         on and a digest of the pixels; any next call drops it.
     """
     prof = check_profile(profile)
+    threads = _validate.check_threads(threads)
     width = img.shape[1]
     if bounds is None:
         bounds = widened_window(camera, width)
@@ -390,7 +384,7 @@ def _compute_grid(img: np.ndarray, layout: GridLayout, camera: Camera, prof: Pro
     xs = bounds[0] + (np.arange(-kx, nx + kx)) * h
     ys = bounds[2] + (np.arange(-ky, ny + ky)) * h
     source = _sample(img, camera, xs, ys, interpolation, threads, subsamples=layout.subsamples, spacing=h)
-    values = valid_convolution(source, kernel)
+    values = valid_convolution(source, kernel, threads=threads)
     values.setflags(write=False)
     return WindowGrid(bounds[0], bounds[2], h, values, layout)
 

@@ -1354,34 +1354,76 @@ def test_from_camera_with_a_panoramic_camera_is_the_cap_of_its_angle(small_hdri)
     np.testing.assert_allclose(result_pixels(bpy.data.images[record.result]), expected, rtol=2e-5, atol=1e-6)
 
 
+def _own_lens_world(hdri: str, monkeypatch, split: bool) -> bpy.types.World:
+    """A world of `hdri` and a 24 mm f/1.4 five-blade camera focused at 0.2 m (its own lens: a plate); with `split`
+    the plate is packed a poll before the final whatever its size."""
+    if split:
+        monkeypatch.setattr(interactive, "ONE_POLL_BYTES", 0)
+    world, _ = make_world(hdri)
+    camera = bpy.context.scene.camera.data
+    camera.lens, camera.dof.focus_distance, camera.dof.aperture_fstop, camera.dof.aperture_blades = 24.0, 0.2, 1.4, 5
+    bpy.context.view_layer.update()
+    return world
+
+
+def _own_lens_request():
+    """The interactive From Camera request of Scope Background for the scene's camera (the pixels left unread)."""
+    alpha, _ = blurring.camera_view.camera_alpha_deg(bpy.context.scene)
+    return blurring.gather(bpy.context, alpha_deg=alpha, from_lens=True, method="AUTO", tolerance=0.005,
+                           scope="BACKGROUND", resolution=0, read=False)
+
+
 @pytest.mark.slow
-def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri):
+@pytest.mark.parametrize("split", [False, True], ids=["one poll", "two polls"])
+def test_interactive_failure_to_store_the_final_removes_its_plate(small_hdri, monkeypatch, split):
+    # the plate is packed before the final, in the same poll or the one before: a final that cannot be kept
+    # (a full disk) leaves neither image, and the world as it was
+    import time
+
+    from addon import storage
+
+    world = _own_lens_world(small_hdri, monkeypatch, split)
+    before_tree, before_images = tree_snapshot(world.node_tree), sorted(bpy.data.images.keys())
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(blurring, "store", full_disk)
+    req = _own_lens_request()
+    assert blurring.plate_stage(req) is not None
+    blur = interactive.InteractiveBlur(req).start()
+    deadline, state = time.monotonic() + 120, "running"
+    while state == "running" and time.monotonic() < deadline:
+        state = blur.poll()
+        time.sleep(0.01)
+    assert state == "failed" and isinstance(blur.job.error, OSError)
+    assert storage.find_plate(blur.req.blur.key) is None and sorted(bpy.data.images.keys()) == before_images
+    assert tree_snapshot(world.node_tree) == before_tree and "cubefilt_record" not in world
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("split", [False, True], ids=["one poll", "two polls"])
+def test_interactive_blur_with_the_camera_s_own_lens_wires_its_plate(small_hdri, monkeypatch, split):
     # the worker computes the plate stage and the final (the camera and the plate's geometry through JSON);
-    # the same images as the blocking blur, the plate wired in for camera rays
+    # the same images as the blocking blur, the plate wired in for camera rays. A small plate and final are
+    # packed in one poll; past `ONE_POLL_BYTES` (here every size) the plate a poll before the final
     import time
 
     from addon import storage, world_nodes
 
-    world, env = make_world(small_hdri)
-    scene = bpy.context.scene
-    dof = scene.camera.data.dof
-    scene.camera.data.lens, dof.focus_distance, dof.aperture_fstop, dof.aperture_blades = 24.0, 0.2, 1.4, 5
-    bpy.context.view_layer.update()
-    alpha, _ = blurring.camera_view.camera_alpha_deg(scene)
-    req = blurring.gather(bpy.context, alpha_deg=alpha, from_lens=True, method="AUTO", tolerance=0.005,
-                          scope="BACKGROUND", resolution=0, read=False)
-    blur = interactive.InteractiveBlur(req).start()
+    world = _own_lens_world(small_hdri, monkeypatch, split)
+    blur = interactive.InteractiveBlur(_own_lens_request()).start()
     deadline, state, packed_first = time.monotonic() + 120, "running", False
     while state == "running" and time.monotonic() < deadline:
         state = blur.poll()
         if blur._plate is not None and state == "running" and not packed_first:
-            # the plate is packed one poll before the final; a save in between removes it as unused ...
+            # (split) the plate is packed a poll before the final; a save in between removes it as unused ...
             packed_first = True
             storage.drop_unused_results(files=False)
             assert storage.find_plate(blur.req.blur.key) is None
         time.sleep(0.01)
     assert state == "done", blur.job.error
-    assert packed_first  # ... and the final's poll packs it again
+    assert packed_first == split  # ... and the final's poll packs it again
     record = record_of(world)
     plate = storage.find_plate(record.key)
     assert record.method == "camera" and plate is not None

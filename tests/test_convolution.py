@@ -26,10 +26,12 @@ def test_the_valid_convolution_is_the_direct_sum_in_any_banding(band_nodes):
     values[20, 11] = (1e5, 1e-3, 0.0)  # a sun beside a night
     kernel = rng.random((7, 5))
     kernel /= kernel.sum()
-    out = valid_convolution(values, kernel, band_nodes)
+    out = valid_convolution(values, kernel, band_nodes, threads=1)
     expected = direct(values, kernel)
     assert out.shape == (47, 33, 3) and out.dtype == np.float32 and (out >= 0).all()
     np.testing.assert_allclose(out, expected, rtol=2e-6, atol=1e-10 * 1e5)
+    # bands on threads (more than there are bands, for one band): each band the same FFTs, bit for bit
+    np.testing.assert_array_equal(valid_convolution(values, kernel, band_nodes, threads=4), out)
 
 
 def test_fast_lengths_are_5_smooth_and_the_shortest():

@@ -278,6 +278,9 @@ def test_bad_arguments_are_named(forest):
         blur_for_camera(forest, cam, outside="coarse preview")
     with pytest.raises(cf.InvalidCubeError, match="radius_nodes"):
         blur_for_camera(forest, cam, radius_nodes=0)
+    for threads in (0, 2.5, True):
+        with pytest.raises(cf.InvalidCubeError, match="threads"):
+            blur_for_camera(forest, cam, threads=threads)
     before = forest.copy()
     out = blur_for_camera(forest, cam)
     np.testing.assert_array_equal(forest, before)  # the input is not modified
