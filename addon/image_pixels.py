@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 
 from cubefilt_core.atomic_file import write_atomically
-from cubefilt_core.exr import FAST_LEVEL, fits_half, write_exr
+from cubefilt_core.exr import FAST_LEVEL, write_exr
 from cubefilt_core.service import setup as cf_setup
 from cubefilt_core.service.source import RawLayout, SourcePixels, prepare_source
 
@@ -149,7 +149,7 @@ def store_result(name: str, pixels: np.ndarray | None = None, exr_path: str | No
         exr_path = os.path.join(folder, "result.exr")
     try:
         if folder is not None:
-            write_exr(exr_path, pixels, level=FAST_LEVEL, half=half and fits_half(pixels))
+            write_exr(exr_path, pixels, level=FAST_LEVEL, half="auto" if half else False)
         image = bpy.data.images.load(exr_path, check_existing=False)
         image.name = name
         image.colorspace_settings.name = linear_colorspace()

@@ -335,17 +335,17 @@ class InteractiveBlur(InteractiveJob):
                 self.preview = image_pixels.new_float_image("cubefilt preview", pixels)
                 apply(self.req, self.preview)
                 continue
+            plate_path, final_path = (os.path.join(self._files, f"{name}.exr") for name in ("plate", "final"))
             try:  # first: if keeping it fails, the world is as it was
                 if self._plate_info is not None and self._plate is None:
                     # packed only now, so no save before the final finds it unused and removes it; the final in
                     # this poll too where both are small, else in the next (`ONE_POLL_BYTES`; not the images'
                     # sizes: reading those decodes the plate, 0.12 s for the bundled scene's)
-                    plate_path, final_path = (os.path.join(self._files, f"{name}.exr") for name in ("plate", "final"))
                     self._plate = blurring.store_plate(self.req, None, self._plate_info, plate_path)
                     if os.path.getsize(plate_path) + os.path.getsize(final_path) > ONE_POLL_BYTES:
                         self._pending = results[index:]
                         return "running"
-                image = blurring.store(self.req, None, os.path.join(self._files, "final.exr"))
+                image = blurring.store(self.req, None, final_path)
             except (OSError, RuntimeError, MemoryError) as exc:  # the plate packed here is removed (`_restore`)
                 return self._failed(exc)
             self._drop_preview()
@@ -353,8 +353,7 @@ class InteractiveBlur(InteractiveJob):
             blurring.learn_speed(self.req, info)
             stamp(image, info)
             if self._plate is not None and not _alive(self._plate):  # a save between the polls removed it
-                self._plate = blurring.store_plate(self.req, None, self._plate_info,
-                                                   os.path.join(self._files, "plate.exr"))
+                self._plate = blurring.store_plate(self.req, None, self._plate_info, plate_path)
             self.record = apply(self.req, image, info, self._plate)
             self._plate = None  # the world's now
             return "done"

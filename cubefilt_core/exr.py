@@ -102,7 +102,7 @@ def _lines(pixels: np.ndarray, y: int, count: int, out: np.ndarray | None = None
 
 
 def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = True, level: int = 4,
-              threads: int | None = None, half: bool = False) -> None:
+              threads: int | None = None, half: bool | str = False) -> None:
     """Write an (H, W, 3) scene-linear RGB image as a 32-bit (or 16-bit) float OpenEXR file at `path`, atomically.
 
     Parameters
@@ -122,9 +122,10 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
         zlib's level, 1 (fastest) to 9; OpenEXR's own default is 4.
     threads : int, optional
         Threads compressing blocks (zlib and NumPy release the GIL); default all cores.
-    half : bool
-        16-bit floats (OpenEXR's HALF): half the bytes, values rounded to nearest (relative error at most
-        2^-11; 2^-24 absolute below 6.1e-5), for images whose values all lie within `HALF_MAX`.
+    half : bool or 'auto'
+        True: 16-bit floats (OpenEXR's HALF): half the bytes, values rounded to nearest (relative error at
+        most 2^-11; 2^-24 absolute below 6.1e-5), for images whose values all lie within `HALF_MAX`.
+        'auto': 16-bit where every value does (`fits_half`), else 32-bit.
 
     Raises
     ------
@@ -139,8 +140,13 @@ def write_exr(path: str | os.PathLike, pixels: np.ndarray, *, compress: bool = T
         raise InvalidCubeError(f"pixels must be an (H, W, 3) RGB image; got shape {pixels.shape}.")
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 1 <= level <= 9:
         raise InvalidCubeError(f"level must be an integer from 1 to 9; got {level!r}.")
+    if half not in (True, False, "auto"):
+        raise InvalidCubeError(f"half must be True, False or 'auto'; got {half!r}.")
+    fits = bool(half) and fits_half(pixels)  # one scan of the pixels, for 'auto' and for True's check
+    if half == "auto":
+        half = fits
     dtype, pixel_type = ("<f2", _HALF) if half else ("<f4", _FLOAT)
-    if half and not fits_half(pixels):
+    if half and not fits:
         worst = "NaN" if np.isnan(pixels).any() else f"values up to {float(np.abs(pixels).max()):.4g}"
         raise InvalidCubeError(f"half=True needs every value finite and within +-{HALF_MAX:g} (16-bit floats); got "
                                f"{worst}: write them as 32-bit floats.")

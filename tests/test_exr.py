@@ -9,7 +9,7 @@ import OpenImageIO as oiio
 import pytest
 
 from cubefilt_core.errors import CubefiltError
-from cubefilt_core.exr import write_exr
+from cubefilt_core.exr import HALF_MAX, write_exr
 
 
 def read_back(path) -> tuple[np.ndarray, object]:
@@ -116,6 +116,22 @@ def test_half_refuses_values_it_cannot_hold(tmp_path):
         with pytest.raises(CubefiltError, match=rf"finite and within \+-65504.*got {shown}: write them as 32"):
             write_exr(tmp_path / "x.exr", img, half=True)
     assert os.listdir(tmp_path) == []
+
+
+def test_half_auto_writes_16_bit_where_every_value_fits_else_32_bit(tmp_path):
+    img = hdr_sky((8, 16, 3))
+    img = img / img.max() * HALF_MAX  # the largest value half holds
+    write_exr(tmp_path / "fits.exr", img, half="auto")
+    back, spec = read_back(tmp_path / "fits.exr")
+    assert spec.format == oiio.HALF
+    np.testing.assert_array_equal(back, img.astype(np.float16).astype(np.float32))
+    img[3, 5, 0] = 1e5  # a sun past it: the whole image in 32-bit floats, bit for bit
+    write_exr(tmp_path / "sun.exr", img, half="auto")
+    back, spec = read_back(tmp_path / "sun.exr")
+    assert spec.format == oiio.FLOAT
+    np.testing.assert_array_equal(back, img.astype(np.float32))
+    with pytest.raises(CubefiltError, match="half must be True, False or 'auto'"):
+        write_exr(tmp_path / "x.exr", img, half="16")
 
 
 def test_an_existing_file_is_replaced_and_a_failure_leaves_nothing(tmp_path):

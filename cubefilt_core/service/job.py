@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import Cancelled
-from ..exr import FAST_LEVEL, fits_half, write_exr
+from ..exr import FAST_LEVEL, write_exr
 from .request import BlurOptions, reduce_to_width
 from .source import RawLayout, SourceInfo, prepare_source
 
@@ -59,7 +59,7 @@ class Stage(NamedTuple):
         Where the job also writes the result as a float EXR (`cubefilt_core.exr.write_exr`, fast
         compression), before the result is ready: the caller's thread then only loads the file. None: no file.
     exr_half : bool
-        Write that EXR in 16-bit floats where every value fits (`cubefilt_core.exr.fits_half`; else 32-bit):
+        Write that EXR in 16-bit floats where every value fits (``write_exr(half="auto")``; else 32-bit):
         half the bytes, a relative rounding of at most 2^-11 (an animated bake's camera plates: docs/camera.md).
     """
 
@@ -76,7 +76,7 @@ class Stage(NamedTuple):
     def finish(self, result: np.ndarray) -> None:
         """What the job does with a result before handing it over: write it to `exr_path`, if any."""
         if self.exr_path is not None:
-            write_exr(self.exr_path, result, level=FAST_LEVEL, half=self.exr_half and fits_half(result))
+            write_exr(self.exr_path, result, level=FAST_LEVEL, half="auto" if self.exr_half else False)
 
 
 class BlurJob:
